@@ -1,0 +1,1 @@
+"""rfl_inverse_controller."""

@@ -1,0 +1,85 @@
+"""Offline (no ROS) closed-loop simulation with the very code the graph runs.
+
+Same plant stepping (:class:`PlantSimulator`), same reference values (:class:`Scenario`), same
+window and policy (:class:`ControllerCore`): a lock-step run through the graph gives the same
+trajectories to round-off.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rfl_inverse_controller.controller_core import ControllerCore
+from rfl_inverse_controller.regressor import RegressorSpec
+from rfl_plant_sim.plant import PlantSimulator
+from rfl_plant_sim.records import RunRecord
+from rfl_reference.scenarios import Scenario, seconds_to_ns
+
+__all__ = ["simulate_closed_loop"]
+
+FloatArray = NDArray[np.float64]
+
+
+def simulate_closed_loop(
+    plant: PlantSimulator,
+    policy: Callable[[FloatArray], float],
+    spec: RegressorSpec,
+    scenario: Scenario,
+    duration_s: float | None = None,
+    delay_samples: int = 0,
+) -> RunRecord:
+    """Run ``policy`` against ``plant`` on ``scenario`` for ``duration_s`` (default: its length).
+
+    Parameters
+    ----------
+    delay_samples
+        Computation delay: the command computed at sample k is applied over sample
+        ``k + delay_samples`` (0 V before). 0 reproduces the lock-step graph.
+    """
+    dt_ns = seconds_to_ns(plant.dt)
+    duration = scenario.duration_s if duration_s is None else duration_s
+    n = int(round(seconds_to_ns(duration) / dt_ns))
+    lead = spec.max_lead
+    ref_all = np.array([scenario.value_at_ns(k * dt_ns) for k in range(n + lead)])
+    core = ControllerCore(policy, spec, plant.dt)
+    plant.reset()
+    cols = np.empty((6, n))
+    command = np.empty(n)
+    queue = [0.0] * delay_samples
+    for k in range(n):
+        s = plant.measure()
+        cols[:, k] = (
+            s.theta_deg,
+            s.alpha_deg,
+            s.theta_rate_deg_s,
+            s.alpha_rate_deg_s,
+            s.u_prev_v,
+            ref_all[k],
+        )
+        u = core.step(
+            s.theta_deg,
+            s.alpha_deg,
+            s.theta_rate_deg_s,
+            s.alpha_rate_deg_s,
+            s.u_prev_v,
+            ref_all[k : k + lead + 1],
+        )
+        command[k] = u
+        if delay_samples:
+            queue.append(u)
+            u = queue.pop(0)
+        plant.step(u)
+    return RunRecord(
+        t_s=np.arange(n) * (dt_ns / 1e9),
+        theta_deg=cols[0],
+        alpha_deg=cols[1],
+        theta_rate_deg_s=cols[2],
+        alpha_rate_deg_s=cols[3],
+        u_prev_v=cols[4],
+        command_v=command,
+        ref_deg=cols[5],
+        meta={"scenario": scenario.name, "source": "offline", "delay_samples": delay_samples},
+    )

@@ -1,0 +1,305 @@
+"""The regressor window: which delayed (or previewed) signals a controller sees, in what order.
+
+One implementation serves the controller node, the offline closed-loop simulator and training.
+
+Signals and units (the paper's, SPEC §5): ``theta``, ``alpha`` (deg), ``theta_dot``,
+``alpha_dot`` (deg/s), ``u`` (V), ``theta_ref`` (deg), and ``e_int`` (deg·s, the running sum
+``Σ (theta_ref - theta) · dt`` up to and including sample k, for controllers with integral
+action). A term ``(signal, delay)`` is the signal's value at sample ``k - delay``; a negative delay
+is a preview and is allowed for ``theta_ref`` only. The voltage ``u(k)`` is what the controller
+computes, so ``u`` terms need ``delay >= 1``.
+
+At sample k the window receives the measurement of sample k, the voltage applied over the
+previous sample ``u(k-1)`` and the reference ``theta_ref(k .. k + max_lead)``. Before enough
+history exists the oldest available value is repeated (the plant starts at rest).
+
+The paper's regressor, eq. (13) with ``theta(k)`` replaced by ``theta_ref(k)`` in closed loop,
+is :data:`PAPER_SPEC`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "MEASURED_SIGNALS",
+    "PAPER_SPEC",
+    "SIGNALS",
+    "SIGNAL_UNITS",
+    "RegressorError",
+    "RegressorSpec",
+    "RegressorWindow",
+    "Term",
+    "build_regressor_matrix",
+]
+
+FloatArray = NDArray[np.float64]
+
+SIGNAL_UNITS: dict[str, str] = {
+    "theta": "deg",
+    "alpha": "deg",
+    "theta_dot": "deg/s",
+    "alpha_dot": "deg/s",
+    "u": "V",
+    "theta_ref": "deg",
+    "e_int": "deg*s",
+}
+SIGNALS = tuple(SIGNAL_UNITS)
+MEASURED_SIGNALS = ("theta", "alpha", "theta_dot", "alpha_dot")
+
+
+class RegressorError(ValueError):
+    """A regressor specification or its input data is invalid."""
+
+
+@dataclass(frozen=True)
+class Term:
+    """One regressor entry: ``signal`` at sample ``k - delay``."""
+
+    signal: str
+    delay: int
+
+    def __post_init__(self) -> None:
+        if self.signal not in SIGNAL_UNITS:
+            raise RegressorError(f"unknown signal {self.signal!r}; known: {', '.join(SIGNALS)}")
+        if isinstance(self.delay, bool) or not isinstance(self.delay, int):
+            raise RegressorError(f"delay of {self.signal} must be an integer, got {self.delay!r}")
+        if self.delay < 0 and self.signal != "theta_ref":
+            raise RegressorError(f"only theta_ref may be previewed, got {self.signal}@{self.delay}")
+        if self.signal == "u" and self.delay < 1:
+            raise RegressorError(f"u needs delay >= 1 (u(k) is the output), got {self.delay}")
+
+    @property
+    def label(self) -> str:
+        """``theta(k-1)``-style name."""
+        if self.delay == 0:
+            return f"{self.signal}(k)"
+        sign = "-" if self.delay > 0 else "+"
+        return f"{self.signal}(k{sign}{abs(self.delay)})"
+
+
+@dataclass(frozen=True)
+class RegressorSpec:
+    """An ordered tuple of terms; its JSON form lives in the controller's sidecar."""
+
+    terms: tuple[Term, ...]
+
+    def __post_init__(self) -> None:
+        if not self.terms:
+            raise RegressorError("a regressor needs at least one term")
+
+    def __len__(self) -> int:
+        return len(self.terms)
+
+    @property
+    def max_lead(self) -> int:
+        """How many samples of reference preview the window needs (0 without preview)."""
+        return max([0] + [-t.delay for t in self.terms if t.signal == "theta_ref"])
+
+    @property
+    def max_lag(self) -> int:
+        """The oldest sample any term reaches back to."""
+        return max([0] + [t.delay for t in self.terms])
+
+    @property
+    def labels(self) -> list[str]:
+        """Human-readable names of the terms, in order."""
+        return [t.label for t in self.terms]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Sidecar form: ``{"terms": [{"signal", "delay", "unit"}, ...], "length": L}``."""
+        return {
+            "terms": [
+                {"signal": t.signal, "delay": t.delay, "unit": SIGNAL_UNITS[t.signal]}
+                for t in self.terms
+            ],
+            "length": len(self.terms),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RegressorSpec:
+        """Inverse of :meth:`to_dict`; checks units and the declared length."""
+        raw_terms = data.get("terms") if isinstance(data, Mapping) else None
+        if not isinstance(raw_terms, list):
+            raise RegressorError("regressor needs a 'terms' list")
+        terms = []
+        for i, raw in enumerate(raw_terms):
+            if not isinstance(raw, Mapping) or "signal" not in raw or "delay" not in raw:
+                raise RegressorError(f"regressor.terms[{i}] needs 'signal' and 'delay'")
+            term = Term(str(raw["signal"]), raw["delay"])
+            unit = raw.get("unit", SIGNAL_UNITS[term.signal])
+            if unit != SIGNAL_UNITS[term.signal]:
+                raise RegressorError(
+                    f"regressor.terms[{i}]: {term.signal} must be in "
+                    f"{SIGNAL_UNITS[term.signal]}, got {unit!r}"
+                )
+            terms.append(term)
+        spec = cls(tuple(terms))
+        if "length" in data and data["length"] != len(spec):
+            raise RegressorError(
+                f"regressor declares length {data['length']} but lists {len(spec)} terms"
+            )
+        return spec
+
+    @classmethod
+    def parse(cls, text: Sequence[str]) -> RegressorSpec:
+        """Build from ``"signal@delay"`` strings, e.g. ``["theta_ref@-50", "theta@0", "u@1"]``."""
+        terms = []
+        for item in text:
+            name, _, delay = item.partition("@")
+            try:
+                terms.append(Term(name.strip(), int(delay or 0)))
+            except ValueError as exc:
+                raise RegressorError(f"bad regressor term {item!r}: {exc}") from exc
+        return cls(tuple(terms))
+
+
+PAPER_SPEC = RegressorSpec.parse(
+    [
+        "theta_ref@0",  # theta(k) in training, theta_ref(k) in closed loop
+        "theta@1",
+        "theta@2",
+        "alpha@1",
+        "alpha@2",
+        "theta_dot@1",
+        "theta_dot@2",
+        "alpha_dot@1",
+        "u@1",
+        "u@2",
+        "u@3",
+    ]
+)
+
+
+class RegressorWindow:
+    """Streaming window over the signals of :class:`RegressorSpec`, one sample at a time.
+
+    Call :meth:`push` once per sample with the measurement of sample k, ``u(k-1)`` and the
+    reference preview ``theta_ref(k .. k + max_lead)``; :meth:`vector` then returns phi(k).
+    """
+
+    def __init__(self, spec: RegressorSpec, dt_s: float) -> None:
+        self.spec = spec
+        self.dt_s = float(dt_s)
+        depth = spec.max_lag + 1
+        self._depth = depth
+        # history[signal][j] is the value at sample k - j (u holds u(k-1-j)).
+        self._history: dict[str, FloatArray] = {s: np.zeros(depth) for s in SIGNALS}
+        self._preview = np.zeros(spec.max_lead + 1)
+        self._e_int = 0.0
+        self._count = 0
+        self._index = [
+            (t.signal, t.delay) for t in spec.terms
+        ]
+
+    @property
+    def samples_seen(self) -> int:
+        """How many samples have been pushed."""
+        return self._count
+
+    def reset(self) -> None:
+        """Forget all history."""
+        for arr in self._history.values():
+            arr[:] = 0.0
+        self._e_int = 0.0
+        self._count = 0
+
+    def push(
+        self,
+        theta_deg: float,
+        alpha_deg: float,
+        theta_dot_deg_s: float,
+        alpha_dot_deg_s: float,
+        u_prev_v: float,
+        reference_deg: Sequence[float] | FloatArray,
+    ) -> None:
+        """Add sample k. ``reference_deg`` holds ``theta_ref(k), ..., theta_ref(k + max_lead)``."""
+        ref = np.asarray(reference_deg, dtype=np.float64).ravel()
+        if ref.size != self._preview.size:
+            raise RegressorError(
+                f"reference preview needs {self._preview.size} samples, got {ref.size}"
+            )
+        self._e_int += (ref[0] - theta_deg) * self.dt_s
+        current = {
+            "theta": theta_deg,
+            "alpha": alpha_deg,
+            "theta_dot": theta_dot_deg_s,
+            "alpha_dot": alpha_dot_deg_s,
+            "u": u_prev_v,
+            "theta_ref": ref[0],
+            "e_int": self._e_int,
+        }
+        for name, arr in self._history.items():
+            if self._count == 0:
+                arr[:] = current[name]
+            else:
+                arr[1:] = arr[:-1]
+                arr[0] = current[name]
+        self._preview[:] = ref
+        self._count += 1
+
+    def vector(self) -> FloatArray:
+        """phi(k), in the spec's order and units."""
+        if self._count == 0:
+            raise RegressorError("the window is empty: push a sample first")
+        out = np.empty(len(self._index))
+        for i, (signal, delay) in enumerate(self._index):
+            if signal == "u":
+                out[i] = self._history["u"][delay - 1]
+            elif delay < 0:
+                out[i] = self._preview[-delay]
+            else:
+                out[i] = self._history[signal][delay]
+        return out
+
+
+def build_regressor_matrix(
+    spec: RegressorSpec, signals: Mapping[str, FloatArray], dt_s: float
+) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+    """Batch form of :class:`RegressorWindow` over whole records, for training.
+
+    Parameters
+    ----------
+    signals
+        Arrays of equal length N at samples 0..N-1: ``theta``, ``alpha``, ``theta_dot``,
+        ``alpha_dot`` (deg, deg/s), ``u`` (V, the voltage applied over sample k), and
+        ``theta_ref`` (deg; for inverse-model training the plant's own theta). ``e_int`` is
+        computed from theta_ref and theta when a term needs it.
+
+    Returns
+    -------
+    X
+        (M, L) regressors for the samples k with full history and preview.
+    target
+        (M,) ``u(k)`` for those samples, V.
+    k
+        (M,) their sample indices.
+    """
+    needed = {t.signal for t in spec.terms} | {"u"}
+    if "e_int" in needed:
+        needed |= {"theta", "theta_ref"}
+    missing = sorted(s for s in needed - {"e_int"} if s not in signals)
+    if missing:
+        raise RegressorError(f"missing signals for the regressor: {', '.join(missing)}")
+    arrays = {s: np.asarray(signals[s], dtype=np.float64).ravel() for s in needed - {"e_int"}}
+    lengths = {a.size for a in arrays.values()}
+    if len(lengths) != 1:
+        raise RegressorError(f"signals differ in length: { {s: a.size for s, a in arrays.items()} }")
+    n = lengths.pop()
+    for name, arr in arrays.items():
+        if not np.all(np.isfinite(arr)):
+            raise RegressorError(f"signal {name} holds non-finite values")
+    if "e_int" in needed:
+        arrays["e_int"] = np.cumsum((arrays["theta_ref"] - arrays["theta"]) * dt_s)
+    k = np.arange(spec.max_lag, n - spec.max_lead, dtype=np.int64)
+    if k.size == 0:
+        raise RegressorError(
+            f"{n} samples are too few for lag {spec.max_lag} and lead {spec.max_lead}"
+        )
+    X = np.column_stack([arrays[t.signal][k - t.delay] for t in spec.terms])
+    return X, arrays["u"][k], k

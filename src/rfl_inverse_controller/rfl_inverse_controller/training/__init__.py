@@ -1,0 +1,1 @@
+"""Training pipeline for neural inverse-model controllers (torch; not needed at run time)."""

@@ -1,0 +1,1 @@
+"""rfl_msgs_tools."""

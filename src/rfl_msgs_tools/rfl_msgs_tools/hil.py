@@ -1,0 +1,270 @@
+"""``rfl hil``: run plant, reference, controller and recorder as one ROS 2 graph into a bag.
+
+The four nodes live in one process on one executor (rclpy's EventsExecutor, driven by
+``spin_once`` loops as SPEC §3 requires) and talk over DDS like separate processes would.
+SIGINT and SIGTERM end the run early; the bag is closed either way.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from rfl_inverse_controller.policy import OnnxPolicy, resolve_controller
+from rfl_msgs_tools.bag_io import read_run
+from rfl_plant_sim.model import load_model_file, paper_model_path
+from rfl_reference.scenarios import load_scenario
+
+__all__ = ["HilError", "HilSummary", "load_node_parameters", "run_hil"]
+
+#: Executor wait per loop iteration, s.
+SPIN_TIMEOUT_S = 0.05
+#: Give up when the graph does not connect within this time, s.
+DISCOVERY_TIMEOUT_S = 20.0
+#: In lock-step, give up when no sample advanced for this long, s.
+STALL_TIMEOUT_S = 10.0
+#: After the plant finished, wait at most this long for the recorder to drain, s.
+DRAIN_TIMEOUT_S = 5.0
+MODES = ("lockstep", "realtime")
+
+
+class HilError(RuntimeError):
+    """The graph could not be built, did not connect, or stalled."""
+
+
+@dataclass(frozen=True)
+class HilSummary:
+    """What one ``rfl hil`` run did."""
+
+    bag: str
+    controller: str
+    scenario: str
+    mode: str
+    samples: int
+    wall_s: float
+    sim_s: float
+    theta_rmse_deg: float
+    late_commands: int
+    interrupted: bool
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall second."""
+        return self.sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+    def line(self) -> str:
+        """The one-line summary printed by ``rfl hil``."""
+        return (
+            f"{self.controller}/{self.scenario} {self.mode}: {self.samples} samples, "
+            f"wall {self.wall_s:.2f} s, real-time factor {self.real_time_factor:.1f}x, "
+            f"theta RMSE {self.theta_rmse_deg:.3f} deg, late commands {self.late_commands}"
+            + (" (interrupted)" if self.interrupted else "")
+            + f" -> {self.bag}"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {**self.__dict__, "real_time_factor": self.real_time_factor}
+
+
+def load_node_parameters(path: str | Path | None) -> dict[str, dict[str, Any]]:
+    """Read a ROS 2 parameter file (``node: {ros__parameters: {...}}``, ``/**`` for all)."""
+    if path is None:
+        return {}
+    path = Path(path)
+    if not path.is_file():
+        raise HilError(f"{path}: parameter file not found")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise HilError(f"{path}: not valid YAML") from exc
+    if not isinstance(data, dict):
+        raise HilError(f"{path}: expected 'node_name: {{ros__parameters: ...}}' entries")
+    out: dict[str, dict[str, Any]] = {}
+    for node, body in data.items():
+        params = body.get("ros__parameters") if isinstance(body, dict) else None
+        if not isinstance(params, dict):
+            raise HilError(f"{path}: entry '{node}' lacks a ros__parameters mapping")
+        out[str(node).lstrip("/")] = params
+    return out
+
+
+def _overrides(node: str, defaults: dict[str, Any], files: dict[str, dict[str, Any]]) -> list:
+    from rclpy.parameter import Parameter
+
+    merged = {**files.get("**", {}), **files.get(node, {}), **defaults}
+    return [Parameter(k, value=v) for k, v in merged.items()]
+
+
+def run_hil(
+    controller: str,
+    scenario: str,
+    mode: str,
+    out: str | Path,
+    duration_s: float | None = None,
+    params_file: str | Path | None = None,
+    scenarios_file: str | Path | None = None,
+    model_file: str | Path | None = None,
+    compression: str = "none",
+    progress: Callable[[str], None] | None = None,
+) -> HilSummary:
+    """Run the graph and record ``out``; see the module docstring.
+
+    Raises
+    ------
+    HilError, PolicyError, ScenarioError, ModelFileError, BagError
+        Bad input (checked before the graph starts) or a graph that fails to connect or stalls.
+    """
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    if mode not in MODES:
+        raise HilError(f"mode must be one of {MODES}, got {mode!r}")
+    out = Path(out)
+    if out.exists():
+        raise HilError(f"{out}: already exists; choose a new bag directory")
+    sidecar_path = resolve_controller(controller)
+    sidecar = OnnxPolicy(sidecar_path).sidecar  # checks the ONNX file against its sidecar
+    scen = load_scenario(scenario, scenarios_file)
+    model_path = str(model_file or paper_model_path())
+    model = load_model_file(model_path)
+    duration = scen.duration_s if duration_s is None else float(duration_s)
+    n_samples = int(round(duration / model.dt))
+    if n_samples < 1:
+        raise HilError(f"duration {duration} s holds no sample of {model.dt} s")
+    files = load_node_parameters(params_file)
+    lockstep = mode == "lockstep"
+    lead = sidecar.regressor.max_lead
+
+    from rfl_inverse_controller.controller_node import ControllerNode
+    from rfl_msgs_tools.recorder_node import RecorderNode
+    from rfl_plant_sim.plant_node import PlantNode
+    from rfl_reference.reference_node import ReferenceNode
+
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    stop = {"signal": None}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop["signal"] = signum
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    nodes: list[Any] = []
+    recorder = None
+    executor = EventsExecutor(context=context)
+    try:
+        recorder = RecorderNode(
+            context=context,
+            parameter_overrides=_overrides(
+                "rfl_recorder",
+                {"output": str(out), "lockstep": lockstep, "use_sim_time": lockstep,
+                 "compression": compression},
+                files,
+            ),
+        )
+        reference = ReferenceNode(
+            context=context,
+            parameter_overrides=_overrides(
+                "rfl_reference",
+                {"scenario": scenario, "scenarios_file": str(scenarios_file or ""),
+                 "preview_s": lead * model.dt, "dt_s": model.dt, "mode": mode},
+                files,
+            ),
+        )
+        ctrl = ControllerNode(
+            context=context,
+            parameter_overrides=_overrides(
+                "rfl_controller",
+                {"controller": str(sidecar_path), "mode": mode, "dt_s": model.dt},
+                files,
+            ),
+        )
+        plant = PlantNode(
+            context=context,
+            parameter_overrides=_overrides(
+                "rfl_plant",
+                {"model_file": model_path, "mode": mode, "duration_s": duration,
+                 "autostart": False},
+                files,
+            ),
+        )
+        nodes = [recorder, reference, ctrl, plant]
+        for node in nodes:
+            executor.add_node(node)
+
+        expected = [
+            (plant.pub_state, 2 if lockstep else 3),
+            (reference.pub, 2),
+            (ctrl.pub, 2),
+        ]
+        if plant.pub_clock is not None:
+            expected.append((plant.pub_clock, 2))
+        deadline = time.monotonic() + DISCOVERY_TIMEOUT_S
+        while not all(pub.get_subscription_count() >= n for pub, n in expected):
+            if stop["signal"] is not None:
+                break
+            if time.monotonic() > deadline:
+                raise HilError(f"the graph did not connect within {DISCOVERY_TIMEOUT_S:g} s")
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+
+        t_start = time.monotonic()
+        if stop["signal"] is None:
+            plant.start()
+        last_k, last_change = -1, t_start
+        while stop["signal"] is None and not plant.finished:
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            now = time.monotonic()
+            if plant.sim.k != last_k:
+                last_k, last_change = plant.sim.k, now
+            elif lockstep and now - last_change > STALL_TIMEOUT_S:
+                raise HilError(
+                    f"lock-step stalled at sample {plant.sim.k}: no command for "
+                    f"{STALL_TIMEOUT_S:g} s (is the controller alive?)"
+                )
+        wall = time.monotonic() - t_start
+        drain_until = time.monotonic() + DRAIN_TIMEOUT_S
+        want_volts = plant.sim.k if lockstep else 0
+        while time.monotonic() < drain_until and (
+            recorder.counts.get("/rfl/joint_states", 0) < plant.sim.k
+            or recorder.counts.get("/rfl/voltage", 0) < want_volts
+        ):
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        late = plant.late_commands
+        interrupted = stop["signal"] is not None
+    finally:
+        if recorder is not None:
+            recorder.close()
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+    record = read_run(out)
+    err = record.ref_deg - record.theta_deg
+    rmse = float(np.sqrt(np.nanmean(err**2))) if np.any(np.isfinite(err)) else float("nan")
+    summary = HilSummary(
+        bag=str(out),
+        controller=sidecar.name,
+        scenario=scen.name,
+        mode=mode,
+        samples=record.n_samples,
+        wall_s=wall,
+        sim_s=record.n_samples * model.dt,
+        theta_rmse_deg=rmse,
+        late_commands=late,
+        interrupted=interrupted,
+    )
+    if progress:
+        progress(summary.line())
+    return summary

@@ -1,0 +1,115 @@
+"""ROS 2 node replaying a bag's RFL topics with their recorded timing (or as fast as possible).
+
+Messages are republished as their recorded CDR bytes. ``rate`` scales the recorded log-time
+gaps (2.0 plays twice as fast); ``rate`` 0 plays as fast as possible. The node exits when the
+bag is done.
+"""
+
+from __future__ import annotations
+
+import time
+
+from rclpy.node import Node
+
+from rfl_msgs_tools.bag_io import RFL_TOPIC_TYPES, BagError, open_reader
+from rfl_msgs_tools.recorder_node import _message_class
+from rfl_plant_sim.ros_common import rfl_qos, run_node
+
+__all__ = ["PlayerNode", "main"]
+
+#: How long (s) the player waits for subscribers before it starts.
+WAIT_FOR_SUBSCRIBERS_S = 2.0
+
+
+class PlayerNode(Node):
+    """Replays ``bag``; :attr:`done` turns True after the last message."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("rfl_player", **kwargs)
+        self.declare_parameter("bag", "")
+        self.declare_parameter("rate", 1.0)
+        self.declare_parameter("topics", list(RFL_TOPIC_TYPES))
+        p = self.get_parameter
+        from pathlib import Path
+
+        self.bag = Path(str(p("bag").value))
+        self.rate = float(p("rate").value)
+        wanted = [str(t) for t in p("topics").value]
+        reader = open_reader(self.bag)
+        conns = [c for c in reader.connections if c.topic in wanted]
+        if not conns:
+            reader.close()
+            raise BagError(f"{self.bag}: none of the topics {', '.join(wanted)}")
+        qos = rfl_qos(False)
+        self.pubs = {
+            c.topic: self.create_publisher(_message_class(c.msgtype), c.topic, qos)
+            for c in conns
+        }
+        self._iter = iter(reader.messages(connections=conns))
+        self._reader = reader
+        self._t0_log: int | None = None
+        self._t0_wall = 0.0
+        self._next = None
+        self.published = 0
+        self.done = False
+        self._created = time.monotonic()
+        self._timer = self.create_timer(0.0005, self._on_timer)
+
+    def _on_timer(self) -> None:
+        if self.done:
+            return
+        if self._t0_log is None:
+            waiting = any(pub.get_subscription_count() == 0 for pub in self.pubs.values())
+            if waiting and time.monotonic() - self._created < WAIT_FOR_SUBSCRIBERS_S:
+                return
+        while True:
+            if self._next is None:
+                self._next = next(self._iter, None)
+                if self._next is None:
+                    self._finish()
+                    return
+            conn, t_ns, raw = self._next
+            if self._t0_log is None:
+                self._t0_log, self._t0_wall = t_ns, time.monotonic()
+            if self.rate > 0:
+                due = self._t0_wall + (t_ns - self._t0_log) / 1e9 / self.rate
+                if time.monotonic() < due:
+                    return
+            self.pubs[conn.topic].publish(bytes(raw))
+            self.published += 1
+            self._next = None
+
+    def _finish(self) -> None:
+        self.done = True
+        self._timer.cancel()
+        self._reader.close()
+        self.get_logger().info(f"played {self.published} messages from {self.bag}")
+
+    def close(self) -> None:
+        """Release the bag reader."""
+        if not self.done:
+            self._reader.close()
+            self.done = True
+
+
+def main(args: list[str] | None = None) -> None:
+    """``ros2 run rfl_msgs_tools player_node --ros-args -p bag:=BAG -p rate:=1.0``."""
+    import rclpy
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlayerNode()
+        while rclpy.ok() and not node.done:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

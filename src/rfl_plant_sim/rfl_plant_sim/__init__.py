@@ -1,0 +1,1 @@
+"""rfl_plant_sim."""

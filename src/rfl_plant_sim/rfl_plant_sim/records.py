@@ -1,0 +1,73 @@
+"""The record of one closed-loop run, as the analysis sees it (from a bag or the offline sim)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["RunRecord"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """Samples k = 0 .. N-1 of a run, in the analysis units (s, deg, deg/s, V).
+
+    Attributes
+    ----------
+    t_s
+        Sample times from the run start, s.
+    theta_deg, alpha_deg
+        Published base angle and tip deflection, deg.
+    theta_rate_deg_s, alpha_rate_deg_s
+        Published rates (from the left), deg/s.
+    u_prev_v
+        ``u(k-1)``, the voltage applied over the previous sample (``effort[0]``), V.
+    command_v
+        ``u(k)`` as the controller commanded it for sample k (before saturation), V.
+    ref_deg
+        theta_ref(k), deg (NaN where no reference was recorded).
+    """
+
+    t_s: FloatArray
+    theta_deg: FloatArray
+    alpha_deg: FloatArray
+    theta_rate_deg_s: FloatArray
+    alpha_rate_deg_s: FloatArray
+    u_prev_v: FloatArray
+    command_v: FloatArray
+    ref_deg: FloatArray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.t_s)
+        for name in (
+            "theta_deg",
+            "alpha_deg",
+            "theta_rate_deg_s",
+            "alpha_rate_deg_s",
+            "u_prev_v",
+            "command_v",
+            "ref_deg",
+        ):
+            arr = np.asarray(getattr(self, name), dtype=np.float64)
+            if arr.shape != (n,):
+                raise ValueError(f"{name} has shape {arr.shape}, expected ({n},) like t_s")
+            object.__setattr__(self, name, arr)
+        object.__setattr__(self, "t_s", np.asarray(self.t_s, dtype=np.float64))
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples N."""
+        return int(self.t_s.size)
+
+    @property
+    def applied_v(self) -> FloatArray:
+        """u(k) as applied by the plant over sample k (from u_prev of k+1; last one NaN)."""
+        out = np.full(self.n_samples, np.nan)
+        out[:-1] = self.u_prev_v[1:]
+        return out
