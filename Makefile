@@ -1,0 +1,29 @@
+# RFL-HIL: `make demo` runs the main job, `make test` the tests. Both set up .venv when needed.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.rfl-installed
+PACKAGES := src/rfl_plant_sim src/rfl_reference src/rfl_inverse_controller src/rfl_msgs_tools
+# Keep DDS discovery on this host and on a domain of its own.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export ROS_DOMAIN_ID ?= $(shell shuf -i 20-200 -n 1)
+
+.PHONY: setup demo test bench clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt $(addsuffix /setup.py,$(PACKAGES)) $(addsuffix /package.xml,$(PACKAGES))
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -r requirements.txt
+	$(BIN)/python -m pip install --quiet --no-deps $(addprefix -e ,$(PACKAGES))
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/rfl demo --out results/demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+clean:
+	rm -rf results build install log .pytest_cache

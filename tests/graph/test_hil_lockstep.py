@@ -1,0 +1,83 @@
+"""`rfl hil` through the real rclpy graph: lock-step determinism and equality with offline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from rfl_inverse_controller.closed_loop import simulate_closed_loop
+from rfl_inverse_controller.policy import load_policy
+from rfl_msgs_tools.bag_io import bag_info, read_run
+from rfl_msgs_tools.hil import HilError, run_hil
+from rfl_msgs_tools.metrics import compute_metrics
+from rfl_plant_sim.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant import PlantSimulator, simulate_open_loop
+from rfl_reference.scenarios import load_scenario
+
+pytestmark = pytest.mark.graph
+MODEL = load_model_file(paper_model_path())
+
+
+@pytest.fixture(scope="module")
+def lqr_step_bags(tmp_path_factory):
+    root = tmp_path_factory.mktemp("hil")
+    summaries = [run_hil("lqr", "step", "lockstep", root / f"run{i}") for i in range(2)]
+    return root, summaries
+
+
+def test_bag_holds_one_sample_per_step(lqr_step_bags) -> None:
+    root, summaries = lqr_step_bags
+    info = bag_info(root / "run0")
+    assert info.topics["/rfl/joint_states"]["count"] == 10_000
+    assert info.topics["/rfl/voltage"]["count"] == 10_000
+    assert info.topics["/clock"]["count"] == 10_000
+    assert summaries[0].samples == 10_000 and summaries[0].late_commands == 0
+
+
+def test_two_lockstep_runs_are_identical(lqr_step_bags) -> None:
+    root, _ = lqr_step_bags
+    a, b = read_run(root / "run0"), read_run(root / "run1")
+    for field in ("theta_deg", "alpha_deg", "theta_rate_deg_s", "u_prev_v", "command_v", "ref_deg"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
+
+
+def test_lockstep_equals_offline_simulation(lqr_step_bags) -> None:
+    root, _ = lqr_step_bags
+    bag = read_run(root / "run0")
+    policy = load_policy("lqr")
+    offline = simulate_closed_loop(PlantSimulator(MODEL), policy, policy.regressor,
+                                   load_scenario("step"))
+    for field in ("theta_deg", "alpha_deg", "u_prev_v", "command_v", "ref_deg"):
+        assert_allclose(getattr(bag, field), getattr(offline, field), rtol=0, atol=1e-9)
+
+
+def test_replaying_recorded_voltages_reproduces_outputs(lqr_step_bags) -> None:
+    root, _ = lqr_step_bags
+    bag = read_run(root / "run0")
+    y, _, _ = simulate_open_loop(MODEL, bag.command_v)
+    assert_allclose(y[:, 0], bag.theta_deg, rtol=0, atol=1e-6)
+    assert_allclose(y[:, 1], bag.alpha_deg, rtol=0, atol=1e-6)
+
+
+def test_lqr_step_meets_issue_targets(lqr_step_bags) -> None:
+    root, _ = lqr_step_bags
+    bag = read_run(root / "run0")
+    m = compute_metrics(bag.t_s, bag.theta_deg, bag.alpha_deg, bag.ref_deg, MODEL.dt)
+    assert m.settling_time_s is not None and m.settling_time_s < 6.0
+    assert abs(m.ess_deg) < 0.5
+
+
+def test_bad_mode_and_existing_output(tmp_path) -> None:
+    with pytest.raises(HilError, match="mode must be"):
+        run_hil("lqr", "step", "fast", tmp_path / "x")
+    with pytest.raises(HilError, match="already exists"):
+        run_hil("lqr", "step", "lockstep", tmp_path)
+
+
+def test_realtime_run_records_at_500_hz(tmp_path) -> None:
+    summary = run_hil("lqr", "step", "realtime", tmp_path / "rt", duration_s=2.0)
+    bag = read_run(tmp_path / "rt")
+    assert bag.n_samples == 1000 and summary.samples == 1000
+    assert_allclose(np.diff(bag.t_s), 0.002, atol=1e-12)  # header stamps are sample times
+    assert 1.0 < summary.wall_s < 4.0

@@ -1,0 +1,117 @@
+"""The five executables as separate processes over DDS, configured by ROS parameters."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from rfl_inverse_controller.closed_loop import simulate_closed_loop
+from rfl_inverse_controller.policy import load_policy
+from rfl_msgs_tools.bag_io import bag_info, read_run
+from rfl_plant_sim.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant import PlantSimulator
+from rfl_reference.scenarios import load_scenario
+
+pytestmark = pytest.mark.graph
+BIN = Path(sys.executable).parent
+#: Upper bound for a sub-second lock-step run to finish on a loaded 2-core machine, s.
+RUN_TIMEOUT_S = 60.0
+STOP_TIMEOUT_S = 15.0
+
+
+class Proc:
+    """A node process whose stderr is watched for a line."""
+
+    def __init__(self, args: list[str], watch: str | None = None) -> None:
+        self.event = threading.Event()
+        self.lines: list[str] = []
+        self.watch = watch
+        self.p = subprocess.Popen(
+            args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.p.stderr is not None
+        for line in self.p.stderr:
+            self.lines.append(line)
+            if self.watch and self.watch in line:
+                self.event.set()
+
+    def stop(self) -> int:
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGINT)
+            try:
+                self.p.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+        return self.p.returncode
+
+
+def _node(exe: str, *params: str) -> list[str]:
+    path = BIN / exe
+    if not path.exists():
+        pytest.skip(f"{exe} is not installed in {BIN}")
+    return [str(path), "--ros-args", *[a for p in params for a in ("-p", p)]]
+
+
+def test_lockstep_graph_of_separate_processes(tmp_path) -> None:
+    bag = tmp_path / "bag"
+    params = tmp_path / "plant.yaml"
+    params.write_text(
+        "rfl_plant:\n  ros__parameters:\n    mode: lockstep\n    duration_s: 0.6\n"
+        "    min_subscribers: 2\n"
+    )
+    procs = [
+        Proc(_node("recorder_node", f"output:={bag}", "lockstep:=true", "use_sim_time:=true")),
+        Proc(_node("reference_node", "scenario:=step", "mode:=lockstep")),
+        Proc(_node("controller_node", "controller:=lqr", "mode:=lockstep")),
+    ]
+    plant = Proc(
+        [*_node("plant_node"), "--params-file", str(params)], watch="finished after"
+    )
+    procs.append(plant)
+    try:
+        assert plant.event.wait(RUN_TIMEOUT_S), "".join(plant.lines[-20:])
+    finally:
+        codes = [p.stop() for p in reversed(procs)]
+    assert all(code in (0, -signal.SIGINT, 130) for code in codes), codes
+    info = bag_info(bag)  # the recorder closed its bag on SIGINT: standard readers open it
+    assert info.topics["/rfl/joint_states"]["count"] == 300
+    run = read_run(bag)
+    policy = load_policy("lqr")
+    offline = simulate_closed_loop(PlantSimulator(load_model_file(paper_model_path())),
+                                   policy, policy.regressor, load_scenario("step"), 0.6)
+    assert_allclose(run.theta_deg, offline.theta_deg, atol=1e-9)
+    assert np.isfinite(run.ref_deg).all()
+
+
+def test_player_republishes_a_bag(tmp_path) -> None:
+    from rfl_msgs_tools.hil import run_hil
+
+    source = tmp_path / "source"
+    run_hil("lqr", "step", "lockstep", source, duration_s=0.4)
+    copy = tmp_path / "copy"
+    recorder = Proc(_node("recorder_node", f"output:={copy}", "topics:=['/rfl/joint_states']"))
+    player = Proc(_node("player_node", f"bag:={source}", "rate:=0.0",
+                        "topics:=['/rfl/joint_states']"), watch="played")
+    try:
+        assert player.event.wait(RUN_TIMEOUT_S), "".join(player.lines[-20:])
+        player.p.wait(STOP_TIMEOUT_S)
+    finally:
+        player.stop()
+        recorder.stop()
+    assert bag_info(copy).topics["/rfl/joint_states"]["count"] == 200
+    assert_allclose(read_run(copy).theta_deg, read_run(source).theta_deg, rtol=0, atol=0)
+    shutil.rmtree(copy)
