@@ -1,7 +1,6 @@
 """ament_python package rfl_reference: colcon build on ROS 2, pip install -e elsewhere."""
 
 import os
-from glob import glob
 
 from setuptools import find_packages, setup
 

@@ -94,21 +94,7 @@ class PlayerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """``ros2 run rfl_msgs_tools player_node --ros-args -p bag:=BAG -p rate:=1.0``."""
-    import rclpy
-
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlayerNode()
-        while rclpy.ok() and not node.done:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(PlayerNode, args)
 
 
 if __name__ == "__main__":

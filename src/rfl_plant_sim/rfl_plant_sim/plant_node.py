@@ -57,6 +57,7 @@ class PlantNode(Node):
         self.declare_parameter("duration_s", 0.0)
         self.declare_parameter("autostart", True)
         self.declare_parameter("min_subscribers", 1)
+        self.declare_parameter("shutdown_when_done", False)
 
         p = self.get_parameter
         model_file = p("model_file").value or str(paper_model_path())
@@ -80,6 +81,8 @@ class PlantNode(Node):
         duration = float(p("duration_s").value)
         self.n_samples = int(round(duration * 1e9 / self.dt_ns)) if duration > 0 else 0
         self.min_subscribers = int(p("min_subscribers").value)
+        self.shutdown_when_done = bool(p("shutdown_when_done").value)
+        self.done = False
 
         lockstep = self.mode == "lockstep"
         qos = rfl_qos(lockstep)
@@ -115,7 +118,7 @@ class PlantNode(Node):
         )
 
     def _try_autostart(self) -> None:
-        if self.mode == "realtime" or self.peers_ready():
+        if self.peers_ready():
             self.start()
 
     def start(self) -> None:
@@ -131,6 +134,7 @@ class PlantNode(Node):
 
     def _finish(self) -> None:
         self.finished = True
+        self.done = self.shutdown_when_done
         if self._timer is not None:
             self._timer.cancel()
         self.get_logger().info(

@@ -33,13 +33,22 @@ def stamp_to_ns(stamp: object) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)  # type: ignore[attr-defined]
 
 
+#: spin_once timeout of :func:`run_node`, s: how quickly a finished node notices it is done.
+SPIN_PERIOD_S = 0.1
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
-    """The ROS 2 demos' main: init, spin, destroy, shutdown on Ctrl-C or external shutdown."""
+    """The ROS 2 demos' main: init, spin, destroy, shutdown on Ctrl-C or external shutdown.
+
+    A node with a true ``done`` attribute (a player at the end of its bag, a plant with
+    ``shutdown_when_done``) ends the process, so a launch file's shutdown-on-exit fires.
+    """
     rclpy.init(args=args)
     node = None
     try:
         node = factory()
-        rclpy.spin(node)
+        while rclpy.ok() and not getattr(node, "done", False):
+            rclpy.spin_once(node, timeout_sec=SPIN_PERIOD_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -1,0 +1,15 @@
+# Parameters of controller_node (rfl_inverse_controller): runs one exported controller
+# (NAME.onnx + NAME.json sidecar) and publishes /rfl/voltage (V) once per plant sample.
+# Every value below is the node's own default, so loading this file changes nothing.
+# Use:  ros2 run rfl_inverse_controller controller_node --ros-args --params-file controller_params.yaml
+rfl_controller:
+  ros__parameters:
+    # A shipped controller name (a NAME.json in share/rfl_inverse_controller/models, e.g. lqr)
+    # or a path to a sidecar .json, its .onnx, or their common stem.
+    controller: lqr
+    # realtime: never wait, hold the newest earlier reference sample when one is missing;
+    # lockstep: wait for theta_ref(k .. k + preview) before answering sample k. Must match the
+    # plant's mode.
+    mode: realtime
+    # Sample period, s; must equal the plant model's dt (0.002 s for the paper model).
+    dt_s: 0.002

@@ -1,0 +1,89 @@
+# Parameters of every RFL-HIL node in one ROS 2 parameter file (standard form:
+# node_name: {ros__parameters: {...}}). Every value below is the node's own default, so loading
+# this file changes nothing; edit a copy and pass it on.
+#   ros2 launch rfl_msgs_tools hil.launch.py params_file:=my_hil_params.yaml
+#   rfl hil --params my_hil_params.yaml ...
+# Both hil.launch.py and `rfl hil` set these themselves, overriding this file: mode (all nodes),
+# controller, scenario, preview_s, duration_s, and the recorder's output, lockstep and
+# use_sim_time. hil.launch.py also sets min_subscribers 2 in lockstep; `rfl hil` also sets
+# model_file and autostart (plant), dt_s (reference, controller), scenarios_file and
+# compression. Keep dt_s of rfl_reference and rfl_controller equal to the plant model's dt.
+
+rfl_plant:
+  ros__parameters:
+    # Plant model YAML (path). "" = the shipped paper model,
+    # share/rfl_plant_sim/config/paper_model.yaml (dt = 0.002 s).
+    model_file: ""
+    # realtime (wall-clock timer, zero-order hold) | lockstep (one sample per command, /clock).
+    mode: realtime
+    # Step rate, Hz. 0.0 = 1 / model dt (500 Hz for the paper model).
+    rate_hz: 0.0
+    # x(0) in the model's state basis (not physical units); used only when its length equals
+    # the model order (4). The default [0.0] means x(0) = 0.
+    initial_state: [0.0]
+    # Symmetric input limit, V (> 0).
+    saturation_v: 10.0
+    # Standard deviation of white Gaussian noise on the published theta and alpha, deg (0 = none).
+    noise_std_deg: 0.0
+    # Noise seed (integer, no unit); negative = a fresh random seed each run.
+    noise_seed: -1
+    # Encoder resolution on theta and alpha, deg (0 = no quantisation).
+    quantization_deg: 0.0
+    # euler | zoh; "" = the model file's discretization.
+    integrator: ""
+    # Run length, s (0.0 = unlimited).
+    duration_s: 0.0
+    # Start by itself once min_subscribers listen and a controller publishes.
+    autostart: true
+    # autostart: subscribers of /rfl/joint_states to wait for (count).
+    # hil.launch.py sets 2 in lockstep (controller, recorder), 3 in realtime (+ reference).
+    min_subscribers: 1
+    # End the node after duration_s (a launch file's shutdown-on-exit then ends the run).
+    shutdown_when_done: false
+
+rfl_reference:
+  ros__parameters:
+    # Scenario name: step | variable_periodic_step | constant_periodic_step, or one of your file.
+    scenario: step
+    # Scenario YAML (path). "" = the shipped share/rfl_reference/config/scenarios.yaml.
+    scenarios_file: ""
+    # Reference preview ahead of the plant's sample, s; >= the controller's preview
+    # (sidecar max_lead samples * dt_s). lqr needs 0.0.
+    preview_s: 0.0
+    # Sample period, s (= the plant model's dt).
+    dt_s: 0.002
+    # realtime (follow /rfl/joint_states stamps) | lockstep (follow /clock).
+    mode: realtime
+
+rfl_controller:
+  ros__parameters:
+    # Shipped controller name (share/rfl_inverse_controller/models/NAME.json) or a sidecar path.
+    controller: lqr
+    # realtime (never wait for the reference) | lockstep (wait for theta_ref(k .. k + preview)).
+    mode: realtime
+    # Sample period, s (= the plant model's dt).
+    dt_s: 0.002
+
+rfl_recorder:
+  ros__parameters:
+    # Bag folder to create (path, relative to the working directory); must not exist yet.
+    output: rfl_bag
+    # Topics to record (names); only the RFL topics are accepted.
+    topics: [/rfl/joint_states, /rfl/voltage, /rfl/reference, /clock]
+    # MCAP chunk compression: none | zstd.
+    compression: none
+    # true = transient-local QoS of the lock-step graph.
+    lockstep: false
+    # ROS 2 built-in: log times from /clock (simulated time, ns) instead of the wall clock.
+    use_sim_time: false
+
+rfl_player:
+  ros__parameters:
+    # Bag folder to replay (path). Required: the default "" names no bag and the node exits
+    # with an error, so set it, e.g. -p bag:=bags/run1.
+    bag: ""
+    # Playback speed factor (no unit): 1.0 = recorded timing, 2.0 = twice as fast,
+    # 0.0 = as fast as possible.
+    rate: 1.0
+    # Topics to replay (names) when the bag holds them.
+    topics: [/rfl/joint_states, /rfl/voltage, /rfl/reference, /clock]
