@@ -278,7 +278,9 @@ class MlpWeights:
         input_max = _frozen_array(self.input_max, "input_max")
         for name, arr in (("input_min", input_min), ("input_max", input_max)):
             if arr.shape != (n_in,):
-                raise MlpError(f"{name} has shape {arr.shape}, expected ({n_in},) for {n_in} inputs")
+                raise MlpError(
+                    f"{name} has shape {arr.shape}, expected ({n_in},) for {n_in} inputs"
+                )
         if np.any(input_max < input_min):
             bad = np.flatnonzero(input_max < input_min).tolist()
             raise MlpError(f"input_max < input_min for inputs {bad}")
@@ -321,7 +323,7 @@ class MlpWeights:
         return mapminmax(x, self.input_min, self.input_max)
 
     def forward_normalised(self, x_normalised: ArrayLike) -> FloatArray:
-        """Network output in normalised units for normalised inputs (batch, n_inputs) -> (batch,)."""
+        """Normalised output (batch,) for normalised inputs (batch, n_inputs)."""
         a = np.asarray(x_normalised, dtype=np.float64)
         for w, b, act in zip(self.weights, self.biases, self.activations):
             z = a @ w.T + b
