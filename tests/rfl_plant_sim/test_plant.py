@@ -96,6 +96,7 @@ def test_cores_import_no_rclpy() -> None:
         "import rfl_inverse_controller.controller_core, rfl_inverse_controller.closed_loop\n"
         "import rfl_inverse_controller.mlp, rfl_inverse_controller.lqr\n"
         "import rfl_msgs_tools.bag_io, rfl_msgs_tools.metrics, rfl_msgs_tools.bibo\n"
+        "import rfl_msgs_tools.identification, rfl_inverse_controller.training.data\n"
         "print('rclpy' in sys.modules)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -34,6 +34,7 @@ __all__ = [
     "iter_messages",
     "open_reader",
     "read_run",
+    "record_to_bag",
     "repair_bag",
     "write_messages",
 ]
@@ -139,6 +140,48 @@ def write_messages(
     with BagWriter(path, topics, compression) as writer:
         for topic, t_ns, msg in messages:
             writer.write(topic, t_ns, store.serialize_cdr(msg, topics[topic]))
+    return Path(path)
+
+
+def record_to_bag(record: RunRecord, path: str | Path, compression: str = "none") -> Path:
+    """Write a run as the graph would record it: joint_states, voltage and (if any) reference.
+
+    Each message is logged at its sample time; ``/rfl/voltage`` carries ``command_v``.
+    """
+    store = _typestore()
+    JointState = store.types["sensor_msgs/msg/JointState"]
+    Float64 = store.types["std_msgs/msg/Float64"]
+    Header = store.types["std_msgs/msg/Header"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+    topics = {t: RFL_TOPIC_TYPES[t] for t in (JOINT_STATES_TOPIC, VOLTAGE_TOPIC)}
+    has_ref = bool(np.any(np.isfinite(record.ref_deg)))
+    if has_ref:
+        topics[REFERENCE_TOPIC] = RFL_TOPIC_TYPES[REFERENCE_TOPIC]
+    names = np.array(["base", "tip"])
+    with BagWriter(path, topics, compression) as writer:
+        for k in range(record.n_samples):
+            t_ns = int(round(record.t_s[k] * 1e9))
+            header = Header(stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000),
+                            frame_id="")
+            state = JointState(
+                header=header,
+                name=list(names),
+                position=np.array([record.theta_deg[k], record.alpha_deg[k]]) / DEG_PER_RAD,
+                velocity=np.array([record.theta_rate_deg_s[k], record.alpha_rate_deg_s[k]])
+                / DEG_PER_RAD,
+                effort=np.array([record.u_prev_v[k], 0.0]),
+            )
+            writer.write(JOINT_STATES_TOPIC, t_ns,
+                         store.serialize_cdr(state, RFL_TOPIC_TYPES[JOINT_STATES_TOPIC]))
+            if has_ref and math.isfinite(record.ref_deg[k]):
+                ref = JointState(header=header, name=["base"],
+                                 position=np.array([record.ref_deg[k] / DEG_PER_RAD]),
+                                 velocity=np.zeros(0), effort=np.zeros(0))
+                writer.write(REFERENCE_TOPIC, t_ns,
+                             store.serialize_cdr(ref, RFL_TOPIC_TYPES[REFERENCE_TOPIC]))
+            writer.write(VOLTAGE_TOPIC, t_ns + 1,
+                         store.serialize_cdr(Float64(data=float(record.command_v[k])),
+                                             RFL_TOPIC_TYPES[VOLTAGE_TOPIC]))
     return Path(path)
 
 

@@ -136,6 +136,145 @@ def _cmd_design_lqr(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from rfl_inverse_controller.mlp import ARCHITECTURES
+    from rfl_inverse_controller.training.data import DataRecipe
+    from rfl_inverse_controller.training.pipeline import make_paper_dataset, train_architecture
+    from rfl_plant_sim.model import load_model_file, paper_model_path
+
+    archs = list(ARCHITECTURES) if args.all else [args.arch]
+    unknown = [a for a in archs if a not in ARCHITECTURES]
+    if unknown:
+        raise ValueError(f"unknown architecture {unknown[0]!r}; known: {', '.join(ARCHITECTURES)}")
+    if not (args.data_seconds > 0):
+        raise ValueError(f"--data-seconds must be positive, got {args.data_seconds}")
+    model = load_model_file(args.model or paper_model_path())
+    recipe = DataRecipe(duration_s=args.data_seconds, seed=args.seed)
+    print(f"generating {args.data_seconds:g} s of training data (seed {args.seed})", flush=True)
+    data = make_paper_dataset(model, recipe)
+    for arch in archs:
+        path = train_architecture(arch, model, recipe, args.out, seed=args.seed, data=data)
+        side = json.loads(path.read_text())["training"]
+        print(
+            f"{arch}: best epoch {side['best_epoch']} of {side['epochs_run']} "
+            f"({side['stop_reason']}), MSE train {side['mse_v2']['train']:.4g} / "
+            f"validation {side['mse_v2']['validation']:.4g} / test {side['mse_v2']['test']:.4g}"
+            f" V^2 -> {path}",
+            flush=True,
+        )
+    return 0
+
+
+def _cmd_bibo(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from rfl_msgs_tools.bag_io import read_run
+    from rfl_msgs_tools.bibo import fit_bibo
+
+    record = read_run(args.bag, require_reference=True)
+    ok = np.isfinite(record.ref_deg)
+    result = fit_bibo(record.ref_deg[ok], record.theta_deg[ok], args.dt, na=args.na,
+                      nb=args.nb, delay=args.delay)
+    data = result.to_dict()
+    if args.json:
+        _write_json(args.json, data)
+    if args.plot:
+        from rfl_msgs_tools.plots import plot_poles
+
+        plot_poles(result.poles, args.plot, title=str(args.bag))
+    mags = ", ".join(f"{m:.4f}" for m in result.pole_magnitudes)
+    print(
+        f"{args.bag}: G(z) fit {result.fit_pct:.2f} %, |p| = {mags} -> "
+        + ("BIBO stable" if result.bibo_stable else "NOT BIBO stable")
+    )
+    return 0
+
+
+def _parse_orders(text: str) -> list[int]:
+    """``2-6`` or ``2,4,5`` -> a list of model orders."""
+    try:
+        if "-" in text:
+            low, high = (int(v) for v in text.split("-", 1))
+            orders = list(range(low, high + 1))
+        else:
+            orders = [int(v) for v in text.split(",")]
+    except ValueError as exc:
+        raise ValueError(f"--orders must look like 2-6 or 2,4, got {text!r}") from exc
+    if not orders or min(orders) < 1:
+        raise ValueError(f"--orders must name positive orders, got {text!r}")
+    return orders
+
+
+def _cmd_excite(args: argparse.Namespace) -> int:
+    from rfl_inverse_controller.training.data import (
+        open_loop_record,
+        pseudo_random_square_voltage,
+        random_step_voltage,
+    )
+    from rfl_msgs_tools.bag_io import record_to_bag
+    from rfl_plant_sim.model import load_model_file, paper_model_path
+
+    model = load_model_file(args.model or paper_model_path())
+    if args.signal == "prbs":
+        u = pseudo_random_square_voltage(args.seconds, model.dt, seed=args.seed)
+    else:
+        u = random_step_voltage(args.seconds, model.dt, seed=args.seed)
+    record = open_loop_record(model, u, noise_std_deg=args.noise_deg, noise_seed=args.seed)
+    path = record_to_bag(record, args.out, compression=args.compression)
+    print(f"{args.signal}: {record.n_samples} samples ({args.seconds:g} s), noise "
+          f"{args.noise_deg:g} deg, seed {args.seed} -> {path}")
+    return 0
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    import time
+
+    import numpy as np
+
+    from rfl_msgs_tools.bag_io import read_run
+    from rfl_msgs_tools.identification import identify
+    from rfl_plant_sim.model import save_model_file
+
+    record = read_run(args.bag)
+    u = record.applied_v[:-1]
+    y = np.column_stack([record.theta_deg, record.alpha_deg])[:-1]
+    dt = float(np.median(np.diff(record.t_s)))
+    start = time.perf_counter()
+    result = identify(u, y, dt, orders=_parse_orders(args.orders), split=args.split,
+                      discretization=args.discretization,
+                      progress=lambda line: print(line, flush=True))
+    data = result.to_dict()
+    data["bag"] = str(args.bag)
+    data["seconds"] = round(time.perf_counter() - start, 2)
+    if args.json:
+        _write_json(args.json, data)
+    chosen = next(o for o in result.orders if o.n == result.selected_order)
+    if args.model_out:
+        save_model_file(chosen.model, args.model_out,
+                        comment=f"identified from {args.bag} (order {chosen.n}) by rfl identify")
+    if args.plot:
+        from rfl_msgs_tools.plots import plot_identification
+
+        plot_identification(result, args.plot)
+    print(f"selected order {result.selected_order}: {result.selection_reason}")
+    return 0
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from rfl_msgs_tools.campaign import DEFAULT_SCENARIOS, run_campaign
+
+    run_campaign(args.out, args.controllers, args.scenarios or DEFAULT_SCENARIOS)
+    print((Path(args.out) / "tables.md").read_text())
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from rfl_msgs_tools.report import render_report
+
+    print(f"wrote {render_report(args.folder)}")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from rfl_msgs_tools.demo import run_demo
 
@@ -189,14 +328,65 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dt", type=float, default=0.002, help="sample period, s")
     p.set_defaults(func=_cmd_metrics)
 
+    p = sub.add_parser("train", help="train the paper's inverse models C1-C6 (LM) to ONNX")
+    group = p.add_mutually_exclusive_group(required=True)
+    group.add_argument("--arch", help="C1 ... C6 (paper Table 2)")
+    group.add_argument("--all", action="store_true", help="all six architectures")
+    p.add_argument("--data-seconds", type=float, default=1000.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--model", default=None, help="plant model YAML (default: paper model)")
+    p.add_argument("--out", required=True, help="folder for NAME.onnx + NAME.json")
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("excite", help="open-loop excitation bag of the plant (identification data)")
+    p.add_argument("--signal", choices=("prbs", "random_step"), default="prbs",
+                   help="pseudo-random square voltage (paper 2.3) or the 2 s random steps (2.4)")
+    p.add_argument("--seconds", type=float, default=120.0)
+    p.add_argument("--noise-deg", type=float, default=0.01, help="measurement noise sigma, deg")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--model", default=None)
+    p.add_argument("--compression", choices=("none", "zstd"), default="zstd")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_cmd_excite)
+
+    p = sub.add_parser("identify", help="prediction-error identification of orders 2-6 from a bag")
+    p.add_argument("bag")
+    p.add_argument("--json", default=None)
+    p.add_argument("--orders", default="2-6")
+    p.add_argument("--split", type=float, default=0.7, help="identification fraction (time)")
+    p.add_argument("--discretization", choices=("euler", "zoh"), default="euler")
+    p.add_argument("--model-out", default=None, help="write the selected model (plant format)")
+    p.add_argument("--plot", default=None, help="validation PNG, measured vs simulated")
+    p.set_defaults(func=_cmd_identify)
+
+    p = sub.add_parser("bibo", help="fit G(z) theta_ref -> theta of a closed-loop bag")
+    p.add_argument("bag")
+    p.add_argument("--json", default=None)
+    p.add_argument("--plot", default=None, help="unit-circle pole plot PNG")
+    p.add_argument("--na", type=int, default=2)
+    p.add_argument("--nb", type=int, default=1)
+    p.add_argument("--delay", type=int, default=1)
+    p.add_argument("--dt", type=float, default=0.002)
+    p.set_defaults(func=_cmd_bibo)
+
     p = sub.add_parser("design-lqr", help="design the LQR baseline and export ONNX + sidecar")
     p.add_argument("--config", default=None, help="LQR YAML (default: shipped lqr.yaml)")
     p.add_argument("--out", default=None, help="folder (default: the shipped models folder)")
     p.set_defaults(func=_cmd_design_lqr)
 
-    p = sub.add_parser("demo", help="lock-step runs, plots and a metrics table")
+    p = sub.add_parser("campaign", help="controllers x scenarios through the lock-step graph")
+    p.add_argument("--out", required=True)
+    p.add_argument("--controllers", nargs="+", required=True)
+    p.add_argument("--scenarios", nargs="+", default=None)
+    p.set_defaults(func=_cmd_campaign)
+
+    p = sub.add_parser("report", help="one self-contained HTML page of a campaign folder")
+    p.add_argument("folder")
+    p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("demo", help="the campaign over the shipped defaults, with the report")
     p.add_argument("--out", default="results/demo")
-    p.add_argument("--controllers", nargs="+", default=["lqr"])
+    p.add_argument("--controllers", nargs="+", default=None)
     p.add_argument("--scenarios", nargs="+", default=None)
     p.set_defaults(func=_cmd_demo)
     return parser

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from rfl_plant_sim.records import RunRecord
 
-__all__ = ["plot_run", "plot_runs"]
+__all__ = ["plot_identification", "plot_poles", "plot_run", "plot_runs"]
 
 FIGURE_DPI = 110
 
@@ -69,6 +70,56 @@ def plot_runs(
         ax.grid(True, alpha=0.3)
     if title:
         axes[0].set_title(title)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=FIGURE_DPI)
+    plt.close(fig)
+    return path
+
+
+def plot_poles(poles: Sequence[complex], path: str | Path, title: str = "") -> Path:
+    """Poles in the z-plane with the unit circle, one PNG."""
+    import numpy as np
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 5))
+    angle = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(angle), np.sin(angle), "k-", lw=0.8, label="|z| = 1")
+    p = np.asarray(poles, dtype=complex)
+    ax.plot(p.real, p.imag, "rx", ms=10, mew=2, label="poles")
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re z")
+    ax.set_ylabel("Im z")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower left")
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=FIGURE_DPI)
+    plt.close(fig)
+    return path
+
+
+def plot_identification(result: Any, path: str | Path) -> Path:
+    """Measured against free-run simulated θ and α on the validation part, per order."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    first = result.orders[0]
+    for i, name in enumerate(("θ", "α")):
+        axes[i].plot(first.t_val, first.y_val[:, i], "k-", lw=1.2, label="measured")
+        for order in result.orders:
+            style = "-" if order.n == result.selected_order else ":"
+            fit = order.fit_free_run_pct["theta" if i == 0 else "alpha"]
+            axes[i].plot(order.t_val, order.y_val_free_run[:, i], style, lw=0.8,
+                         label=f"n={order.n} ({fit:.1f} %)")
+        axes[i].set_ylabel(f"{name} [deg]")
+        axes[i].grid(True, alpha=0.3)
+        axes[i].legend(loc="upper right", fontsize=7, ncol=3)
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title(f"validation, free run; selected order {result.selected_order}")
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,232 @@
+"""``rfl campaign``: every controller × every scenario through the lock-step graph.
+
+Writes ``DIR/<controller>/<scenario>/bag`` per run, ``DIR/campaign.json`` (``runs``,
+``best_neural``), ``DIR/tables.md`` (the analogues of the paper's Tables 3–8 and its BIBO
+result, with the paper's values beside ours) and ``DIR/figures/<scenario>.png`` (θ and α of
+every controller, the analogues of Figures 5–10). Every number is recomputed from the bags.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from rfl_inverse_controller.policy import Sidecar, resolve_controller
+from rfl_msgs_tools.bag_io import read_run
+from rfl_msgs_tools.bibo import BiboError, fit_bibo
+from rfl_msgs_tools.hil import run_hil
+from rfl_msgs_tools.metrics import compute_metrics
+from rfl_msgs_tools.plots import plot_poles, plot_runs
+from rfl_plant_sim.paths import package_data_dir
+
+__all__ = [
+    "DEFAULT_SCENARIOS",
+    "NEURAL_KINDS",
+    "Table",
+    "campaign_tables",
+    "load_paper_results",
+    "run_campaign",
+]
+
+DEFAULT_SCENARIOS = ("step", "variable_periodic_step", "constant_periodic_step")
+#: Sidecar kinds that count as neural controllers when choosing ``best_neural``.
+NEURAL_KINDS = ("mlp_inverse", "mlp_preview", "mlp_specialized")
+DT_S = 0.002
+SCENARIO_TITLES = {
+    "step": "single step",
+    "variable_periodic_step": "variable-amplitude periodic step",
+    "constant_periodic_step": "constant periodic step",
+}
+
+
+@dataclass(frozen=True)
+class Table:
+    """A titled table: a header row and rows of already formatted cells."""
+
+    title: str
+    header: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    note: str = ""
+
+    def markdown(self) -> str:
+        """GitHub-flavoured Markdown."""
+        lines = [f"### {self.title}", "", "| " + " | ".join(self.header) + " |",
+                 "|" + "---|" * len(self.header)]
+        lines += ["| " + " | ".join(row) + " |" for row in self.rows]
+        if self.note:
+            lines += ["", self.note]
+        return "\n".join(lines) + "\n"
+
+
+def load_paper_results() -> dict[str, Any]:
+    """The paper's Tables 3–8 and BIBO result (``config/paper_results.yaml``)."""
+    path = package_data_dir("rfl_msgs_tools", "config") / "paper_results.yaml"
+    return dict(yaml.safe_load(path.read_text()))
+
+
+def _num(value: float | None, digits: int) -> str:
+    return "—" if value is None else f"{value:.{digits}f}"
+
+
+def _range(lo: float, hi: float) -> str:
+    return f"[{lo:.1f}, {hi:.1f}]"
+
+
+def _paper(paper: dict[str, Any], scenario: str, controller: str) -> dict[str, Any]:
+    return dict(paper.get(scenario, {}).get(controller, {}))
+
+
+def campaign_tables(runs: Sequence[dict[str, Any]], paper: dict[str, Any]) -> list[Table]:
+    """The paper-style tables of a campaign, ours beside the paper's ("paper" columns)."""
+    tables = []
+    by = {(r["controller"], r["scenario"]): r for r in runs}
+    controllers = list(dict.fromkeys(r["controller"] for r in runs))
+    number = {"step": (3, 4), "variable_periodic_step": (5, 6),
+              "constant_periodic_step": (7, 8)}
+    for scenario, (t_dyn, t_err) in number.items():
+        present = [c for c in controllers if (c, scenario) in by]
+        if not present:
+            continue
+        title = SCENARIO_TITLES[scenario]
+        rows = []
+        for c in present:
+            m, p = by[(c, scenario)]["metrics"], _paper(paper, scenario, c)
+            row = [c]
+            if scenario == "step":
+                row += [_num(m["overshoot_pct"], 1), _num(p.get("overshoot_pct"), 1),
+                        _num(m["settling_time_s"], 2), _num(p.get("settling_time_s"), 2)]
+            row += [_range(m["alpha_min_deg"], m["alpha_max_deg"]),
+                    _range(*p["alpha_range_deg"]) if "alpha_range_deg" in p else "—"]
+            rows.append(tuple(row))
+        header = ["controller"]
+        if scenario == "step":
+            header += ["overshoot [%]", "paper", "t_s ±2 % [s]", "paper"]
+        header += ["α range [°]", "paper"]
+        tables.append(Table(f"Table {t_dyn} analogue: dynamic parameters, {title}",
+                            tuple(header), tuple(rows)))
+        rows = []
+        for c in present:
+            m, p = by[(c, scenario)]["metrics"], _paper(paper, scenario, c)
+            rows.append((c, _num(m["rmse_deg"], 4), _num(p.get("rmse_deg"), 4),
+                         _num(m["iae"], 2), _num(p.get("iae"), 2),
+                         _num(m["itae"], 1), _num(p.get("itae"), 1),
+                         _num(m["ess_deg"], 3),
+                         "met" if m["meets_criteria"]["all"] else "not met"))
+        tables.append(Table(
+            f"Table {t_err} analogue: error metrics, {title}",
+            ("controller", "RMSE [°]", "paper", "IAE", "paper", "ITAE", "paper",
+             "e_ss [°]", "criteria (15)-(17)"),
+            tuple(rows),
+            note="IAE = Σ|e|·Ts (deg·s), ITAE = Σ t|e|·Ts (deg·s²), e_ss the worst plateau's "
+                 "mean error over its last second; criteria: |e_ss| < 2°, t_s < 6 s, "
+                 "|α|peak < 8.6°.",
+        ))
+    rows = []
+    for c in controllers:
+        run = by.get((c, "step"))
+        if run is None or run.get("bibo") is None:
+            continue
+        b, p = run["bibo"], paper.get("bibo", {}).get(c, {})
+        poles = ", ".join(f"{re:.4f}{im:+.4f}i" for re, im in b["poles"])
+        rows.append((c, f"{b['b1']:.4g}", f"{b['a1']:.4f}", f"{b['a2']:.4f}", poles,
+                     ", ".join(f"{m:.4f}" for m in b["pole_magnitudes"]),
+                     f"{b['fit_pct']:.2f}", "stable" if b["bibo_stable"] else "NOT stable",
+                     f"|p| = {p['pole_magnitude']}" if p else "—"))
+    if rows:
+        tables.append(Table(
+            "BIBO analogue (paper §3.8): G(z) = b1 z⁻¹ / (1 + a1 z⁻¹ + a2 z⁻²), θ_ref → θ, step",
+            ("controller", "b1", "a1", "a2", "poles", "pole magnitudes", "fit [%]", "verdict", "paper"),
+            tuple(rows),
+        ))
+    return tables
+
+
+def _is_neural(kind: str) -> bool:
+    return kind in NEURAL_KINDS
+
+
+def _step_rank(metrics: dict[str, Any]) -> tuple[int, float]:
+    """Sort key of a step run: meeting all criteria first, then the lower IAE."""
+    return (0 if metrics["meets_criteria"]["all"] else 1, float(metrics["iae"]))
+
+
+def run_campaign(
+    out: str | Path,
+    controllers: Sequence[str],
+    scenarios: Sequence[str] = DEFAULT_SCENARIOS,
+    progress: Callable[[str], None] | None = print,
+) -> dict[str, Any]:
+    """Run the campaign into ``out`` and write its JSON, tables and figures."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    kinds = {c: Sidecar.read(resolve_controller(c)).kind for c in controllers}
+    runs: list[dict[str, Any]] = []
+    records: dict[str, list[tuple[str, Any]]] = {s: [] for s in scenarios}
+    start = time.perf_counter()
+    total, done = len(controllers) * len(scenarios), 0
+    for controller in controllers:
+        for scenario in scenarios:
+            run_dir = out / controller / scenario
+            if run_dir.exists():
+                shutil.rmtree(run_dir)
+            run_dir.mkdir(parents=True)
+            bag = run_dir / "bag"
+            summary = run_hil(controller, scenario, "lockstep", bag)
+            record = read_run(bag, require_reference=True)
+            metrics = compute_metrics(record.t_s, record.theta_deg, record.alpha_deg,
+                                      record.ref_deg, DT_S).to_dict()
+            entry: dict[str, Any] = {
+                "controller": controller, "kind": kinds[controller], "scenario": scenario,
+                "bag": str(bag.relative_to(out)), "samples": summary.samples,
+                "wall_s": round(summary.wall_s, 2), "metrics": metrics, "bibo": None,
+            }
+            if scenario == "step":
+                try:
+                    ok = np.isfinite(record.ref_deg)
+                    bibo = fit_bibo(record.ref_deg[ok], record.theta_deg[ok], DT_S)
+                    entry["bibo"] = bibo.to_dict()
+                    plot_poles(bibo.poles, run_dir / "poles.png",
+                               title=f"{controller}: closed-loop G(z) poles")
+                except BiboError as exc:
+                    entry["bibo_error"] = str(exc)
+            runs.append(entry)
+            records[scenario].append((controller, record))
+            done += 1
+            if progress:
+                progress(f"[{done}/{total}] {summary.line()}  "
+                         f"({time.perf_counter() - start:.0f} s elapsed)")
+    figures = {}
+    for scenario, recs in records.items():
+        if recs:
+            path = plot_runs(recs, out / "figures" / f"{scenario}.png",
+                             title=f"θ and α, {SCENARIO_TITLES.get(scenario, scenario)}")
+            figures[scenario] = str(path.relative_to(out))
+    neural_steps = [r for r in runs if r["scenario"] == "step" and _is_neural(r["kind"])]
+    best = min(neural_steps, key=lambda r: _step_rank(r["metrics"]))["controller"] \
+        if neural_steps else None
+    paper = load_paper_results()
+    tables = campaign_tables(runs, paper)
+    (out / "tables.md").write_text("\n".join(t.markdown() for t in tables))
+    result = {
+        "controllers": kinds,
+        "scenarios": list(scenarios),
+        "runs": runs,
+        "best_neural": best,
+        "best_neural_rule": "among neural controllers, the step run meeting criteria "
+                            "(15)-(17) with the lowest IAE",
+        "figures": figures,
+        "paper": paper,
+    }
+    (out / "campaign.json").write_text(json.dumps(result, indent=2, allow_nan=False) + "\n")
+    if progress:
+        progress(f"campaign: {len(runs)} runs in {time.perf_counter() - start:.0f} s -> "
+                 f"{out / 'campaign.json'}")
+    return result
