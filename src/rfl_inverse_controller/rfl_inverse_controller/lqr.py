@@ -18,7 +18,6 @@ from typing import Any
 
 import control
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from rfl_inverse_controller.mlp import MlpWeights
@@ -26,6 +25,7 @@ from rfl_inverse_controller.onnx_export import export_onnx
 from rfl_inverse_controller.policy import Sidecar, write_sidecar
 from rfl_inverse_controller.regressor import RegressorSpec
 from rfl_plant_sim.model import PlantModel, load_model_file, paper_model_path
+from rfl_plant_sim.yaml_file import read_yaml_mapping
 
 __all__ = ["LQR_SPEC", "LqrDesign", "LqrError", "design_lqr", "export_lqr", "load_lqr_config"]
 
@@ -93,14 +93,7 @@ def design_lqr(model: PlantModel, q_output: tuple[float, ...], r_input: float) -
 def load_lqr_config(path: str | Path) -> dict[str, Any]:
     """Read the LQR YAML (``q_output``, ``r_input``, ``model_file``, ``name``)."""
     path = Path(path)
-    if not path.is_file():
-        raise LqrError(f"{path}: LQR configuration not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise LqrError(f"{path}: not valid YAML") from exc
-    if not isinstance(data, dict):
-        raise LqrError(f"{path}: expected a mapping")
+    data = read_yaml_mapping(path, "LQR configuration", LqrError)
     for key in ("q_output", "r_input"):
         if key not in data:
             raise LqrError(f"{path}: missing field '{key}'")

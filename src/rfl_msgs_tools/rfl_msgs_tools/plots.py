@@ -22,6 +22,17 @@ def _pyplot():  # type: ignore[no-untyped-def]
     return plt
 
 
+def _save(fig: Any, path: str | Path) -> Path:
+    """Lay out, write the PNG (creating its folder) and release the figure."""
+    plt = _pyplot()
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=FIGURE_DPI)
+    plt.close(fig)
+    return path
+
+
 def plot_run(record: RunRecord, path: str | Path, title: str = "") -> Path:
     """θ with θ_ref, α, and u against time, one PNG."""
     plt = _pyplot()
@@ -42,12 +53,7 @@ def plot_run(record: RunRecord, path: str | Path, title: str = "") -> Path:
         ax.grid(True, alpha=0.3)
     if title:
         axes[0].set_title(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=FIGURE_DPI)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_runs(
@@ -70,12 +76,7 @@ def plot_runs(
         ax.grid(True, alpha=0.3)
     if title:
         axes[0].set_title(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=FIGURE_DPI)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_poles(poles: Sequence[complex], path: str | Path, title: str = "") -> Path:
@@ -95,12 +96,7 @@ def plot_poles(poles: Sequence[complex], path: str | Path, title: str = "") -> P
     ax.legend(loc="lower left")
     if title:
         ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=FIGURE_DPI)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_identification(result: Any, path: str | Path) -> Path:
@@ -120,9 +116,4 @@ def plot_identification(result: Any, path: str | Path) -> Path:
         axes[i].legend(loc="upper right", fontsize=7, ncol=3)
     axes[1].set_xlabel("t [s]")
     axes[0].set_title(f"validation, free run; selected order {result.selected_order}")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=FIGURE_DPI)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

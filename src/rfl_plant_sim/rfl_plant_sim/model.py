@@ -28,6 +28,8 @@ import yaml
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
+from rfl_plant_sim.yaml_file import read_yaml_mapping
+
 __all__ = [
     "DISCRETIZATIONS",
     "ModelFileError",
@@ -174,14 +176,7 @@ def load_model_file(path: str | Path) -> PlantModel:
         or with non-finite entries. The message names the file and the field.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ModelFileError(f"{path}: model file not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ModelFileError(f"{path}: not valid YAML ({exc.__class__.__name__})") from exc
-    if not isinstance(data, dict):
-        raise ModelFileError(f"{path}: expected a mapping with A, B, C, dt")
+    data = read_yaml_mapping(path, "model file", ModelFileError)
     fields: dict[str, Any] = {}
     for key in ("A", "B", "C"):
         value = _require(data, key, path)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -71,3 +71,14 @@ class RunRecord:
         out = np.full(self.n_samples, np.nan)
         out[:-1] = self.u_prev_v[1:]
         return out
+
+    def replace(self, **changes: Any) -> RunRecord:
+        """A copy with some fields replaced (shapes are checked again)."""
+        return replace(self, **changes)
+
+    def head(self, n: int) -> RunRecord:
+        """The first ``n`` samples."""
+        return replace(
+            self,
+            **{f.name: getattr(self, f.name)[:n] for f in fields(self) if f.name != "meta"},
+        )

@@ -28,8 +28,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
+
+from rfl_plant_sim.yaml_file import read_yaml_mapping
 
 __all__ = [
     "NS_PER_S",
@@ -182,13 +183,8 @@ def parse_scenario(name: str, raw: Any, source: str = "<scenario>") -> Scenario:
 def load_scenarios(path: str | Path | None = None) -> dict[str, Scenario]:
     """All scenarios of a YAML file (the shipped defaults when ``path`` is None)."""
     path = Path(path) if path is not None else default_scenarios_path()
-    if not path.is_file():
-        raise ScenarioError(f"{path}: scenario file not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: not valid YAML ({exc.__class__.__name__})") from exc
-    if not isinstance(data, dict) or not isinstance(data.get("scenarios"), dict):
+    data = read_yaml_mapping(path, "scenario file", ScenarioError)
+    if not isinstance(data.get("scenarios"), dict):
         raise ScenarioError(f"{path}: expected a top-level 'scenarios' mapping")
     return {
         str(name): parse_scenario(str(name), raw, str(path))
