@@ -105,7 +105,8 @@ def test_player_republishes_a_bag(tmp_path) -> None:
     copy = tmp_path / "copy"
     recorder = Proc(_node("recorder_node", f"output:={copy}", "topics:=['/rfl/joint_states']"))
     player = Proc(_node("player_node", f"bag:={source}", "rate:=0.0",
-                        "topics:=['/rfl/joint_states']"), watch="played")
+                        "topics:=['/rfl/joint_states']",
+                        f"wait_for_subscribers_s:={RUN_TIMEOUT_S}"), watch="played")
     try:
         assert player.event.wait(RUN_TIMEOUT_S), "".join(player.lines[-20:])
         player.p.wait(STOP_TIMEOUT_S)
@@ -115,3 +116,41 @@ def test_player_republishes_a_bag(tmp_path) -> None:
     assert bag_info(copy).topics["/rfl/joint_states"]["count"] == 200
     assert_allclose(read_run(copy).theta_deg, read_run(source).theta_deg, rtol=0, atol=0)
     shutil.rmtree(copy)
+
+
+def test_rfl_hil_multi_process_layout_realtime(tmp_path) -> None:
+    """``rfl hil --layout multi``: plant and controller as processes, real time (issue 5)."""
+    from rfl_msgs_tools.hil import run_hil
+    from rfl_msgs_tools.hil_rt import LoopOptions
+
+    bag = tmp_path / "rt"
+    summary = run_hil("lqr", "step", "realtime", bag, duration_s=2.0,
+                      loop=LoopOptions(layout="multi"), stats_json=tmp_path / "stats.json")
+    info = bag_info(bag)
+    assert info.topics["/rfl/joint_states"]["count"] == 1000 == summary.samples
+    assert 900 <= info.topics["/rfl/voltage"]["count"] <= 1000
+    run = read_run(bag)
+    assert_allclose(np.diff(run.t_s), 0.002, atol=1e-12)
+    plant = summary.stats["plant"]
+    assert plant["final"] and plant["samples"] == 1000 and plant["executor"] == "events"
+    assert summary.stats["controller"]["commands_sent"] > 0
+    assert (tmp_path / "stats.json").is_file()
+
+
+def test_rfl_hil_multi_process_layout_lockstep_equals_offline(tmp_path) -> None:
+    from rfl_msgs_tools.hil import run_hil
+    from rfl_msgs_tools.hil_rt import LoopOptions
+
+    bag = tmp_path / "ls"
+    summary = run_hil("lqr", "step", "lockstep", bag, duration_s=0.6,
+                      loop=LoopOptions(layout="multi"))
+    assert summary.samples == 300 and summary.late_commands == 0
+    info = bag_info(bag)
+    assert info.topics["/rfl/voltage"]["count"] == 300
+    assert info.topics["/clock"]["count"] == 300
+    run = read_run(bag)
+    policy = load_policy("lqr")
+    offline = simulate_closed_loop(PlantSimulator(load_model_file(paper_model_path())),
+                                   policy, policy.regressor, load_scenario("step"), 0.6)
+    for field in ("theta_deg", "alpha_deg", "command_v", "ref_deg"):
+        assert_allclose(getattr(run, field), getattr(offline, field), rtol=0, atol=1e-9)

@@ -13,3 +13,14 @@ rfl_controller:
     mode: realtime
     # Sample period, s; must equal the plant model's dt (0.002 s for the paper model).
     dt_s: 0.002
+    # Inference: auto (numpy evaluation of the ONNX weights where the graph allows, checked
+    # against onnxruntime at start; else onnxruntime) | onnxruntime | numpy.
+    backend: auto
+    # Executor of the node's process: events (rclpy EventsExecutor) | single.
+    executor: events
+    # Reliability of /rfl/joint_states and /rfl/voltage in real time: reliable | best_effort.
+    reliability: reliable
+    # SCHED_FIFO priority for the process (1..99); 0 = off. Falls back with one log line.
+    rt_priority: 0
+    # Period of the JSON compute-time statistics on /rfl/controller_stats, s.
+    stats_period_s: 1.0

@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rfl_inverse_controller.controller_core import ControllerCore
+from rfl_inverse_controller.fast_policy import fast_policy
 from rfl_inverse_controller.regressor import RegressorSpec
 from rfl_plant_sim.plant import PlantSimulator
 from rfl_plant_sim.records import RunRecord
@@ -30,6 +31,7 @@ def simulate_closed_loop(
     scenario: Scenario,
     duration_s: float | None = None,
     delay_samples: int = 0,
+    fast: bool = True,
 ) -> RunRecord:
     """Run ``policy`` against ``plant`` on ``scenario`` for ``duration_s`` (default: its length).
 
@@ -38,40 +40,34 @@ def simulate_closed_loop(
     delay_samples
         Computation delay: the command computed at sample k is applied over sample
         ``k + delay_samples`` (0 V before). 0 reproduces the lock-step graph.
+    fast
+        Evaluate an :class:`OnnxPolicy` with its numpy evaluator
+        (:func:`rfl_inverse_controller.fast_policy.fast_policy`; agrees with onnxruntime to
+        round-off, checked at load) instead of onnxruntime; False runs onnxruntime per step.
     """
     dt_ns = seconds_to_ns(plant.dt)
     duration = scenario.duration_s if duration_s is None else duration_s
     n = int(round(seconds_to_ns(duration) / dt_ns))
     lead = spec.max_lead
     ref_all = np.array([scenario.value_at_ns(k * dt_ns) for k in range(n + lead)])
-    core = ControllerCore(policy, spec, plant.dt)
+    # Issue 5: the policy's numpy evaluator where its ONNX graph allows (the controller node's
+    # default backend ``auto`` does the same), and a loop without per-sample dataclasses.
+    core = ControllerCore(fast_policy(policy) if fast else policy, spec, plant.dt)
     plant.reset()
-    cols = np.empty((6, n))
-    command = np.empty(n)
+    rows: list[tuple[float, float, float, float, float]] = []
+    command: list[float] = []
     queue = [0.0] * delay_samples
+    measure, step, control = plant.measure_values, plant.step, core.step
     for k in range(n):
-        s = plant.measure()
-        cols[:, k] = (
-            s.theta_deg,
-            s.alpha_deg,
-            s.theta_rate_deg_s,
-            s.alpha_rate_deg_s,
-            s.u_prev_v,
-            ref_all[k],
-        )
-        u = core.step(
-            s.theta_deg,
-            s.alpha_deg,
-            s.theta_rate_deg_s,
-            s.alpha_rate_deg_s,
-            s.u_prev_v,
-            ref_all[k : k + lead + 1],
-        )
-        command[k] = u
+        values = measure()
+        rows.append(values)
+        u = control(*values, ref_all[k : k + lead + 1])
+        command.append(u)
         if delay_samples:
             queue.append(u)
             u = queue.pop(0)
-        plant.step(u)
+        step(u)
+    cols = np.array(rows, dtype=np.float64).reshape(n, 5).T
     return RunRecord(
         t_s=np.arange(n) * (dt_ns / 1e9),
         theta_deg=cols[0],
@@ -79,7 +75,7 @@ def simulate_closed_loop(
         theta_rate_deg_s=cols[2],
         alpha_rate_deg_s=cols[3],
         u_prev_v=cols[4],
-        command_v=command,
-        ref_deg=cols[5],
+        command_v=np.array(command, dtype=np.float64),
+        ref_deg=ref_all[:n].copy(),
         meta={"scenario": scenario.name, "source": "offline", "delay_samples": delay_samples},
     )

@@ -74,12 +74,19 @@ class ControllerCore:
         """The voltage u(k) for sample k (V); ``reference_deg`` is theta_ref(k .. k + lead)."""
         start = time.perf_counter()
         self.steps += 1
-        inputs = (theta_deg, alpha_deg, theta_dot_deg_s, alpha_dot_deg_s, u_prev_v)
-        ref = np.asarray(reference_deg, dtype=np.float64)
-        if not (all(math.isfinite(v) for v in inputs) and np.all(np.isfinite(ref))):
+        isfinite = math.isfinite
+        ref = np.asarray(reference_deg, dtype=np.float64).ravel()
+        if not (
+            isfinite(theta_deg)
+            and isfinite(alpha_deg)
+            and isfinite(theta_dot_deg_s)
+            and isfinite(alpha_dot_deg_s)
+            and isfinite(u_prev_v)
+            and (isfinite(ref[0]) if ref.size == 1 else bool(np.isfinite(ref).all()))
+        ):
             self.non_finite_events += 1
             return self.last_output_v
-        self.window.push(*inputs, ref)
+        self.window.push(theta_deg, alpha_deg, theta_dot_deg_s, alpha_dot_deg_s, u_prev_v, ref)
         u = float(self.policy(self.window.vector()))
         if math.isfinite(u):
             self.last_output_v = u

@@ -8,24 +8,45 @@ Reference handling
 The controller needs theta_ref(k .. k + h) for sample k, h being the sidecar's preview.
 In lock-step it waits until those samples arrived (the reference node publishes ahead of the
 plant's clock), so the run is deterministic. In real time it never waits: a missing sample is
-replaced by the newest earlier one (zero-order hold). Before the first reference arrives the
-controller publishes 0 V and keeps its window empty.
+replaced by the newest earlier one (zero-order hold).
+
+Before the first reference
+    In real time the controller answers every state sample with 0 V and keeps its regressor
+    window empty (it neither waits nor guesses a reference); the window fills from the first
+    sample that has a reference. In lock-step it publishes nothing and keeps the samples pending
+    until their reference preview arrived, so a missing reference node stalls the run and the
+    plant's lock-step watchdog ends it with a clear error.
+
+Faults (issue 6)
+    - A sidecar that does not match its ONNX file (or a missing model) fails at start-up: the
+      process logs one line and exits 2 (:class:`rfl_plant_sim.ros_common.NodeLifecycle`).
+    - A non-finite measurement, reference or policy output (and a malformed message: fewer than
+      two positions/velocities or no effort) makes the controller hold its last good output
+      (0 V before the first) without letting the bad sample into its window
+      (:class:`ControllerCore`). The first event is logged, all are counted
+      (:attr:`ControllerNode.non_finite_inputs`) and the total is logged at shutdown.
 """
 
 from __future__ import annotations
 
+import json
+import math
 import time
 from collections import deque
 
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 
 from rfl_inverse_controller.controller_core import ControllerCore
 from rfl_inverse_controller.policy import load_policy
-from rfl_plant_sim.ros_common import rfl_qos, run_node, stamp_to_ns
+from rfl_plant_sim.cdr import joint_state_callback
+from rfl_plant_sim.loop_stats import Histogram
+from rfl_plant_sim.realtime import loop_qos, run_realtime_node
+from rfl_plant_sim.ros_common import stamp_to_ns
 from rfl_plant_sim.wire import (
+    CONTROLLER_STATS_TOPIC,
     JOINT_STATES_TOPIC,
     REFERENCE_TOPIC,
     VOLTAGE_TOPIC,
@@ -52,12 +73,16 @@ class ControllerNode(Node):
         self.policy = load_policy(str(p("controller").value))
         self.dt_ns = int(round(float(p("dt_s").value) * 1e9))
         self.lockstep = str(p("mode").value) == "lockstep"
-        self.core = ControllerCore(self.policy, self.policy.regressor, self.dt_ns / 1e9)
+        qos = self._init_realtime()
+        self.core = ControllerCore(self.evaluate, self.policy.regressor, self.dt_ns / 1e9)
         self.lead = self.core.preview_samples
-        qos = rfl_qos(self.lockstep)
         self.pub = self.create_publisher(Float64, VOLTAGE_TOPIC, qos)
-        self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_state, qos)
-        self.create_subscription(JointState, REFERENCE_TOPIC, self._on_reference, qos)
+        # raw=True + rfl_plant_sim.cdr: the same fields without rclpy's message objects (issue 5).
+        self.create_subscription(JointState, JOINT_STATES_TOPIC,
+                                 joint_state_callback(self._on_state, JointState), qos, raw=True)
+        self.create_subscription(JointState, REFERENCE_TOPIC,
+                                 joint_state_callback(self._on_reference, JointState), qos,
+                                 raw=True)
         self.reference: dict[int, float] = {}
         self.newest_reference = -1
         self.pending: deque[JointState] = deque()
@@ -71,7 +96,8 @@ class ControllerNode(Node):
 
     def _on_reference(self, msg: JointState) -> None:
         index = stamp_to_ns(msg.header.stamp) // self.dt_ns
-        self.reference[index] = rad_to_deg(float(msg.position[0]))
+        value = float(msg.position[0]) if len(msg.position) else math.nan  # NaN: held, counted
+        self.reference[index] = rad_to_deg(value)
         self.newest_reference = max(self.newest_reference, index)
         while self.pending and self._reference_ready(self.pending[0]):
             self._control(self.pending.popleft())
@@ -88,8 +114,13 @@ class ControllerNode(Node):
             return
         self._control(msg)
 
-    def _preview(self, k: int) -> np.ndarray | None:
+    def _preview(self, k: int) -> np.ndarray | list[float] | None:
         """theta_ref(k .. k + lead) in deg, holding the newest earlier sample where missing."""
+        reference = self.reference
+        try:  # fast path: every sample is there
+            return [reference[i] for i in range(k, k + self.lead + 1)]
+        except KeyError:
+            pass
         if not self.reference:
             return None
         values = np.empty(self.lead + 1)
@@ -115,25 +146,120 @@ class ControllerNode(Node):
         if ref is None:
             u = 0.0
         else:
-            u = self.core.step(
-                rad_to_deg(msg.position[0]),
-                rad_to_deg(msg.position[1]),
-                rad_to_deg(msg.velocity[0]),
-                rad_to_deg(msg.velocity[1]),
-                float(msg.effort[0]),
-                ref,
-            )
+            u = self.core.step(*self._measurement(msg), ref)
+            if self.core.non_finite_events and not self._non_finite_logged:
+                self._log_non_finite(k)
         self._out.data = u
         self.pub.publish(self._out)
         self.commands_sent += 1
-        self.compute_times_s.append(time.perf_counter() - start)
-        for old in [i for i in self.reference if i < k - REFERENCE_KEEP_BEHIND]:
-            del self.reference[old]
+        end = time.perf_counter()
+        self.compute_times_s.append(end - start)
+        self.compute_hist.add(end - start)
+        self.policy_hist.add(self.core.last_compute_s)
+        self._drop_old_references(k)
+        if end >= self._stats_due:
+            self.publish_stats()
+
+
+    # -- real time and statistics (issue 5; docs/realtime.md) ------------------------------
+    def _init_realtime(self) -> object:
+        """Declare backend/executor/QoS/statistics parameters; returns the loop topics' QoS."""
+        from rfl_inverse_controller.fast_policy import BACKENDS, make_policy
+
+        self.declare_parameter("backend", "auto")
+        self.declare_parameter("executor", "events")
+        self.declare_parameter("reliability", "reliable")
+        self.declare_parameter("rt_priority", 0)
+        self.declare_parameter("stats_period_s", 1.0)
+        p = self.get_parameter
+        self.backend = str(p("backend").value)
+        if self.backend not in BACKENDS:
+            raise ValueError(f"parameter backend must be one of {BACKENDS}, got {self.backend!r}")
+        self.evaluate = make_policy(self.policy, self.backend)
+        self.compute_hist = Histogram()
+        self.policy_hist = Histogram()
+        self.stats_period_s = float(p("stats_period_s").value)
+        self._stats_due = (
+            time.perf_counter() + self.stats_period_s if self.stats_period_s > 0 else float("inf")
+        )
+        self._oldest_reference = 0
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        self.pub_stats = self.create_publisher(String, CONTROLLER_STATS_TOPIC, QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        ))
+        return loop_qos(str(p("reliability").value), self.lockstep)
+
+    def _drop_old_references(self, k: int) -> None:
+        """Forget reference samples older than ``k - REFERENCE_KEEP_BEHIND`` (amortised O(1))."""
+        keep_from = k - REFERENCE_KEEP_BEHIND
+        reference = self.reference
+        if keep_from - self._oldest_reference > 4 * len(reference) + 64:
+            for old in [i for i in reference if i < keep_from]:
+                del reference[old]
+            self._oldest_reference = keep_from
+            return
+        while self._oldest_reference < keep_from:
+            reference.pop(self._oldest_reference, None)
+            self._oldest_reference += 1
+
+    def compute_stats(self) -> dict:
+        """Compute times so far: per command (callback) and of the policy step alone, in us."""
+        return {
+            "node": "rfl_controller",
+            "controller": self.policy.name,
+            "backend": self.backend,
+            "evaluator": type(self.evaluate).__name__,
+            "commands_sent": self.commands_sent,
+            "compute_us": self.compute_hist.to_dict(scale=1e6),
+            "policy_us": self.policy_hist.to_dict(scale=1e6),
+        }
+
+    def publish_stats(self) -> None:
+        """Publish :meth:`compute_stats` as JSON on ``/rfl/controller_stats``."""
+        self._stats_due = time.perf_counter() + self.stats_period_s
+        out = String()
+        out.data = json.dumps(self.compute_stats())
+        self.pub_stats.publish(out)
+
+
+    # -- faults (issue 6) --------------------------------------------------------------------
+    _non_finite_logged = False
+
+    @staticmethod
+    def _measurement(msg: JointState) -> tuple[float, float, float, float, float]:
+        """theta, alpha (deg), their rates (deg/s) and u(k-1) (V); NaN where a field is missing."""
+        pos, vel, eff = msg.position, msg.velocity, msg.effort
+        if len(pos) < 2 or len(vel) < 2 or len(eff) < 1:
+            return (math.nan,) * 5
+        return (rad_to_deg(pos[0]), rad_to_deg(pos[1]), rad_to_deg(vel[0]),
+                rad_to_deg(vel[1]), float(eff[0]))
+
+    @property
+    def non_finite_inputs(self) -> int:
+        """Samples answered with the held output: non-finite input or policy output."""
+        return int(self.core.non_finite_events)
+
+    def _log_non_finite(self, k: int) -> None:
+        self._non_finite_logged = True
+        self.get_logger().warning(
+            f"non-finite input or output at sample {k}: holding the last good output "
+            f"{self.core.last_output_v:g} V (further events are counted, not logged)"
+        )
+
+    def close(self) -> None:
+        """Log the fault count at shutdown (the node's main calls this)."""
+        if self.non_finite_inputs:
+            self.get_logger().warning(
+                f"{self.non_finite_inputs} of {self.commands_sent} commands held the last good "
+                f"output (non-finite input or output)"
+            )
 
 
 def main(args: list[str] | None = None) -> None:
     """``ros2 run rfl_inverse_controller controller_node``."""
-    run_node(ControllerNode, args)
+    run_realtime_node(ControllerNode, args)
 
 
 if __name__ == "__main__":

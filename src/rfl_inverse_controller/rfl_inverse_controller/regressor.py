@@ -188,14 +188,30 @@ class RegressorWindow:
         self.dt_s = float(dt_s)
         depth = spec.max_lag + 1
         self._depth = depth
-        # history[signal][j] is the value at sample k - j (u holds u(k-1-j)).
-        self._history: dict[str, FloatArray] = {s: np.zeros(depth) for s in SIGNALS}
-        self._preview = np.zeros(spec.max_lead + 1)
+        n_sig = len(SIGNALS)
+        lead = spec.max_lead
+        # One buffer: the history matrix (signal x age, row-major) followed by the preview, so
+        # phi(k) is a single fancy-index gather (issue 5: per-step speed).
+        self._buf = np.zeros(n_sig * depth + lead + 1)
+        self._hist = self._buf[: n_sig * depth].reshape(n_sig, depth)
+        self._preview = self._buf[n_sig * depth :]
+        # history[signal][j] is the value at sample k - j (u holds u(k-1-j)); row views.
+        self._history: dict[str, FloatArray] = {s: self._hist[i] for i, s in enumerate(SIGNALS)}
         self._e_int = 0.0
         self._count = 0
-        self._index = [
-            (t.signal, t.delay) for t in spec.terms
-        ]
+        self._index = [(t.signal, t.delay) for t in spec.terms]
+        row = {s: i for i, s in enumerate(SIGNALS)}
+        flat = []
+        for signal, delay in self._index:
+            if signal == "u":
+                flat.append(row["u"] * depth + delay - 1)
+            elif delay < 0:
+                flat.append(n_sig * depth - delay)
+            else:
+                flat.append(row[signal] * depth + delay)
+        self._flat = np.array(flat, dtype=np.intp)
+        self._current = np.zeros(n_sig)
+        self._shift = depth > 1
 
     @property
     def samples_seen(self) -> int:
@@ -204,8 +220,7 @@ class RegressorWindow:
 
     def reset(self) -> None:
         """Forget all history."""
-        for arr in self._history.values():
-            arr[:] = 0.0
+        self._hist[:] = 0.0
         self._e_int = 0.0
         self._count = 0
 
@@ -224,22 +239,24 @@ class RegressorWindow:
             raise RegressorError(
                 f"reference preview needs {self._preview.size} samples, got {ref.size}"
             )
-        self._e_int += (ref[0] - theta_deg) * self.dt_s
-        current = {
-            "theta": theta_deg,
-            "alpha": alpha_deg,
-            "theta_dot": theta_dot_deg_s,
-            "alpha_dot": alpha_dot_deg_s,
-            "u": u_prev_v,
-            "theta_ref": ref[0],
-            "e_int": self._e_int,
-        }
-        for name, arr in self._history.items():
-            if self._count == 0:
-                arr[:] = current[name]
-            else:
-                arr[1:] = arr[:-1]
-                arr[0] = current[name]
+        ref0 = float(ref[0])
+        self._e_int += (ref0 - theta_deg) * self.dt_s
+        # Order of SIGNALS: theta, alpha, theta_dot, alpha_dot, u, theta_ref, e_int.
+        current = self._current
+        current[0] = theta_deg
+        current[1] = alpha_deg
+        current[2] = theta_dot_deg_s
+        current[3] = alpha_dot_deg_s
+        current[4] = u_prev_v
+        current[5] = ref0
+        current[6] = self._e_int
+        hist = self._hist
+        if self._count == 0:
+            hist[:] = current[:, None]
+        else:
+            if self._shift:
+                hist[:, 1:] = hist[:, :-1]
+            hist[:, 0] = current
         self._preview[:] = ref
         self._count += 1
 
@@ -247,15 +264,7 @@ class RegressorWindow:
         """phi(k), in the spec's order and units."""
         if self._count == 0:
             raise RegressorError("the window is empty: push a sample first")
-        out = np.empty(len(self._index))
-        for i, (signal, delay) in enumerate(self._index):
-            if signal == "u":
-                out[i] = self._history["u"][delay - 1]
-            elif delay < 0:
-                out[i] = self._preview[-delay]
-            else:
-                out[i] = self._history[signal][delay]
-        return out
+        return self._buf[self._flat]
 
 
 def build_regressor_matrix(

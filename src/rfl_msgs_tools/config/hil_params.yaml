@@ -8,6 +8,9 @@
 # use_sim_time. hil.launch.py also sets min_subscribers 2 in lockstep; `rfl hil` also sets
 # model_file and autostart (plant), dt_s (reference, controller), scenarios_file and
 # compression. Keep dt_s of rfl_reference and rfl_controller equal to the plant model's dt.
+# rfl hil's loop options (--executor, --tick, --qos, --backend, --rt-priority) set the
+# parameters they name when given; in lockstep it sets the recorder's clock_source to clock_topic
+# (use_sim_time false).
 
 rfl_plant:
   ros__parameters:
@@ -40,6 +43,28 @@ rfl_plant:
     min_subscribers: 1
     # End the node after duration_s (a launch file's shutdown-on-exit then ends the run).
     shutdown_when_done: false
+    # Controller-silence watchdog, s: 0.0 = 0.05 s realtime (apply safe_voltage_v), 1 s lockstep
+    # (end the run with an error); negative = off.
+    watchdog_s: 0.0
+    # Voltage of the watchdog, before the first command and after the alpha limit, V.
+    safe_voltage_v: 0.0
+    # Safety stop on |alpha|, rad (paper eq. 17: 0.15 rad = 8.6 deg); 0.0 = off.
+    alpha_limit_rad: 0.15
+    # -- real-time loop (issue 5; docs/realtime.md) --
+    # Real-time tick: loop (absolute time.perf_counter deadlines, driven by the node's main or
+    # rfl hil) | timer (an rclpy wall timer, drifts and jitters more: measured).
+    tick_source: loop
+    # Executor of the node's process: events (rclpy EventsExecutor, faster) | single.
+    executor: events
+    # Reliability of /rfl/joint_states and /rfl/voltage in real time: reliable | best_effort
+    # (every subscriber must then be best_effort or reliable-compatible). Lock-step: reliable.
+    reliability: reliable
+    # SCHED_FIFO priority for the process (1..99); 0 = off. Falls back with one log line.
+    rt_priority: 0
+    # Busy wait before each deadline, us (covers the executor's wake-up latency).
+    busy_wait_us: 300.0
+    # Period of the JSON loop statistics on /rfl/loop_stats, s (0 = only the final one).
+    stats_period_s: 1.0
 
 rfl_reference:
   ros__parameters:
@@ -54,6 +79,9 @@ rfl_reference:
     dt_s: 0.002
     # realtime (follow /rfl/joint_states stamps) | lockstep (follow /clock).
     mode: realtime
+    # Reliability of the /rfl/joint_states subscription in real time: reliable | best_effort
+    # (must accept the plant's publisher: best_effort accepts both).
+    reliability: reliable
 
 rfl_controller:
   ros__parameters:
@@ -63,6 +91,17 @@ rfl_controller:
     mode: realtime
     # Sample period, s (= the plant model's dt).
     dt_s: 0.002
+    # Inference: auto (numpy evaluation of the ONNX weights where the graph allows, checked
+    # against onnxruntime at start; else onnxruntime) | onnxruntime | numpy.
+    backend: auto
+    # Executor of the node's process: events (rclpy EventsExecutor) | single.
+    executor: events
+    # Reliability of /rfl/joint_states and /rfl/voltage in real time: reliable | best_effort.
+    reliability: reliable
+    # SCHED_FIFO priority for the process (1..99); 0 = off. Falls back with one log line.
+    rt_priority: 0
+    # Period of the JSON compute-time statistics on /rfl/controller_stats, s.
+    stats_period_s: 1.0
 
 rfl_recorder:
   ros__parameters:
@@ -74,8 +113,17 @@ rfl_recorder:
     compression: none
     # true = transient-local QoS of the lock-step graph.
     lockstep: false
+    # The open MCAP chunk reaches the disk at least this often, s (what a SIGKILL can lose).
+    chunk_interval_s: 0.5
     # ROS 2 built-in: log times from /clock (simulated time, ns) instead of the wall clock.
     use_sim_time: false
+    # Reliability of the subscriptions in real time: reliable | best_effort (accepts both kinds
+    # of publisher). Lock-step: reliable.
+    reliability: reliable
+    # Log time source: node (the node's clock; sim time with use_sim_time) | clock_topic (the
+    # newest recorded /clock value: the same simulated time without rclpy's time source, which
+    # costs lock-step a third of its throughput; rfl hil uses it in lockstep).
+    clock_source: node
 
 rfl_player:
   ros__parameters:
@@ -87,3 +135,5 @@ rfl_player:
     rate: 1.0
     # Topics to replay (names) when the bag holds them.
     topics: [/rfl/joint_states, /rfl/voltage, /rfl/reference, /clock]
+    # Wait at most this long for a subscriber on each topic before playing anyway, s.
+    wait_for_subscribers_s: 2.0

@@ -13,6 +13,16 @@ rfl_recorder:
     # true = transient-local QoS as the lock-step graph uses; set it (and use_sim_time) when the
     # plant runs in lockstep mode.
     lockstep: false
+    # Crash safety: the open MCAP chunk reaches the disk at least this often (wall clock, s),
+    # so a killed recorder loses at most that much; `rfl bag repair BAG` recovers the rest.
+    chunk_interval_s: 0.5
     # ROS 2 built-in: stamp each message's log time with /clock (simulated time, ns) instead of
     # the wall clock. Set true in lockstep mode.
     use_sim_time: false
+    # Reliability of the subscriptions in real time: reliable | best_effort (accepts both kinds
+    # of publisher). Lock-step: reliable.
+    reliability: reliable
+    # Log time source: node (the node's clock; sim time with use_sim_time) | clock_topic (the
+    # newest recorded /clock value: the same simulated time without rclpy's time source, which
+    # costs lock-step a third of its throughput; rfl hil uses it in lockstep).
+    clock_source: node

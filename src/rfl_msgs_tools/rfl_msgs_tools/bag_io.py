@@ -9,6 +9,7 @@ every finished chunk of a bag whose writer died before ``close()`` (SPEC §3).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,10 +73,20 @@ class BagWriter:
         Topic name -> message type (``sensor_msgs/msg/JointState``).
     compression
         ``none`` or ``zstd`` (zstd-compressed MCAP chunks, which every MCAP reader handles).
+    chunk_interval_s
+        Crash safety: finish the open MCAP chunk and hand it to the OS at least this often
+        (wall clock, checked on every write and by :meth:`flush`). rosbags itself closes a chunk
+        only every 1 MiB (≈ 7 s of a 500 Hz run) and keeps it in memory until then; with an
+        interval a writer killed by SIGKILL loses at most the last interval, which
+        :func:`repair_bag` shows. None keeps rosbags' size-only chunking (offline writers).
     """
 
     def __init__(
-        self, path: str | Path, topics: dict[str, str], compression: str = "none"
+        self,
+        path: str | Path,
+        topics: dict[str, str],
+        compression: str = "none",
+        chunk_interval_s: float | None = None,
     ) -> None:
         self.path = Path(path)
         if self.path.exists():
@@ -84,8 +95,13 @@ class BagWriter:
             raise BagError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
         if not topics:
             raise BagError("a bag needs at least one topic")
+        if chunk_interval_s is not None and not (chunk_interval_s > 0):
+            raise BagError(f"chunk_interval_s must be positive, got {chunk_interval_s!r}")
         self.topics = dict(topics)
         self.compression = compression
+        self.chunk_interval_s = chunk_interval_s
+        self.chunks_flushed = 0
+        self._last_flush = time.monotonic()
         self.counts: dict[str, int] = {t: 0 for t in topics}
         self._writer: Any = None
         self._connections: dict[str, Any] = {}
@@ -109,6 +125,31 @@ class BagWriter:
         """Write one serialized (CDR) message logged at ``log_time_ns``."""
         self._writer.write(self._connections[topic], int(log_time_ns), data)
         self.counts[topic] += 1
+        if (
+            self.chunk_interval_s is not None
+            and time.monotonic() - self._last_flush >= self.chunk_interval_s
+        ):
+            self.flush()
+
+    def flush(self) -> bool:
+        """Finish the open chunk (if it holds messages) and write it to the file now.
+
+        Everything written before this call survives a SIGKILL of the writer: the MCAP stream
+        reader of :func:`repair_bag` recovers every finished chunk. Returns True if a chunk was
+        written. Uses rosbags' ``McapWriter.close_chunk`` (rosbags 0.10/0.11), the hook its own
+        1 MiB limit calls; the chunk index stays in memory for the footer as usual.
+        """
+        self._last_flush = time.monotonic()
+        storage = getattr(self._writer, "storage", None)
+        chunk = getattr(storage, "chunk", None)
+        if chunk is None or not hasattr(storage, "close_chunk"):
+            return False  # not an MCAP writer of the expected shape: size-only chunking
+        if not chunk.msgs:  # schema/channel records only, or empty: nothing to save yet
+            return False
+        storage.close_chunk()
+        storage.bio.flush()
+        self.chunks_flushed += 1
+        return True
 
     @property
     def is_open(self) -> bool:
@@ -209,8 +250,19 @@ def iter_messages(path: str | Path, topics: list[str]) -> Iterator[tuple[str, in
         conns = [c for c in reader.connections if c.topic in topics]
         for conn, t_ns, raw in reader.messages(connections=conns):
             yield conn.topic, t_ns, reader.deserialize(raw, conn.msgtype)
+    except Exception as exc:  # a damaged chunk or message: rosbags raises many types
+        raise _damaged(path, exc) from exc
     finally:
         reader.close()
+
+
+def _damaged(path: Path, exc: Exception) -> BagError:
+    """The one-line error for a bag whose index opened but whose data does not decode."""
+    detail = str(exc).splitlines()[0] if str(exc) else ""
+    return BagError(
+        f"{path}: damaged bag data ({type(exc).__name__}{': ' + detail if detail else ''}); "
+        f"'rfl bag repair {path}' recovers the readable chunks"
+    )
 
 
 @dataclass(frozen=True)
@@ -314,6 +366,10 @@ def read_run(path: str | Path, require_reference: bool = False) -> RunRecord:
                 refs.append((stamp, msg.position[0]))
             elif conn.topic == VOLTAGE_TOPIC:
                 volts.append(float(msg.data))
+    except BagError:
+        raise
+    except Exception as exc:  # a damaged chunk or message: rosbags raises many types
+        raise _damaged(path, exc) from exc
     finally:
         reader.close()
     if len(states) < 2:
@@ -353,7 +409,6 @@ def repair_bag(path: str | Path, out: str | Path) -> tuple[Path, dict[str, int]]
     summary) and writes the messages it recovers into a new, properly closed bag at ``out``.
     Returns the new bag and the recovered count per topic.
     """
-    from mcap.exceptions import McapError
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
 
@@ -375,8 +430,8 @@ def repair_bag(path: str | Path, out: str | Path) -> tuple[Path, dict[str, int]]
                     elif isinstance(record, Message) and record.channel_id in channels:
                         topic = channels[record.channel_id].topic
                         recovered.append((topic, record.log_time, bytes(record.data)))
-            except (McapError, EOFError, ValueError):
-                pass  # the truncated tail: everything before it is kept
+            except Exception:  # noqa: BLE001 - the truncated or damaged tail (McapError,
+                pass  # EOFError, struct.error, OverflowError, ...): everything before it is kept
     if not channels:
         raise BagError(f"{path}: no channel records could be recovered")
     types = {}

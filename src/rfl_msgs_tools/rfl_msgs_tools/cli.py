@@ -1,7 +1,9 @@
 """The ``rfl`` command: run the HIL graph, simulate offline, and analyse bags.
 
 Every subcommand reports bad input as one line ``rfl: error: ...`` on stderr with exit code 2
-and no traceback; ``--debug`` shows the traceback.
+and no traceback; ``--debug`` shows the traceback. Exit codes: 0 done, 1 unexpected internal
+error (also one line), 2 bad input or a failed run (a lock-step controller that went silent),
+3 a run the plant stopped at its alpha safety limit, 130 interrupted (the bag is closed).
 """
 
 from __future__ import annotations
@@ -15,7 +17,9 @@ from typing import Any
 
 __all__ = ["main"]
 
+EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
+EXIT_SAFETY_STOP = 3
 EXIT_INTERRUPTED = 130
 
 
@@ -30,6 +34,7 @@ def _write_json(path: str | None, data: dict[str, Any]) -> None:
 
 def _cmd_hil(args: argparse.Namespace) -> int:
     from rfl_msgs_tools.hil import run_hil
+    from rfl_msgs_tools.hil_rt import loop_options
 
     summary = run_hil(
         controller=args.controller,
@@ -41,10 +46,16 @@ def _cmd_hil(args: argparse.Namespace) -> int:
         scenarios_file=args.scenarios_file,
         model_file=args.model,
         compression=args.compression,
+        alpha_limit_rad=args.alpha_limit,
+        on_start=lambda line: print(f"rfl hil: {line}", file=sys.stderr, flush=True),
+        loop=loop_options(args),
+        stats_json=args.stats_json,
     )
     print(summary.line())
     if args.summary_json:
         _write_json(args.summary_json, summary.to_dict())
+    if summary.fault:
+        return EXIT_SAFETY_STOP
     return EXIT_INTERRUPTED if summary.interrupted else 0
 
 
@@ -136,6 +147,39 @@ def _cmd_design_lqr(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_design_pid(args: argparse.Namespace) -> int:
+    from rfl_inverse_controller.pid import export_pid
+    from rfl_inverse_controller.policy import models_dir
+    from rfl_plant_sim.paths import package_data_dir
+
+    config = args.config or package_data_dir("rfl_inverse_controller", "config") / "pid.yaml"
+    path = export_pid(config, args.out or models_dir(), tune=args.tune)
+    side = json.loads(path.read_text())
+    step = side["metrics"]["scenarios"]["step"]
+    print(f"wrote {path} and {path.with_suffix('.onnx')} (gains {side['training']['gains']}; "
+          f"step settling {step['settling_time_s']} s, overshoot {step['overshoot_pct']:.2f} %)")
+    return 0
+
+
+def _cmd_train_preview(args: argparse.Namespace) -> int:
+    from rfl_inverse_controller.policy import models_dir
+    from rfl_inverse_controller.training.preview import PreviewRecipe, train_preview
+    from rfl_plant_sim.model import load_model_file, paper_model_path
+
+    hidden = tuple(int(v) for v in args.hidden.split(",") if v.strip())
+    model = load_model_file(args.model or paper_model_path())
+    recipe = PreviewRecipe(horizon=args.horizon, duration_s=args.data_seconds, seed=args.seed)
+    path = train_preview(model, args.out or models_dir(), horizon=args.horizon,
+                         preview=args.preview, hidden=hidden, seed=args.seed, recipe=recipe,
+                         epochs=args.epochs, settling_bound=args.settling_bound)
+    side = json.loads(path.read_text())
+    checks = side["metrics"]["goal_check"]
+    print(f"wrote {path}: MSE validation {side['training']['mse_v2']['validation']:.3g} V^2, "
+          f"step settling {side['metrics']['scenarios']['step']['settling_time_s']} s, goal met on "
+          f"{[k for k, v in checks.items() if v['all']]}")
+    return 0
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from rfl_inverse_controller.mlp import ARCHITECTURES
     from rfl_inverse_controller.training.data import DataRecipe
@@ -149,9 +193,23 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if not (args.data_seconds > 0):
         raise ValueError(f"--data-seconds must be positive, got {args.data_seconds}")
     model = load_model_file(args.model or paper_model_path())
-    recipe = DataRecipe(duration_s=args.data_seconds, seed=args.seed)
-    print(f"generating {args.data_seconds:g} s of training data (seed {args.seed})", flush=True)
-    data = make_paper_dataset(model, recipe)
+    if args.data_bag:
+        from rfl_inverse_controller.regressor import PAPER_SPEC
+        from rfl_inverse_controller.training.data import inverse_training_set
+        from rfl_msgs_tools.bag_io import read_run
+
+        record = read_run(args.data_bag)
+        # Train on the voltage the plant applied; the last sample's is not in the bag.
+        record = record.replace(command_v=record.applied_v).head(record.n_samples - 1)
+        recipe = DataRecipe(kind=f"bag:{args.data_bag}", duration_s=record.n_samples * model.dt,
+                            seed=args.seed)
+        print(f"training data from {args.data_bag}: {record.n_samples} samples", flush=True)
+        data = inverse_training_set(record, PAPER_SPEC, model.dt)
+    else:
+        recipe = DataRecipe(duration_s=args.data_seconds, seed=args.seed)
+        print(f"generating {args.data_seconds:g} s of training data (seed {args.seed})",
+              flush=True)
+        data = make_paper_dataset(model, recipe)
     for arch in archs:
         path = train_architecture(arch, model, recipe, args.out, seed=args.seed, data=data)
         side = json.loads(path.read_text())["training"]
@@ -221,6 +279,21 @@ def _cmd_excite(args: argparse.Namespace) -> int:
         u = random_step_voltage(args.seconds, model.dt, seed=args.seed)
     record = open_loop_record(model, u, noise_std_deg=args.noise_deg, noise_seed=args.seed)
     path = record_to_bag(record, args.out, compression=args.compression)
+    if args.arrays:
+        import numpy as np
+
+        from rfl_inverse_controller.regressor import PAPER_SPEC
+        from rfl_inverse_controller.training.data import inverse_training_set
+
+        X, target = inverse_training_set(record, PAPER_SPEC, model.dt)
+        np.savez_compressed(
+            args.arrays, t_s=record.t_s, theta_deg=record.theta_deg,
+            alpha_deg=record.alpha_deg, theta_rate_deg_s=record.theta_rate_deg_s,
+            alpha_rate_deg_s=record.alpha_rate_deg_s, voltage_v=record.command_v,
+            paper_regressor=X, paper_target_v=target,
+            paper_regressor_labels=np.array(PAPER_SPEC.labels),
+        )
+        print(f"arrays (signals and the eq. 13 regressor, {X.shape[0]} rows) -> {args.arrays}")
     print(f"{args.signal}: {record.n_samples} samples ({args.seconds:g} s), noise "
           f"{args.noise_deg:g} deg, seed {args.seed} -> {path}")
     return 0
@@ -275,6 +348,67 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_sweep_values(items: Sequence[str] | None) -> dict[str, list[float]]:
+    """``["delay=0,1,2", "noise=0,0.2"]`` -> ``{"delay": [0, 1, 2], "noise": [0, 0.2]}``."""
+    out: dict[str, list[float]] = {}
+    for item in items or []:
+        name, sep, text = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out[name.strip()] = [float(v) for v in text.split(",") if v.strip()]
+        except ValueError as exc:
+            raise ValueError(f"--values must look like delay=0,1,2, got {item!r}") from exc
+    return out
+
+
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    from rfl_msgs_tools.robustness import run_robustness
+    from rfl_plant_sim.model import load_model_file
+
+    result = run_robustness(
+        args.controllers,
+        scenario=args.scenario,
+        sweeps=args.sweeps,
+        values=_parse_sweep_values(args.values),
+        model=load_model_file(args.model) if args.model else None,
+        duration_s=args.duration,
+        noise_seed=args.noise_seed,
+        linear=not args.no_linear,
+        scenarios_file=args.scenarios_file,
+        progress=not args.quiet,
+    )
+    paths = result.write(args.out, plots=not args.no_plots)
+    print(result.tables()[0][0])
+    for row in result.tables()[0][2]:
+        print("  " + " | ".join(row))
+    print(f"wrote {paths['json']}, {paths['markdown']} and {len(paths['figures'])} figures")
+    return 0
+
+
+def _cmd_certificate(args: argparse.Namespace) -> int:
+    from rfl_msgs_tools.certificate import certificate_record
+    from rfl_plant_sim.model import load_model_file
+
+    data = certificate_record(
+        args.controller,
+        theta_ref_deg=args.theta_ref,
+        include_origin=args.origin,
+        model=load_model_file(args.model) if args.model else None,
+        delay_samples=args.delay,
+        jacobian=args.jacobian,
+        saturation_v=args.saturation,
+    )
+    print(data["summary"])
+    if "origin" in data:
+        print(data["origin"]["summary"])
+    for note in data["notes"]:
+        print(f"  note: {note}")
+    if args.json:
+        _write_json(args.json, data)
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from rfl_msgs_tools.demo import run_demo
 
@@ -298,8 +432,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default=None, help="plant model YAML (default: paper model)")
     p.add_argument("--compression", choices=("none", "zstd"), default="none")
     p.add_argument("--summary-json", default=None, help="also write the summary as JSON")
+    p.add_argument("--alpha-limit", type=float, default=None, metavar="RAD",
+                   help="plant's |alpha| safety stop, rad (default 0.15, paper eq. 17; 0 disables)")
     p.add_argument("--out", required=True, help="bag directory to create")
     p.set_defaults(func=_cmd_hil)
+    from rfl_msgs_tools.hil_rt import add_loop_arguments  # issue 5: layout, executor, QoS, ...
+
+    add_loop_arguments(p)
+    from rfl_msgs_tools.bench import add_bench_parser  # issue 5: rfl bench
+
+    add_bench_parser(sub)
 
     p = sub.add_parser("sim", help="offline closed-loop simulation (no ROS), same code as the graph")
     p.add_argument("--controller", required=True)
@@ -333,6 +475,8 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--arch", help="C1 ... C6 (paper Table 2)")
     group.add_argument("--all", action="store_true", help="all six architectures")
     p.add_argument("--data-seconds", type=float, default=1000.0)
+    p.add_argument("--data-bag", default=None,
+                   help="train on a recorded open-loop bag instead (e.g. from rfl excite)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--model", default=None, help="plant model YAML (default: paper model)")
     p.add_argument("--out", required=True, help="folder for NAME.onnx + NAME.json")
@@ -346,6 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--model", default=None)
     p.add_argument("--compression", choices=("none", "zstd"), default="zstd")
+    p.add_argument("--arrays", default=None, help="also save the signals and regressor (.npz)")
     p.add_argument("--out", required=True)
     p.set_defaults(func=_cmd_excite)
 
@@ -374,6 +519,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="folder (default: the shipped models folder)")
     p.set_defaults(func=_cmd_design_lqr)
 
+    p = sub.add_parser("design-pid", help="export the PID baseline (anti-windup) as ONNX + sidecar")
+    p.add_argument("--config", default=None, help="PID YAML (default: shipped pid.yaml)")
+    p.add_argument("--out", default=None, help="folder (default: the shipped models folder)")
+    p.add_argument("--tune", action="store_true",
+                   help="re-tune the gains offline (minutes) instead of using the YAML's")
+    p.set_defaults(func=_cmd_design_pid)
+
+    p = sub.add_parser("train-preview",
+                       help="train the preview inverse model P<h> (LM) from plant data to ONNX")
+    p.add_argument("--horizon", type=int, required=True, help="h, samples (desired theta(k+h))")
+    p.add_argument("--preview", type=int, default=None,
+                   help="reference preview p <= h fed as the desired theta (default min(h, 12))")
+    p.add_argument("--hidden", default="10", help="hidden logsig layer sizes, e.g. 10 or 12,2")
+    p.add_argument("--seed", type=int, default=0, help="seed of the data and of the training")
+    p.add_argument("--data-seconds", type=float, default=400.0)
+    p.add_argument("--epochs", type=int, default=300)
+    p.add_argument("--model", default=None, help="plant model file (default: the paper model)")
+    p.add_argument("--settling-bound", action="store_true",
+                   help="also record the LP minimum settling time of steps missing the goal")
+    p.add_argument("--out", default=None, help="folder (default: the shipped models folder)")
+    p.set_defaults(func=_cmd_train_preview)
+
     p = sub.add_parser("campaign", help="controllers x scenarios through the lock-step graph")
     p.add_argument("--out", required=True)
     p.add_argument("--controllers", nargs="+", required=True)
@@ -383,6 +550,35 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="one self-contained HTML page of a campaign folder")
     p.add_argument("folder")
     p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("robustness", help="sweeps of plant perturbations for fixed controllers")
+    p.add_argument("--controllers", nargs="+", required=True, help="shipped names or paths")
+    p.add_argument("--out", required=True, help="folder for robustness.json, .md and PNGs")
+    p.add_argument("--scenario", default="step")
+    p.add_argument("--scenarios-file", default=None)
+    p.add_argument("--sweeps", nargs="+", default=None,
+                   help="flex_frequency flex_damping input_gain noise delay saturation (all)")
+    p.add_argument("--values", action="append", default=None, metavar="SWEEP=V1,V2",
+                   help="override a sweep's values, e.g. delay=0,1,2,3,4 (repeatable)")
+    p.add_argument("--duration", type=float, default=None, help="s (default: the scenario's)")
+    p.add_argument("--model", default=None, help="nominal plant model YAML (default: paper)")
+    p.add_argument("--noise-seed", type=int, default=0)
+    p.add_argument("--no-linear", action="store_true", help="skip the per-point certificate")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_robustness)
+
+    p = sub.add_parser("certificate", help="local stability certificate of a controller")
+    p.add_argument("--controller", required=True, help="shipped name or path")
+    p.add_argument("--theta-ref", type=float, default=20.0,
+                   help="operating point: the constant reference, deg (step final value)")
+    p.add_argument("--origin", action="store_true", help="also certify at theta_ref = 0")
+    p.add_argument("--delay", type=int, default=0, help="computation delay, samples")
+    p.add_argument("--jacobian", choices=("auto", "analytic", "fd"), default="auto")
+    p.add_argument("--saturation", type=float, default=10.0, help="amplifier limit, V")
+    p.add_argument("--model", default=None, help="plant model YAML (default: paper model)")
+    p.add_argument("--json", default=None, help="write the certificate JSON here (- = stdout)")
+    p.set_defaults(func=_cmd_certificate)
 
     p = sub.add_parser("demo", help="the campaign over the shipped defaults, with the report")
     p.add_argument("--out", default="results/demo")
@@ -401,12 +597,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("rfl: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except (ValueError, OSError, RuntimeError, KeyError) as exc:
+    except (ValueError, OSError, RuntimeError, KeyError, *_rclpy_input_errors()) as exc:
         if args.debug:
             raise
         message = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
         print(f"rfl: error: {message}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Exception as exc:  # a bug, or input nobody validated: still one line, no traceback
+        if args.debug:
+            raise
+        text = str(exc).splitlines()[0] if str(exc) else ""
+        print(f"rfl: error: unexpected {exc.__class__.__name__}{': ' + text if text else ''} "
+              f"(rerun with --debug for the traceback)", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def _rclpy_input_errors() -> tuple[type[BaseException], ...]:
+    """rclpy's parameter errors (a wrong type in a --params file), if rclpy is loaded."""
+    module = sys.modules.get("rclpy.exceptions")
+    return (module.ParameterException,) if module is not None else ()
 
 
 if __name__ == "__main__":

@@ -17,7 +17,8 @@ from rfl_plant_sim.ros_common import rfl_qos, run_node
 
 __all__ = ["PlayerNode", "main"]
 
-#: How long (s) the player waits for subscribers before it starts.
+#: Default of ``wait_for_subscribers_s``: how long the player waits for a subscriber on each
+#: topic before it starts anyway, s.
 WAIT_FOR_SUBSCRIBERS_S = 2.0
 
 
@@ -29,11 +30,13 @@ class PlayerNode(Node):
         self.declare_parameter("bag", "")
         self.declare_parameter("rate", 1.0)
         self.declare_parameter("topics", list(RFL_TOPIC_TYPES))
+        self.declare_parameter("wait_for_subscribers_s", WAIT_FOR_SUBSCRIBERS_S)
         p = self.get_parameter
         from pathlib import Path
 
         self.bag = Path(str(p("bag").value))
         self.rate = float(p("rate").value)
+        self.wait_for_subscribers_s = float(p("wait_for_subscribers_s").value)
         wanted = [str(t) for t in p("topics").value]
         reader = open_reader(self.bag)
         conns = [c for c in reader.connections if c.topic in wanted]
@@ -60,7 +63,7 @@ class PlayerNode(Node):
             return
         if self._t0_log is None:
             waiting = any(pub.get_subscription_count() == 0 for pub in self.pubs.values())
-            if waiting and time.monotonic() - self._created < WAIT_FOR_SUBSCRIBERS_S:
+            if waiting and time.monotonic() - self._created < self.wait_for_subscribers_s:
                 return
         while True:
             if self._next is None:

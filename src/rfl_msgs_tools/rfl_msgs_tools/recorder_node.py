@@ -2,18 +2,41 @@
 
 Subscriptions are ``raw=True``: the wire CDR bytes go to the bag without re-serialisation, each
 message logged at its receive time on the node's clock, as rosbag2 does (with
-``use_sim_time`` in lock-step, that is the simulated clock). On shutdown (SIGINT/SIGTERM through
-rclpy) :meth:`close` writes the bag's footer and metadata.
+``use_sim_time`` in lock-step, that is the simulated clock).
+
+Crash safety (issue 6)
+----------------------
+- SIGINT or SIGTERM (:func:`run_node`): the node first takes the messages already delivered
+  to it (:meth:`drain`, until none arrived for ``DRAIN_QUIET_S``, at most ``DRAIN_LIMIT_S``),
+  then :meth:`close` writes the bag's footer and ``metadata.yaml``: standard readers open it
+  and it holds everything received before the signal.
+- SIGKILL or a crash: every ``chunk_interval_s`` (wall clock, default 0.5 s) the open MCAP chunk
+  is finished and written to the file, so the bag on disk lacks at most that last interval;
+  ``rfl bag repair BAG`` turns it into a closed bag.
 """
 
 from __future__ import annotations
 
+import struct
+import time
+from collections.abc import Callable
+
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from rfl_msgs_tools.bag_io import RFL_TOPIC_TYPES, BagWriter
-from rfl_plant_sim.ros_common import rfl_qos, run_node
+from rfl_plant_sim.realtime import loop_qos
+from rfl_plant_sim.wire import CLOCK_TOPIC
+from rfl_plant_sim.ros_common import run_node
 
 __all__ = ["RecorderNode", "main"]
+
+#: Default ``chunk_interval_s``: the most a SIGKILL'd recorder loses, s.
+CHUNK_INTERVAL_S = 0.5
+#: :meth:`RecorderNode.drain` stops when no message arrived for this long, s ...
+DRAIN_QUIET_S = 0.2
+#: ... or after this long in any case, s.
+DRAIN_LIMIT_S = 2.0
 
 
 def _message_class(msgtype: str) -> type:
@@ -31,7 +54,13 @@ class RecorderNode(Node):
         self.declare_parameter("topics", list(RFL_TOPIC_TYPES))
         self.declare_parameter("compression", "none")
         self.declare_parameter("lockstep", False)
+        self.declare_parameter("reliability", "reliable")
+        self.declare_parameter("clock_source", "node")
+        self.declare_parameter("chunk_interval_s", CHUNK_INTERVAL_S)
         p = self.get_parameter
+        chunk_interval = float(p("chunk_interval_s").value)
+        if not chunk_interval > 0:
+            raise ValueError(f"parameter chunk_interval_s must be positive, got {chunk_interval}")
         topics = [str(t) for t in p("topics").value]
         unknown = [t for t in topics if t not in RFL_TOPIC_TYPES]
         if unknown:
@@ -43,8 +72,14 @@ class RecorderNode(Node):
             str(p("output").value),
             {t: RFL_TOPIC_TYPES[t] for t in topics},
             compression=str(p("compression").value),
+            chunk_interval_s=chunk_interval,
         ).open()
-        qos = rfl_qos(bool(p("lockstep").value))
+        # Wall-clock (steady) timer, also under use_sim_time: flushes the chunk when idle too.
+        self._flush_timer = self.create_timer(
+            chunk_interval, self._flush_chunk, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
+        # best_effort subscriptions (issue 5) match best-effort and reliable publishers alike.
+        qos = loop_qos(str(p("reliability").value), bool(p("lockstep").value))
         self._subs = [
             self.create_subscription(
                 _message_class(RFL_TOPIC_TYPES[t]),
@@ -55,6 +90,7 @@ class RecorderNode(Node):
             )
             for t in topics
         ]
+        self._init_log_clock()
         self.get_logger().info(f"recording {', '.join(topics)} to {self.writer.path}")
 
     @property
@@ -64,7 +100,51 @@ class RecorderNode(Node):
 
     def _on_message(self, topic: str, data: bytes) -> None:
         if self.writer.is_open:
-            self.writer.write(topic, self.get_clock().now().nanoseconds, data)
+            self.writer.write(topic, self._log_time_ns(topic, data), data)
+
+    # -- log times (issue 5) -------------------------------------------------------------
+    def _init_log_clock(self) -> None:
+        """``clock_source``: ``node`` (the node's clock, ROS time or sim time with
+        ``use_sim_time``) or ``clock_topic`` (the newest recorded ``/clock`` value: the same
+        simulated time without rclpy's time source, which costs lock-step a third of its
+        throughput; docs/realtime.md)."""
+        source = str(self.get_parameter("clock_source").value)
+        if source not in ("node", "clock_topic"):
+            raise ValueError(f"parameter clock_source must be node or clock_topic, got {source!r}")
+        self._clock_topic = CLOCK_TOPIC if source == "clock_topic" else None
+        self._sim_now_ns = 0
+        if self._clock_topic is not None and self._clock_topic not in self.writer.topics:
+            raise ValueError("parameter clock_source clock_topic needs /clock among the topics")
+
+    def _log_time_ns(self, topic: str, data: bytes) -> int:
+        if self._clock_topic is None:
+            return self.get_clock().now().nanoseconds
+        if topic == self._clock_topic and len(data) >= 12:
+            # CDR: 4-byte encapsulation header (byte 1: 1 little endian), int32 sec, uint32 ns.
+            sec, nanosec = struct.unpack_from("<iI" if data[1] & 1 else ">iI", data, 4)
+            self._sim_now_ns = sec * 1_000_000_000 + nanosec
+        return self._sim_now_ns
+
+    def _flush_chunk(self) -> None:
+        if self.writer.is_open:
+            self.writer.flush()
+
+    def drain(self, spin: Callable[[float], None]) -> None:
+        """After a stop signal: keep taking delivered messages until the topics are quiet.
+
+        ``spin(timeout_s)`` runs this node's callbacks once; see :data:`DRAIN_QUIET_S` and
+        :data:`DRAIN_LIMIT_S`.
+        """
+        start = last_change = time.monotonic()
+        total = sum(self.writer.counts.values())
+        while self.writer.is_open:
+            spin(DRAIN_QUIET_S / 4)
+            now = time.monotonic()
+            count = sum(self.writer.counts.values())
+            if count != total:
+                total, last_change = count, now
+            elif now - last_change >= DRAIN_QUIET_S or now - start >= DRAIN_LIMIT_S:
+                break
 
     def close(self) -> None:
         """Close the bag (idempotent)."""

@@ -38,3 +38,27 @@ rfl_plant:
     min_subscribers: 1
     # End the node after duration_s (a launch file's shutdown-on-exit then ends the run).
     shutdown_when_done: false
+    # Controller-silence watchdog, s (issue 6). 0.0 = the mode's default: 0.05 s in realtime
+    # (then the plant applies safe_voltage_v until commands return), 1 s in lockstep (then the
+    # plant ends the run with an error: it cannot step without commands). Negative = off.
+    watchdog_s: 0.0
+    # Voltage applied by the watchdog, before the first command and after the alpha limit, V.
+    safe_voltage_v: 0.0
+    # Stop the run safely when |alpha| exceeds this, rad (0.15 rad = 8.6 deg, paper eq. 17).
+    # 0.0 = off.
+    alpha_limit_rad: 0.15
+    # -- real-time loop (issue 5; docs/realtime.md) --
+    # Real-time tick: loop (absolute time.perf_counter deadlines, driven by the node's main or
+    # rfl hil) | timer (an rclpy wall timer, drifts and jitters more: measured).
+    tick_source: loop
+    # Executor of the node's process: events (rclpy EventsExecutor, faster) | single.
+    executor: events
+    # Reliability of /rfl/joint_states and /rfl/voltage in real time: reliable | best_effort
+    # (every subscriber must then be best_effort or reliable-compatible). Lock-step: reliable.
+    reliability: reliable
+    # SCHED_FIFO priority for the process (1..99); 0 = off. Falls back with one log line.
+    rt_priority: 0
+    # Busy wait before each deadline, us (covers the executor's wake-up latency).
+    busy_wait_us: 300.0
+    # Period of the JSON loop statistics on /rfl/loop_stats, s (0 = only the final one).
+    stats_period_s: 1.0

@@ -116,20 +116,22 @@ class PlantSimulator:
 
     def measure(self) -> PlantSample:
         """The measurement of the current sample k (noise is drawn once per call)."""
-        y = self.model.C @ self.x
-        ydot = self.model.C @ (self.model.A @ self.x + self._b * self.u_prev_v)
+        return PlantSample(self.k, *self.measure_values())
+
+    def measure_values(self) -> tuple[float, float, float, float, float]:
+        """:meth:`measure` without the dataclass (the offline loop's fast path, issue 5):
+        ``(theta, alpha, theta_rate, alpha_rate, u_prev)`` of the current sample."""
+        C = self.model.C
+        x = self.x
+        y = C @ x
+        ydot = C @ (self.model.A @ x + self._b * self.u_prev_v)
         if self.noise_std_deg > 0:
             y = y + self._rng.normal(0.0, self.noise_std_deg, size=2)
         if self.quantization_deg > 0:
             y = np.round(y / self.quantization_deg) * self.quantization_deg
-        return PlantSample(
-            k=self.k,
-            theta_deg=float(y[0]),
-            alpha_deg=float(y[1]),
-            theta_rate_deg_s=float(ydot[0]),
-            alpha_rate_deg_s=float(ydot[1]),
-            u_prev_v=self.u_prev_v,
-        )
+        theta, alpha = y.tolist()
+        theta_rate, alpha_rate = ydot.tolist()
+        return theta, alpha, theta_rate, alpha_rate, self.u_prev_v
 
     def saturate(self, command_v: float) -> float:
         """The voltage the amplifier applies for ``command_v``: clipped, and 0 V if non-finite."""
@@ -142,11 +144,14 @@ class PlantSimulator:
 
         A non-finite command applies 0 V and is counted in ``non_finite_commands``.
         """
-        if not math.isfinite(command_v):
+        if math.isfinite(command_v):
+            limit = self.saturation_v
+            applied = min(max(float(command_v), -limit), limit)
+            if applied != command_v:
+                self.saturated_commands += 1
+        else:
             self.non_finite_commands += 1
-        applied = self.saturate(command_v)
-        if applied != command_v and math.isfinite(command_v):
-            self.saturated_commands += 1
+            applied = 0.0
         self.x = self._Ad @ self.x + self._bd * applied
         self.u_prev_v = applied
         self.k += 1

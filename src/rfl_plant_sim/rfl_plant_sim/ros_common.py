@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import sys
 from collections.abc import Callable
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from rfl_plant_sim.wire import QOS_DEPTH
 
-__all__ = ["rfl_qos", "run_node", "stamp_to_ns"]
+__all__ = ["NodeLifecycle", "rfl_qos", "run_node", "stamp_to_ns"]
 
 
 def rfl_qos(lockstep: bool) -> QoSProfile:
@@ -37,18 +42,97 @@ def stamp_to_ns(stamp: object) -> int:
 SPIN_PERIOD_S = 0.1
 
 
+#: Exit code of a node that could not start (bad parameter, model file or sidecar).
+EXIT_BAD_INPUT = 2
+#: Exit code of a node that ended its run with a fault (a non-empty ``fault`` attribute, e.g. a
+#: lock-step plant whose controller went silent).
+EXIT_FAULT = 1
+#: Errors of a node's constructor that are bad input, reported as one line (issue 6).
+START_ERRORS = (ValueError, OSError, KeyError, RuntimeError, ParameterException)
+
+
+class NodeLifecycle:
+    """The fault-handling parts of a node process's main (issue 6), shared by :func:`run_node`
+    and :func:`rfl_plant_sim.realtime.run_realtime_node`.
+
+    - :meth:`install` (after ``rclpy.init(..., signal_handler_options=SignalHandlerOptions.NO)``):
+      SIGINT and SIGTERM set :attr:`stopped` instead of shutting the context down inside the
+      signal (rclpy's handlers), so the node can still take the messages already delivered.
+    - :meth:`build`: a constructor error that is bad input (:data:`START_ERRORS`) is logged as
+      one line and gives exit code 2, no traceback (``RFL_DEBUG=1`` re-raises it).
+    - :meth:`drain`: after a signal, a node with ``drain(spin)`` (the recorder) keeps spinning
+      briefly through ``spin(timeout_s)``.
+    - :meth:`finish`: restores the signal handlers and exits 2 (start failed), 1 (the node
+      has a non-empty ``fault``, e.g. a lock-step plant whose controller went silent) or
+      returns (0).
+    """
+
+    def __init__(self) -> None:
+        self.signals: list[int] = []
+        self.code = 0
+        self._previous: dict[int, object] = {}
+
+    @property
+    def stopped(self) -> bool:
+        """True once SIGINT or SIGTERM arrived."""
+        return bool(self.signals)
+
+    def install(self) -> NodeLifecycle:
+        """Install the SIGINT/SIGTERM flag handlers."""
+
+        def on_signal(signum: int, _frame: object) -> None:
+            self.signals.append(signum)
+
+        self._previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def build(self, factory: Callable[[], Node]) -> Node | None:
+        """``factory()``, or None after logging a one-line start error (exit code 2)."""
+        try:
+            return factory()
+        except START_ERRORS as exc:
+            if os.environ.get("RFL_DEBUG"):
+                raise
+            text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            name = getattr(factory, "__name__", "rfl")
+            rclpy.logging.get_logger(name).fatal(f"cannot start: {text}")
+            self.code = EXIT_BAD_INPUT
+            return None
+
+    def drain(self, node: Node | None, spin: Callable[[float], object]) -> None:
+        """After a stop signal, let a node with ``drain(spin)`` take its pending messages."""
+        drain = getattr(node, "drain", None)
+        if self.stopped and callable(drain) and rclpy.ok():
+            drain(spin)
+
+    def finish(self, node: Node | None) -> None:
+        """Restore the signal handlers; exit non-zero after a start error or a node fault."""
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)  # type: ignore[arg-type]
+        self._previous = {}
+        if getattr(node, "fault", None):
+            self.code = self.code or EXIT_FAULT
+        if self.code:
+            sys.exit(self.code)
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
-    """The ROS 2 demos' main: init, spin, destroy, shutdown on Ctrl-C or external shutdown.
+    """The ROS 2 demos' main: init, spin, destroy, shutdown on SIGINT, SIGTERM or shutdown.
 
     A node with a true ``done`` attribute (a player at the end of its bag, a plant with
     ``shutdown_when_done``) ends the process, so a launch file's shutdown-on-exit fires.
+    Signals, start errors, draining and exit codes: :class:`NodeLifecycle`.
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    life = NodeLifecycle().install()
     node = None
     try:
-        node = factory()
-        while rclpy.ok() and not getattr(node, "done", False):
+        node = life.build(factory)
+        while node is not None and rclpy.ok() and not life.stopped and not getattr(
+            node, "done", False
+        ):
             rclpy.spin_once(node, timeout_sec=SPIN_PERIOD_S)
+        life.drain(node, lambda timeout_s: rclpy.spin_once(node, timeout_sec=timeout_s))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -58,3 +142,4 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None
                 close()
             node.destroy_node()
         rclpy.try_shutdown()
+    life.finish(node)

@@ -10,9 +10,12 @@ import math
 
 __all__ = [
     "CLOCK_TOPIC",
+    "CONTROLLER_STATS_TOPIC",
     "DEG_PER_RAD",
     "JOINT_NAMES",
     "JOINT_STATES_TOPIC",
+    "LOOP_STATS_TOPIC",
+    "PLANT_START_TOPIC",
     "QOS_DEPTH",
     "REFERENCE_JOINT",
     "REFERENCE_TOPIC",
@@ -25,6 +28,12 @@ JOINT_STATES_TOPIC = "/rfl/joint_states"
 VOLTAGE_TOPIC = "/rfl/voltage"
 REFERENCE_TOPIC = "/rfl/reference"
 CLOCK_TOPIC = "/clock"
+#: Loop statistics of the plant (std_msgs/String, JSON; rfl_plant_sim.loop_stats), ~1 Hz.
+LOOP_STATS_TOPIC = "/rfl/loop_stats"
+#: A std_msgs/String here starts a plant that waits (``autostart: false``), e.g. from rfl hil.
+PLANT_START_TOPIC = "/rfl/plant_start"
+#: Compute-time statistics of the controller (std_msgs/String, JSON), ~1 Hz.
+CONTROLLER_STATS_TOPIC = "/rfl/controller_stats"
 JOINT_NAMES = ("base", "tip")
 REFERENCE_JOINT = "base"
 

@@ -17,3 +17,6 @@ rfl_reference:
     # realtime: follow the stamps of /rfl/joint_states; lockstep: follow /clock (transient-local
     # QoS). Must match the plant's mode.
     mode: realtime
+    # Reliability of the /rfl/joint_states subscription in real time: reliable | best_effort
+    # (must accept the plant's publisher: best_effort accepts both).
+    reliability: reliable

@@ -13,6 +13,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from rfl_plant_sim.realtime import loop_qos
 from rfl_plant_sim.ros_common import rfl_qos, run_node, stamp_to_ns
 from rfl_plant_sim.wire import (
     CLOCK_TOPIC,
@@ -36,6 +37,7 @@ class ReferenceNode(Node):
         self.declare_parameter("preview_s", 0.0)
         self.declare_parameter("dt_s", 0.002)
         self.declare_parameter("mode", "realtime")
+        self.declare_parameter("reliability", "reliable")
         p = self.get_parameter
         self.scenario = load_scenario(
             str(p("scenario").value), str(p("scenarios_file").value) or None
@@ -48,7 +50,10 @@ class ReferenceNode(Node):
         if lockstep:
             self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, qos)
         else:
-            self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_state, qos)
+            self.create_subscription(
+                JointState, JOINT_STATES_TOPIC, self._on_state,
+                loop_qos(str(p("reliability").value), lockstep),
+            )
         self.next_index = 0
         self._msg = JointState()
         self._msg.name = [REFERENCE_JOINT]

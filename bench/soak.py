@@ -1,0 +1,212 @@
+#!/usr/bin/env python3
+"""Real-time soak of the node graph (issue 6): memory stays flat over a long run.
+
+Starts plant, reference, controller and recorder as separate processes (the installed
+executables) in real time for ``--minutes`` (default 10), samples each process's resident set
+size (VmRSS from /proc) every ``--interval`` seconds, then stops them with SIGINT and checks the
+bag. Writes ``bench/results/soak_<UTC time>.json``: the RSS series, a least-squares slope per
+process over the second half of the run (after the warm-up: the controller's bounded compute
+history fills in its first ~200 s), the plant's final line (late commands, watchdog trips), the
+bag's message counts, and the verdict ``flat``: every process grew by less than
+``--tolerance-mb`` over the second half, by the fitted slope and by its samples.
+
+Not a test (10 minutes of wall clock): ``python bench/soak.py [--minutes 10]`` from the repo
+root with the virtual environment active. ``--minutes 0.5`` is a quick smoke run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+import platform
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+STOP_TIMEOUT_S = 20.0
+
+
+def rss_kb(pid: int) -> int | None:
+    """Resident set size of ``pid`` in kB (None once it exited)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
+class Proc:
+    """A node process with its stderr kept (last lines) for the result."""
+
+    def __init__(self, name: str, args: list[str], env: dict[str, str]) -> None:
+        self.name = name
+        self.lines: list[str] = []
+        self.p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                  text=True, env=env)
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.p.stderr is not None
+        for line in self.p.stderr:
+            self.lines.append(line.rstrip())
+            del self.lines[:-200]
+
+    def stop(self) -> int:
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGINT)
+            try:
+                self.p.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.p.terminate()
+                self.p.wait(STOP_TIMEOUT_S)
+        return int(self.p.returncode)
+
+
+def slope_mb_per_min(series: list[tuple[float, float]]) -> float:
+    """Least-squares slope of (t s, rss kB) in MB/min."""
+    n = len(series)
+    if n < 2:
+        return 0.0
+    mt = sum(t for t, _ in series) / n
+    mr = sum(r for _, r in series) / n
+    var = sum((t - mt) ** 2 for t, _ in series)
+    if var == 0:
+        return 0.0
+    cov = sum((t - mt) * (r - mr) for t, r in series)
+    return cov / var * 60.0 / 1024.0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=10.0)
+    parser.add_argument("--interval", type=float, default=10.0, help="RSS sampling period, s")
+    parser.add_argument("--controller", default="lqr")
+    parser.add_argument("--scenario", default="constant_periodic_step")
+    parser.add_argument("--tolerance-mb", type=float, default=5.0,
+                        help="allowed growth per process over the second half, MB")
+    parser.add_argument("--out", default=None, help="result JSON (default bench/results/...)")
+    parser.add_argument("--keep-bag", action="store_true")
+    args = parser.parse_args(argv)
+    for exe in ("plant_node", "reference_node", "controller_node", "recorder_node"):
+        if not (BIN / exe).exists():
+            print(f"soak: {exe} is not installed in {BIN}", file=sys.stderr)
+            return 2
+
+    duration_s = args.minutes * 60.0
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    out = Path(args.out) if args.out else ROOT / "bench" / "results" / f"soak_{stamp}.json"
+    workdir = Path(tempfile.mkdtemp(prefix="rfl_soak_"))
+    bag = workdir / "bag"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1",
+           "ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID", str(random.randint(20, 200))),
+           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+
+    def node(exe: str, *params: str) -> list[str]:
+        return [str(BIN / exe), "--ros-args", *[a for p in params for a in ("-p", p)]]
+
+    procs = {
+        "recorder": Proc("recorder", node("recorder_node", f"output:={bag}"), env),
+        "reference": Proc("reference", node("reference_node", f"scenario:={args.scenario}",
+                                            "mode:=realtime"), env),
+        "controller": Proc("controller", node("controller_node",
+                                              f"controller:={args.controller}",
+                                              "mode:=realtime"), env),
+        "plant": Proc("plant", node("plant_node", "mode:=realtime", f"duration_s:={duration_s}",
+                                    "min_subscribers:=3", "shutdown_when_done:=true"), env),
+    }
+    series: dict[str, list[tuple[float, float]]] = {name: [] for name in procs}
+    t0 = time.monotonic()
+    print(f"soak: {args.minutes:g} min real time, RSS every {args.interval:g} s -> {out}",
+          flush=True)
+    try:
+        deadline = t0 + duration_s + 60.0  # start-up and the plant's own end
+        next_sample = t0
+        while time.monotonic() < deadline and procs["plant"].p.poll() is None:
+            now = time.monotonic()
+            if now >= next_sample:
+                for name, proc in procs.items():
+                    value = rss_kb(proc.p.pid)
+                    if value is not None:
+                        series[name].append((round(now - t0, 2), value))
+                next_sample += args.interval
+                line = ", ".join(f"{n} {s[-1][1] / 1024:.1f}" for n, s in series.items() if s)
+                print(f"  t={now - t0:6.0f} s  RSS MB: {line}", flush=True)
+            time.sleep(min(0.5, max(0.0, next_sample - time.monotonic())))
+    finally:
+        codes = {name: procs[name].stop()
+                 for name in ("plant", "controller", "reference", "recorder")}
+
+    from rfl_msgs_tools.bag_io import bag_info
+
+    try:
+        counts = {t: m["count"] for t, m in bag_info(bag).topics.items()}
+        bag_ok = True
+    except ValueError as exc:
+        counts, bag_ok = {"error": str(exc)}, False
+    half = duration_s / 2
+    report: dict[str, dict] = {}
+    flat = True
+    for name, points in series.items():
+        late = [(t, r) for t, r in points if t >= half]
+        slope = slope_mb_per_min(late)
+        growth_fit = slope * (duration_s - half) / 60.0
+        growth_obs = (max(r for _, r in late) - late[0][1]) / 1024 if late else 0.0
+        ok = bool(late) and growth_fit < args.tolerance_mb and growth_obs < args.tolerance_mb
+        flat &= ok
+        report[name] = {
+            "rss_mb_first": points[0][1] / 1024 if points else None,
+            "rss_mb_at_half": late[0][1] / 1024 if late else None,
+            "rss_mb_last": points[-1][1] / 1024 if points else None,
+            "rss_mb_max": max(r for _, r in points) / 1024 if points else None,
+            "slope_mb_per_min_second_half": round(slope, 4),
+            "growth_mb_second_half_fit": round(growth_fit, 3),
+            "growth_mb_second_half_observed": round(growth_obs, 3),
+            "flat": ok,
+            "exit_code": codes[name],
+        }
+    plant_final = next((line for line in reversed(procs["plant"].lines)
+                        if "finished after" in line), None)
+    result = {
+        "benchmark": "soak",
+        "utc": stamp,
+        "minutes": args.minutes,
+        "interval_s": args.interval,
+        "controller": args.controller,
+        "scenario": args.scenario,
+        "tolerance_mb": args.tolerance_mb,
+        "machine": {"python": platform.python_version(), "platform": platform.platform(),
+                    "cpus": os.cpu_count(), "load_avg": os.getloadavg()},
+        "flat": flat and bag_ok,
+        "processes": report,
+        "plant_final_line": plant_final,
+        "bag_counts": counts,
+        "bag_closed": bag_ok,
+        "rss_kb_series": {name: points for name, points in series.items()},
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    if not args.keep_bag:
+        shutil.rmtree(workdir, ignore_errors=True)
+    for name, r in report.items():
+        print(f"soak: {name:<10} RSS {r['rss_mb_first']:.1f} -> {r['rss_mb_last']:.1f} MB, "
+              f"second half {r['slope_mb_per_min_second_half']:+.3f} MB/min "
+              f"({'flat' if r['flat'] else 'GROWING'})")
+    print(f"soak: bag {counts}; {plant_final}")
+    print(f"soak: {'memory flat' if result['flat'] else 'NOT flat'} -> {out}")
+    return 0 if result["flat"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,432 @@
+"""Fault injection through the real node graph (issue 6).
+
+Every node under test runs as its own process (the installed executables), started and ended
+by the test: a controller killed mid-run in real time, a lock-step controller that dies, a
+recorder killed with SIGKILL and its bag repaired, dropped and NaN commands from a test node,
+and SIGINT of a real-time ``rfl hil`` run. Processes are ended with SIGINT/SIGTERM (clean DDS
+shutdown); the one SIGKILL'd recorder uses UDP only (:data:`UDP_ONLY`), so it leaves nothing in
+/dev/shm.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rfl_msgs_tools.bag_io import bag_info, read_run
+
+pytestmark = pytest.mark.graph
+BIN = Path(sys.executable).parent
+STOP_TIMEOUT_S = 15.0
+#: Environment of the process killed with SIGKILL: UDP transport only, so it holds no Fast DDS
+#: shared-memory segment that would stay in /dev/shm. (With ROS_AUTOMATIC_DISCOVERY_RANGE
+#: LOCALHOST, rmw_fastrtps configures shared memory itself and ignores the variable.)
+UDP_ONLY = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+START_TIMEOUT_S = 60.0
+
+
+class Proc:
+    """A node process; its stderr lines are collected (and one may be waited for)."""
+
+    def __init__(self, args: list[str], env: dict[str, str] | None = None) -> None:
+        self.lines: list[str] = []
+        self._cond = threading.Condition()
+        self.p = subprocess.Popen(
+            args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
+        )
+        self.stdout = ""
+        threading.Thread(target=self._read, daemon=True).start()
+        threading.Thread(target=self._read_stdout, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.p.stderr is not None
+        for line in self.p.stderr:
+            with self._cond:
+                self.lines.append(line)
+                self._cond.notify_all()
+
+    def _read_stdout(self) -> None:
+        assert self.p.stdout is not None
+        self.stdout = self.p.stdout.read()
+
+    def wait_for(self, text: str, timeout: float = START_TIMEOUT_S) -> str:
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                for line in self.lines:
+                    if text in line:
+                        return line
+                left = deadline - time.monotonic()
+                if left <= 0 or self.p.poll() is not None and not self._more(text):
+                    raise AssertionError(f"no {text!r} in:\n{self.log}")
+                self._cond.wait(min(left, 0.1))
+
+    def _more(self, text: str) -> bool:
+        return any(text in line for line in self.lines)
+
+    @property
+    def log(self) -> str:
+        return "".join(self.lines[-30:])
+
+    def grep(self, text: str) -> list[str]:
+        return [line for line in self.lines if text in line]
+
+    def stop(self, sig: int = signal.SIGINT) -> int:
+        if self.p.poll() is None:
+            self.p.send_signal(sig)
+            try:
+                self.p.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+        return self.p.returncode
+
+
+def node(exe: str, *params: str) -> list[str]:
+    path = BIN / exe
+    if not path.exists():
+        pytest.skip(f"{exe} is not installed in {BIN}")
+    return [str(path), "--ros-args", *[a for p in params for a in ("-p", p)]]
+
+
+class GraphNode:
+    """An rclpy node in the test process, spun in a thread: observer or stand-in controller.
+
+    ``reply(k)`` (optional) maps each received sample index to the command to publish, or None
+    to drop it. ``samples`` holds (monotonic time, k) of every joint_states message received,
+    ``efforts`` their effort[0]; with ``watch_commands`` ``commands`` holds the receive times
+    of the /rfl/voltage messages.
+    """
+
+    def __init__(self, lockstep: bool, reply=None, watch_commands: bool = False) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64
+
+        from rfl_plant_sim.ros_common import rfl_qos
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("rfl_fault_injector", context=self.context)
+        qos = rfl_qos(lockstep)
+        self.samples: list[tuple[float, int]] = []
+        self.efforts: list[float] = []
+        self.commands: list[float] = []
+        self.reply = reply
+        self.pub = self.node.create_publisher(Float64, "/rfl/voltage", qos) if reply else None
+        self._out = Float64()
+        self.node.create_subscription(JointState, "/rfl/joint_states", self._on_state, qos)
+        if watch_commands:
+            self.node.create_subscription(
+                Float64, "/rfl/voltage", lambda _m: self.commands.append(time.monotonic()), qos
+            )
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._running = True
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _on_state(self, msg) -> None:
+        k = round((msg.header.stamp.sec * 1e9 + msg.header.stamp.nanosec) / 2e6)
+        self.samples.append((time.monotonic(), k))
+        self.efforts.append(msg.effort[0])
+        if self.reply is not None:
+            value = self.reply(k)
+            if value is not None:
+                self._out.data = float(value)
+                self.pub.publish(self._out)
+
+    def _spin(self) -> None:
+        while self._running:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def wait_samples(self, n: int, timeout: float = START_TIMEOUT_S) -> float:
+        deadline = time.monotonic() + timeout
+        while len(self.samples) < n:
+            if time.monotonic() > deadline:
+                raise AssertionError(f"only {len(self.samples)} samples arrived")
+            time.sleep(0.005)
+        return self.samples[n - 1][0]
+
+    def close(self) -> None:
+        import rclpy
+
+        self._running = False
+        self._thread.join(5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def efforts(bag: Path) -> np.ndarray:
+    """effort[0] of every joint_states sample: the voltage applied over the previous sample."""
+    return read_run(bag).u_prev_v
+
+
+def test_realtime_controller_killed_mid_run(tmp_path) -> None:
+    """The plant keeps stepping at 500 Hz and applies the safe voltage ~50 ms after the
+    controller's last command; SIGTERM closes the recorder's bag."""
+    bag = tmp_path / "bag"
+    observer = None
+    procs = [
+        Proc(node("recorder_node", f"output:={bag}")),
+        Proc(node("reference_node", "scenario:=step", "mode:=realtime")),
+    ]
+    ctrl = Proc(node("controller_node", "controller:=lqr", "mode:=realtime"))
+    plant = Proc(node("plant_node", "mode:=realtime", "duration_s:=4.0", "min_subscribers:=4",
+                      "safe_voltage_v:=0.25", "shutdown_when_done:=true"))
+    try:
+        observer = GraphNode(lockstep=False, watch_commands=True)
+        observer.wait_samples(1000)  # 2 s into the run (1 s after the step)
+        assert ctrl.stop() in (0, -signal.SIGINT)  # the controller dies (cleanly)
+        plant.wait_for("finished after", timeout=30)
+        assert plant.p.wait(STOP_TIMEOUT_S) == 0  # a real-time trip is not a fault
+        time.sleep(0.2)
+        samples, seen_efforts = list(observer.samples), list(observer.efforts)
+        commands = list(observer.commands)
+    finally:
+        if observer is not None:
+            observer.close()
+        for p in [plant, ctrl, *procs]:
+            p.stop(signal.SIGTERM)
+    info = bag_info(bag)  # closed on SIGTERM: standard readers open it
+    assert info.topics["/rfl/joint_states"]["count"] == 2000
+    u = efforts(bag)
+    assert np.all(np.isfinite(u))
+    first_safe = int(np.flatnonzero(u != 0.25)[-1]) + 1  # safe from here to the end
+    assert 1000 <= first_safe <= 1300
+    # The recorder records the commands it received: those sent before it discovered the
+    # controller are lost in real time (volatile QoS), none after the controller died.
+    assert 0 < info.topics["/rfl/voltage"]["count"] <= first_safe, info.topics
+    # reaction: from the controller's last command to the first sample stepped with the safe
+    # voltage, both on the observer's receive clock
+    seen = dict(zip((k for _t, k in samples), zip((t for t, _k in samples), seen_efforts)))
+    t_first_safe, effort = seen[first_safe]
+    assert effort == 0.25
+    reaction_s = t_first_safe - commands[-1]  # the observer's receive jitter included
+    assert 0.03 <= reaction_s <= 0.15, reaction_s
+    trips = plant.grep("watchdog: no command")
+    assert len(trips) == 1 and not plant.grep("resumed")
+    silent_ms = float(re.search(r"no command for ([\d.]+) ms", trips[0]).group(1))
+    assert 50.0 < silent_ms <= 100.0  # the plant's own measure of the silence at the trip
+    print(f"watchdog reaction: {silent_ms:.1f} ms of silence at the trip (plant), "
+          f"{reaction_s * 1e3:.0f} ms from the last command to the first safe sample (observer)")
+
+
+def test_sigint_to_the_whole_graph_loses_no_sample(tmp_path) -> None:
+    """Ctrl-C in a launch terminal signals every process at once: the recorder drains what was
+    delivered before closing, so its bag holds every sample the plant published."""
+    bag = tmp_path / "bag"
+    recorder = Proc(node("recorder_node", f"output:={bag}"))
+    others = [
+        Proc(node("reference_node", "scenario:=step", "mode:=realtime")),
+        Proc(node("controller_node", "controller:=lqr", "mode:=realtime")),
+    ]
+    plant = Proc(node("plant_node", "mode:=realtime", "min_subscribers:=4"))
+    observer = None
+    try:
+        observer = GraphNode(lockstep=False)
+        observer.wait_samples(750)
+        observer.close()
+        observer = None
+        for p in [plant, *others, recorder]:
+            p.p.send_signal(signal.SIGINT)
+        codes = [p.p.wait(STOP_TIMEOUT_S) for p in [plant, *others, recorder]]
+    finally:
+        if observer is not None:
+            observer.close()
+        for p in [plant, *others, recorder]:
+            p.stop()
+    assert codes == [0, 0, 0, 0], codes
+    final = plant.wait_for("finished after", timeout=5)  # logged at shutdown
+    published = int(re.search(r"finished after (\d+) samples", final).group(1)) + 1
+    assert bag_info(bag).topics["/rfl/joint_states"]["count"] == published
+
+
+def test_lockstep_dead_controller_ends_the_run(tmp_path) -> None:
+    """In lock-step the plant cannot step without commands: its watchdog (1 s) ends the run
+    with one clear error line and exit code 1; the recorder's bag is closed and complete."""
+    bag = tmp_path / "bag"
+    recorder = Proc(node("recorder_node", f"output:={bag}", "lockstep:=true",
+                         "use_sim_time:=true"))
+    reference = Proc(node("reference_node", "scenario:=step", "mode:=lockstep"))
+    ctrl = Proc(node("controller_node", "controller:=lqr", "mode:=lockstep"))
+    plant = Proc(node("plant_node", "mode:=lockstep", "duration_s:=600.0",
+                      "min_subscribers:=3", "shutdown_when_done:=true"))
+    observer = None
+    try:
+        observer = GraphNode(lockstep=True)
+        observer.wait_samples(500)
+        t_kill = time.monotonic()
+        ctrl.stop()
+        line = plant.wait_for("lock-step watchdog", timeout=30)
+        assert plant.p.wait(STOP_TIMEOUT_S) == 1
+        t_end = time.monotonic()
+    finally:
+        if observer is not None:
+            observer.close()
+        for p in (plant, ctrl, reference):
+            p.stop()
+        recorder.stop()
+    assert "[ERROR]" in line and "(is the controller alive?)" in line
+    assert "Traceback" not in "".join(plant.lines)
+    assert 0.9 <= t_end - t_kill <= 6.0
+    k = int(re.search(r"no command for sample (\d+)", line).group(1))
+    run = read_run(bag)  # closed on SIGINT after the plant ended
+    assert run.n_samples == k + 1  # every sample up to the stall
+    assert np.all(np.diff(run.t_s) > 0)
+
+
+def test_recorder_sigkill_then_repair(tmp_path) -> None:
+    """A SIGKILL'd recorder leaves a bag without footer or metadata that `rfl bag repair`
+    recovers up to about the kill (chunks reach the disk every 0.5 s)."""
+    bag = tmp_path / "bag"
+    recorder = Proc(node("recorder_node", f"output:={bag}", "lockstep:=true",
+                         "use_sim_time:=true"), env=UDP_ONLY)
+    procs = [
+        Proc(node("reference_node", "scenario:=step", "mode:=lockstep")),
+        Proc(node("controller_node", "controller:=lqr", "mode:=lockstep")),
+        Proc(node("plant_node", "mode:=lockstep", "duration_s:=600.0", "min_subscribers:=3",
+                  "shutdown_when_done:=true")),
+    ]
+    observer = None
+    try:
+        observer = GraphNode(lockstep=True)
+        t0 = observer.wait_samples(1)
+        time.sleep(max(0.0, t0 + 3.0 - time.monotonic()))
+        recorder.p.kill()
+        t_kill = time.monotonic()
+        recorder.p.wait(STOP_TIMEOUT_S)
+        samples = list(observer.samples)
+    finally:
+        if observer is not None:
+            observer.close()
+        for p in reversed(procs):
+            p.stop()
+        recorder.stop()
+    assert not (bag / "metadata.yaml").exists()
+    r = subprocess.run([sys.executable, "-m", "rfl_msgs_tools.cli", "bag", "repair", str(bag),
+                        "--out", str(tmp_path / "repaired")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    run = read_run(tmp_path / "repaired")
+    k_seen = max(k for t, k in samples if t <= t_kill)
+    assert k_seen > 500  # the run was well under way
+    assert np.allclose(np.diff(run.t_s), 0.002)  # contiguous from sample 0
+    k_recovered = run.n_samples - 1
+    t_recovered = min(t for t, k in samples if k >= k_recovered)
+    lost_s = t_kill - t_recovered
+    print(f"SIGKILL lost {k_seen - k_recovered} samples = {lost_s:.2f} s of wall time "
+          f"({k_recovered + 1} recovered)")
+    assert lost_s <= 1.0, (lost_s, k_seen, k_recovered)
+
+
+def test_dropped_and_nan_commands_in_real_time(tmp_path) -> None:
+    """A stand-in controller drops every 10th command, sends NaN for 10 samples and goes
+    silent for 400 ms: the plant holds the last good command, counts, trips, resumes.
+
+    The stand-in runs in the test process; on a loaded machine it may itself stall for more than
+    50 ms, which the plant rightly answers with the safe voltage: the checks allow extra trips.
+    """
+    bag = tmp_path / "bag"
+
+    def command(k: int) -> float:
+        return 0.5 + 0.001 * (k % 100)
+
+    def reply(k: int) -> float | None:
+        if 500 <= k < 700:
+            return None  # 400 ms silence
+        if 400 <= k < 410:
+            return math.nan
+        if k % 10 == 5:
+            return None  # dropped
+        return command(k)
+
+    recorder = Proc(node("recorder_node", f"output:={bag}",
+                         "topics:=['/rfl/joint_states', '/rfl/voltage']"))
+    plant = Proc(node("plant_node", "mode:=realtime", "duration_s:=2.0", "min_subscribers:=2",
+                      "safe_voltage_v:=-0.5", "shutdown_when_done:=true"))
+    injector = None
+    try:
+        injector = GraphNode(lockstep=False, reply=reply)
+        final = plant.wait_for("finished after", timeout=60)
+        assert plant.p.wait(STOP_TIMEOUT_S) == 0
+    finally:
+        if injector is not None:
+            injector.close()
+        plant.stop()
+        recorder.stop()
+    u = efforts(bag)
+    assert u.size == 1000 and np.all(np.isfinite(u))
+    sent = [command(k) for k in range(100)]
+    assert np.all(np.isin(u, [*sent, 0.0, -0.5]))  # a command it was sent, or the safe voltage
+    began = int(np.flatnonzero(np.isin(u, sent))[0])  # the first command applied
+    assert began < 250  # before it the plant applied the safe voltage (DDS still connecting)
+    assert np.all(u[580:701] == -0.5)  # the silence: safe voltage after the watchdog time
+    assert np.any(np.isin(u[702:800], sent))  # and the commands resumed
+    # the NaN commands for samples 400..409 were ignored: the good u(399) stayed applied over
+    # them (wherever the stand-in's lag put them), and no command of 400..409 was ever applied
+    window = u[350:480]
+    assert np.count_nonzero(window == command(399)) >= 9, window
+    assert not np.any(np.isin(window, [command(k) for k in range(400, 410)]))
+    counts = {name: int(v) for name, v in re.findall(
+        r"(late commands|non-finite commands|watchdog trips) (\d+)", final)}
+    assert counts["non-finite commands"] == 10
+    assert counts["watchdog trips"] >= 1 and plant.grep("commands resumed")
+    assert counts["late commands"] >= 50 + 200  # ~50 drops, 10 NaN and the silence
+    assert len(plant.grep("ignoring non-finite command")) == 1  # logged once
+
+
+def test_sigint_of_a_realtime_hil_run_keeps_every_sample(tmp_path) -> None:
+    """Done-when: SIGINT into a real-time `rfl hil` run leaves a closed bag that mcap +
+    mcap_ros2 and rosbags read, holding every sample published before the signal."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+
+    bag = tmp_path / "bag"
+    hil = Proc([sys.executable, "-m", "rfl_msgs_tools.cli", "hil", "--controller", "lqr",
+                "--scenario", "step", "--mode", "realtime", "--out", str(bag)])
+    try:
+        hil.wait_for("rfl hil: running")
+        t_start = time.monotonic()
+        time.sleep(3.0)
+        hil.p.send_signal(signal.SIGINT)
+        t_signal = time.monotonic() - t_start
+        assert hil.p.wait(30) == 130
+    finally:
+        hil.stop()
+    final = hil.wait_for("finished after", timeout=5)
+    published = int(re.search(r"finished after (\d+) samples", final).group(1)) + 1
+    # mcap + mcap_ros2
+    stamps = []
+    with open(next(bag.glob("*.mcap")), "rb") as fh:
+        for _s, channel, _m, msg in make_reader(
+            fh, decoder_factories=[DecoderFactory()]
+        ).iter_decoded_messages(topics=["/rfl/joint_states"]):
+            stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+    # rosbags
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == "/rfl/joint_states"]
+        n_rosbags = sum(1 for _ in reader.messages(connections=conns))
+    assert len(stamps) == n_rosbags == published  # every sample up to the signal
+    assert np.all(np.diff(np.sort(stamps)) == 2_000_000)  # contiguous
+    expected = t_signal / 0.002
+    print(f"SIGINT after {t_signal:.2f} s: {published} samples published and recorded "
+          f"({expected:.0f} at 500 Hz)")
+    # The count matches the time to the signal; a loaded machine makes the plant re-anchor its
+    # deadlines when it falls 10 periods behind (fewer samples, none lost): 15 % tolerance.
+    assert abs(published - expected) <= 0.15 * expected, (published, expected)
+    assert "(interrupted)" in hil.stdout

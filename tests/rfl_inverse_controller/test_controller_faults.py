@@ -1,0 +1,107 @@
+"""The controller node's fault handling (issue 6), driven by hand without spinning.
+
+Before the first reference, non-finite and malformed inputs, and a sidecar/ONNX mismatch at
+start-up of the executable (one line, exit code 2, no traceback).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from sensor_msgs.msg import JointState
+
+from rfl_inverse_controller.policy import models_dir
+
+pytestmark = pytest.mark.graph  # builds rclpy nodes (no DDS traffic is needed)
+DT_NS = 2_000_000
+
+
+@pytest.fixture
+def controller():
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from rfl_inverse_controller.controller_node import ControllerNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = ControllerNode(
+        context=ctx,
+        parameter_overrides=[Parameter("controller", value="lqr"),
+                             Parameter("mode", value="realtime"),
+                             Parameter("stats_period_s", value=0.0)],
+    )
+    sent: list[float] = []
+    node.pub.publish = lambda msg: sent.append(msg.data)  # type: ignore[method-assign]
+    node.sent = sent  # type: ignore[attr-defined]
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
+def state(k: int, theta: float = 0.0, n: int = 2) -> JointState:
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * DT_NS, 1_000_000_000)
+    msg.position = [theta, 0.0][:n]
+    msg.velocity = [0.0, 0.0][:n]
+    msg.effort = [0.0, 0.0][:n]
+    return msg
+
+
+def reference(k: int, value_rad: float) -> JointState:
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * DT_NS, 1_000_000_000)
+    msg.position = [value_rad]
+    return msg
+
+
+def test_zero_volts_before_the_first_reference(controller) -> None:
+    for k in range(5):
+        controller._on_state(state(k))
+    assert controller.sent == [0.0] * 5
+    assert controller.core.steps == 0  # the window stays empty
+    controller._on_reference(reference(5, math.radians(20.0)))
+    controller._on_state(state(5))
+    assert controller.sent[-1] != 0.0 and controller.core.steps == 1
+
+
+def test_non_finite_and_malformed_inputs_hold_the_last_output(controller) -> None:
+    for k in range(40):
+        controller._on_reference(reference(k, math.radians(20.0)))
+    for k in range(10):
+        controller._on_state(state(k))
+    good = controller.sent[-1]
+    assert math.isfinite(good) and good != 0.0
+    controller._on_state(state(10, theta=math.nan))
+    controller._on_state(state(11, n=1))  # malformed: one position only
+    controller._on_reference(reference(12, math.nan))
+    controller._on_state(state(12))  # reference NaN
+    assert controller.sent[-3:] == [good, good, good]
+    assert controller.non_finite_inputs == 3 and controller._non_finite_logged
+    controller._on_state(state(13, theta=0.1))  # good again: the controller computes anew
+    assert controller.sent[-1] != good and controller.non_finite_inputs == 3
+    controller._on_reference(JointState())  # no position at all: stored as NaN, no crash
+
+
+def test_mismatched_sidecar_fails_at_start_with_one_line(tmp_path: Path) -> None:
+    exe = Path(sys.executable).parent / "controller_node"
+    if not exe.exists():
+        pytest.skip("controller_node is not installed")
+    shutil.copy(models_dir() / "lqr.onnx", tmp_path / "lqr.onnx")
+    side = json.loads((models_dir() / "lqr.json").read_text())
+    side["regressor"]["terms"] = side["regressor"]["terms"][:5]
+    side["regressor"]["length"] = 5
+    (tmp_path / "lqr.json").write_text(json.dumps(side))
+    r = subprocess.run([str(exe), "--ros-args", "-p", f"controller:={tmp_path / 'lqr.json'}"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "cannot start" in lines[0]
+    assert "5 terms but lqr.onnx takes 6 inputs" in lines[0]

@@ -1,0 +1,234 @@
+"""The plant node's fault handling (issue 6), driven by hand: no spinning, a fake wall clock.
+
+Watchdog (real time and lock-step), non-finite commands, the alpha safety limit. The graph-level
+versions with real processes are in tests/graph/test_faults.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from std_msgs.msg import Float64
+
+pytestmark = pytest.mark.graph  # builds rclpy nodes (no DDS traffic is needed)
+
+
+class FakeClock:
+    """Stands in for time.monotonic inside the plant node."""
+
+    def __init__(self) -> None:
+        self.t = 1000.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+@pytest.fixture
+def context():
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture
+def clock(monkeypatch):
+    from rfl_plant_sim import plant_node
+
+    fake = FakeClock()
+    monkeypatch.setattr(plant_node.time, "monotonic", fake)
+    return fake
+
+
+def make_plant(context, **params):
+    from rclpy.parameter import Parameter
+
+    from rfl_plant_sim.plant_node import PlantNode
+
+    defaults = {"autostart": False, "tick_source": "timer", "stats_period_s": 0.0}
+    overrides = [Parameter(k, value=v) for k, v in {**defaults, **params}.items()]
+    plant = PlantNode(context=context, parameter_overrides=overrides)
+    published: list[tuple[int, float, float]] = []  # (k, alpha rad, effort[0] V)
+
+    def capture(msg) -> None:
+        k = round((msg.header.stamp.sec * 1e9 + msg.header.stamp.nanosec) / plant.dt_ns)
+        published.append((k, msg.position[1], msg.effort[0]))
+
+    plant.pub_state.publish = capture  # type: ignore[method-assign]
+    plant.published = published  # type: ignore[attr-defined]
+    return plant
+
+
+def command(plant, value: float) -> None:
+    plant._on_voltage(Float64(data=value))
+
+
+def test_realtime_watchdog_applies_safe_voltage_and_resumes(context, clock) -> None:
+    plant = make_plant(context, mode="realtime", safe_voltage_v=-0.5)
+    try:
+        assert plant.watchdog_s == 0.05  # the real-time default
+        plant.start()
+        for _ in range(10):  # a healthy controller: a command per 2 ms tick
+            command(plant, 1.0)
+            clock.t += 0.002
+            plant._on_tick()
+        assert plant.published[-1][2] == 1.0 and plant.watchdog_trips == 0
+        # the controller goes silent: the held 1 V stays until 50 ms have passed
+        efforts = []
+        for _ in range(40):
+            clock.t += 0.002
+            plant._on_tick()
+            efforts.append(plant.published[-1][2])
+        held = efforts.index(-0.5)
+        assert all(e == 1.0 for e in efforts[:held]) and all(e == -0.5 for e in efforts[held:])
+        assert 0.05 <= (held + 1) * 0.002 <= 0.054  # trips on the first tick past 50 ms
+        assert plant.watchdog_trips == 1 and plant.watchdog_active
+        assert plant.watchdog_samples == 40 - held
+        # commands return: the next tick applies them again
+        command(plant, 2.0)
+        clock.t += 0.002
+        plant._on_tick()
+        assert plant.published[-1][2] == 2.0 and not plant.watchdog_active
+        assert plant.watchdog_trips == 1 and not plant.finished and plant.fault is None
+    finally:
+        plant.destroy_node()
+
+
+def test_a_stall_of_the_plants_own_process_is_not_a_silent_controller(context, clock) -> None:
+    plant = make_plant(context, mode="realtime")
+    try:
+        plant.start()
+        command(plant, 1.0)
+        clock.t += 0.002
+        plant._on_tick()
+        clock.t += 0.08  # the whole process stalled: no tick, no command for 80 ms
+        for _ in range(10):  # the plant catches up (a burst of ticks) before commands arrive
+            plant._on_tick()
+        command(plant, 1.0)
+        clock.t += 0.002
+        plant._on_tick()
+        assert plant.watchdog_trips == 0 and plant.published[-1][2] == 1.0
+        for _ in range(30):  # but a controller silent for 50 ms of ticking plant trips it
+            clock.t += 0.002
+            plant._on_tick()
+        assert plant.watchdog_trips == 1
+    finally:
+        plant.destroy_node()
+
+
+def test_realtime_non_finite_commands_are_ignored(context, clock) -> None:
+    plant = make_plant(context, mode="realtime")
+    try:
+        plant.start()
+        command(plant, 1.5)
+        clock.t += 0.002
+        plant._on_tick()
+        for bad in (math.nan, math.inf, -math.inf):
+            command(plant, bad)
+            clock.t += 0.002
+            plant._on_tick()
+        assert [p[2] for p in plant.published[1:]] == [1.5] * 4  # the last good one is held
+        assert plant.non_finite_commands == 3
+        assert plant.sim.non_finite_commands == 0  # nothing non-finite reached the model
+        # ignored commands do not feed the watchdog: NaN only for 50 ms trips it
+        for _ in range(30):
+            command(plant, math.nan)
+            clock.t += 0.002
+            plant._on_tick()
+        assert plant.watchdog_trips == 1 and plant.published[-1][2] == 0.0
+    finally:
+        plant.destroy_node()
+
+
+def test_lockstep_non_finite_command_steps_with_last_good(context, clock) -> None:
+    plant = make_plant(context, mode="lockstep")
+    try:
+        assert plant.watchdog_s == 1.0  # the lock-step default
+        plant.start()
+        command(plant, math.nan)  # before any good command: 0 V
+        command(plant, 0.7)
+        command(plant, math.nan)
+        command(plant, 0.9)
+        assert [p[2] for p in plant.published] == [0.0, 0.0, 0.7, 0.7, 0.9]
+        assert plant.sim.k == 4 and plant.non_finite_commands == 2
+    finally:
+        plant.destroy_node()
+
+
+def test_lockstep_watchdog_ends_the_run(context, clock) -> None:
+    plant = make_plant(context, mode="lockstep")
+    try:
+        plant.start()
+        plant._check_lockstep_watchdog()  # arms the watchdog at sample 0
+        command(plant, 0.5)
+        clock.t += 0.9
+        plant._check_lockstep_watchdog()
+        assert not plant.finished
+        clock.t += 0.2
+        plant._check_lockstep_watchdog()
+        assert plant.finished and plant.fault_kind == "watchdog"
+        assert "no command for sample 1 within 1 s" in plant.fault
+        command(plant, 0.5)  # too late: ignored
+        assert plant.sim.k == 1 and plant.ignored_commands == 1
+    finally:
+        plant.destroy_node()
+
+
+def test_watchdog_parameter(context, clock) -> None:
+    plant = make_plant(context, mode="realtime", watchdog_s=0.2)
+    assert plant.watchdog_s == 0.2
+    plant.destroy_node()
+    plant = make_plant(context, mode="lockstep", watchdog_s=-1.0)  # disabled
+    assert plant.watchdog_s == math.inf and plant._watchdog_timer is None
+    plant.destroy_node()
+
+
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_alpha_limit_applies_safe_voltage_and_stops(context, clock, mode: str) -> None:
+    plant = make_plant(context, mode=mode, alpha_limit_rad=0.002, safe_voltage_v=0.25)
+    try:
+        plant.start()
+        for _ in range(500):
+            command(plant, 10.0)
+            if mode == "realtime":
+                clock.t += 0.002
+                plant._on_tick()
+            if plant.finished:
+                break
+        assert plant.finished and plant.fault_kind == "alpha_limit"
+        assert "alpha limit" in plant.fault and "0.002 rad" in plant.fault
+        (k_trip, alpha_trip, _), (k_last, _, effort_last) = plant.published[-2:]
+        assert abs(alpha_trip) > 0.002 and k_last == k_trip + 1
+        assert effort_last == 0.25  # the step after the trip applied the safe voltage
+        assert all(abs(a) <= 0.002 for _, a, _ in plant.published[:-2])
+    finally:
+        plant.destroy_node()
+
+
+def test_alpha_limit_default_and_disabled(context, clock) -> None:
+    plant = make_plant(context, mode="lockstep")
+    assert plant.alpha_limit_rad == 0.15
+    plant.destroy_node()
+    plant = make_plant(context, mode="lockstep", alpha_limit_rad=0.0)
+    try:
+        plant.start()
+        for _ in range(300):
+            command(plant, 10.0)
+        assert not plant.finished and plant.sim.k == 300
+    finally:
+        plant.destroy_node()
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"safe_voltage_v": 12.0}, "safe_voltage_v must lie within"),
+        ({"alpha_limit_rad": -0.1}, "alpha_limit_rad must be >= 0"),
+    ],
+)
+def test_fault_parameters_are_checked(context, params, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        make_plant(context, **params)
