@@ -146,7 +146,66 @@ def campaign_tables(runs: Sequence[dict[str, Any]], paper: dict[str, Any]) -> li
             ("controller", "b1", "a1", "a2", "poles", "pole magnitudes", "fit [%]", "verdict", "paper"),
             tuple(rows),
         ))
+    certificates = _certificate_table(runs)
+    if certificates is not None:
+        tables.append(certificates)
     return tables
+
+
+def _add_certificate(entry: dict[str, Any], controller: str, ref_deg: Any) -> None:
+    """Put the local stability certificate beside the BIBO fit (issue 7, point 5)."""
+    from rfl_msgs_tools.certificate import CertificateError, certificate_record
+
+    finals = np.asarray(ref_deg)[np.isfinite(ref_deg)]
+    try:
+        entry["certificate"] = certificate_record(controller, theta_ref_deg=float(finals[-1]))
+    except (CertificateError, ValueError, IndexError, np.linalg.LinAlgError) as exc:
+        entry["certificate"] = None
+        entry["certificate_error"] = str(exc)
+
+
+def _gain_margin_cell(m: dict[str, Any]) -> str:
+    if m.get("valid") is False:  # unstable at the operating point: no gain margin
+        return "—"
+    if m.get("gain_margin_db") is not None:
+        return f"{m['gain_margin_db']:.2f}"
+    if m.get("lower_gain_margin_db") is not None:
+        return f"{m['lower_gain_margin_db']:.2f} (lower)"
+    return "∞"
+
+
+def _certificate_table(runs: Sequence[dict[str, Any]]) -> Table | None:
+    """Spectral radius and margins of the linearised loop beside the BIBO pole magnitudes."""
+    rows = []
+    for run in runs:
+        cert = run.get("certificate")
+        if run["scenario"] != "step" or not cert:
+            continue
+        m, origin, bibo = cert["margins"], cert.get("origin") or {}, run.get("bibo") or {}
+        rows.append((
+            run["controller"], f"{cert['operating_point']['theta_ref_deg']:g}",
+            f"{cert['spectral_radius']:.6f}", "stable" if cert["stable"] else "NOT stable",
+            _gain_margin_cell(m),
+            _num(m.get("phase_margin_deg"), 1), _num(m.get("delay_margin_samples") if m.get("valid", True) else None, 1),
+            _num(m.get("stability_margin"), 3),
+            _num(origin.get("spectral_radius"), 6),
+            ", ".join(f"{x:.4f}" for x in bibo.get("pole_magnitudes", [])) or "—",
+            cert["jacobian"]["method"]))
+    if not rows:
+        return None
+    return Table(
+        "Local stability certificate (linearised closed loop) beside the BIBO fit, step",
+        ("controller", "θ_ref [°]", "ρ", "verdict", "GM [dB]", "PM [°]",
+         "delay margin [samples]", "modulus margin", "ρ at origin", "BIBO pole magnitudes",
+         "∂u/∂φ"),
+        tuple(rows),
+        note="ρ: spectral radius of the closed loop linearised at the equilibrium for the "
+             "step's final reference (plant state, the regressor's delayed signals); margins "
+             "of the loop broken at the plant input over the Nyquist range "
+             "(rfl_msgs_tools.certificate); PM the smallest over the gain crossovers; modulus "
+             "margin = min over frequency of the distance of L to -1; GM — for a loop "
+             "unstable at the operating point.",
+    )
 
 
 def _is_neural(kind: str) -> bool:
@@ -179,7 +238,10 @@ def run_campaign(
                 shutil.rmtree(run_dir)
             run_dir.mkdir(parents=True)
             bag = run_dir / "bag"
-            summary = run_hil(controller, scenario, "lockstep", bag)
+            # The paper's controllers exceed eq. 17 (C6: alpha down to -20.5 deg), and the tables
+            # compare whole runs: the plant's alpha safety stop is off here; the metrics report
+            # the eq. 17 criterion instead (issue 6).
+            summary = run_hil(controller, scenario, "lockstep", bag, alpha_limit_rad=0.0)
             record = read_run(bag, require_reference=True)
             metrics = compute_metrics(record.t_s, record.theta_deg, record.alpha_deg,
                                       record.ref_deg, DT_S).to_dict()
@@ -197,6 +259,7 @@ def run_campaign(
                                title=f"{controller}: closed-loop G(z) poles")
                 except BiboError as exc:
                     entry["bibo_error"] = str(exc)
+                _add_certificate(entry, controller, record.ref_deg)
             runs.append(entry)
             records[scenario].append((controller, record))
             done += 1

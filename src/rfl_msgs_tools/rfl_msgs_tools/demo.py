@@ -1,4 +1,5 @@
-"""``make demo``: the campaign over the shipped default controllers, with its HTML report.
+"""``make demo``: the campaign over the shipped default controllers, the robustness sweeps of
+the same controllers, and the HTML report of both.
 
 The defaults are ``lqr``, the paper's ``C5`` and the best working neural controller shipped;
 names that are not shipped are skipped with a note.
@@ -12,6 +13,7 @@ from pathlib import Path
 from rfl_inverse_controller.policy import models_dir
 from rfl_msgs_tools.campaign import DEFAULT_SCENARIOS, run_campaign
 from rfl_msgs_tools.report import render_report
+from rfl_msgs_tools.robustness import run_robustness
 
 __all__ = ["DEFAULT_CONTROLLERS", "run_demo"]
 
@@ -33,6 +35,8 @@ def run_demo(
     run_campaign(out, chosen, list(scenarios or DEFAULT_SCENARIOS))
     print()
     print((out / "tables.md").read_text())
+    print("robustness sweeps of the same controllers on the step (offline, same code):")
+    run_robustness(chosen).write(out / "robustness")
     report = render_report(out)
     print(f"bags, figures and tables under {out}/; report: {report}")
     return report

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from rfl_msgs_tools.campaign import Table, campaign_tables
+from rfl_msgs_tools.robustness import find_robustness_json, robustness_html
 
 __all__ = ["ReportError", "render_report"]
 
@@ -70,6 +71,10 @@ def render_report(folder: str | Path, extra_sections: list[tuple[str, str]] | No
         path = folder / rel
         if path.is_file():
             parts.append(f"<h3>{html.escape(scenario)}</h3>{_image(path, scenario)}")
+    robustness = find_robustness_json(folder)  # DIR/robustness.json or DIR/robustness/...
+    if robustness is not None:
+        parts.append("<h2>Robustness sweeps (paper §3.13, future work)</h2>")
+        parts.append(robustness_html(robustness))
     for title, body in extra_sections or []:
         parts.append(f"<h2>{html.escape(title)}</h2>{body}")
     parts.append("</body></html>")
