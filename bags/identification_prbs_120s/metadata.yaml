@@ -1,0 +1,38 @@
+rosbag2_bagfile_information:
+  compression_format: ''
+  compression_mode: ''
+  custom_data: null
+  duration:
+    nanoseconds: 119998000001
+  files:
+  - duration:
+      nanoseconds: 119998000001
+    message_count: 120000
+    path: identification_prbs_120s.mcap
+    starting_time:
+      nanoseconds_since_epoch: 0
+  message_count: 120000
+  relative_file_paths:
+  - identification_prbs_120s.mcap
+  ros_distro: rosbags
+  starting_time:
+    nanoseconds_since_epoch: 0
+  storage_identifier: mcap
+  topics_with_message_count:
+  - message_count: 60000
+    topic_metadata:
+      name: /rfl/joint_states
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: sensor_msgs/msg/JointState
+      type_description_hash: 
+        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+  - message_count: 60000
+    topic_metadata:
+      name: /rfl/voltage
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/Float64
+      type_description_hash: 
+        RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
+  version: 9
