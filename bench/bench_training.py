@@ -87,6 +87,8 @@ def main() -> None:
         sims.append(time.perf_counter() - start)
     sim_rt = scenario.duration_s / statistics.median(sims)
     total = sum(r["trained_wall_s"] or 0 for r in rows)
+    # J^T J passes only (forward passes and rejected LM steps come on top): a lower bound.
+    projected = sum((r["trained_epochs"] or 0) * r["epoch_s"] for r in rows)
     result = {
         "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
                     "python": platform.python_version(), "torch": torch.__version__,
@@ -94,6 +96,7 @@ def main() -> None:
         "data_rows_train": n_train,
         "architectures": rows,
         "total_training_wall_s": total,
+        "jtj_time_of_the_trained_epochs_s": round(projected, 1),
         "offline_sim_x_real_time_lqr_step": round(sim_rt, 1),
     }
     (ROOT / "bench" / "results_training.json").write_text(json.dumps(result, indent=2) + "\n")
@@ -114,8 +117,10 @@ def main() -> None:
             f"{r['jtj_gflops']} | {r['matmul_gflops']} | {r['jtj_over_matmul']} | "
             f"{r['trained_epochs']} | {r['trained_wall_s']} |"
         )
-    lines += ["", f"Total wall time to train all six (from the shipped sidecars): {total:.0f} s "
-              "(goal ≤ 1800 s).", "",
+    lines += ["", f"Total wall time to train all six (from the shipped sidecars, measured while "
+              f"other jobs loaded the machine): {total:.0f} s (goal ≤ 1800 s). The J^T J passes "
+              f"of the epochs they ran take {projected:.0f} s at this run's epoch times, a lower "
+              "bound for an idle re-training.", "",
               f"Offline closed-loop simulation, LQR on the 20 s step: {sim_rt:.0f}× real time "
               "(goal ≥ 100×).", ""]
     (ROOT / "docs" / "benchmarks_training.md").write_text("\n".join(lines))
