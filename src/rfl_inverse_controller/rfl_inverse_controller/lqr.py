@@ -20,7 +20,7 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from rfl_inverse_controller.mlp import MlpWeights
+from rfl_inverse_controller.mlp import linear_law
 from rfl_inverse_controller.onnx_export import export_onnx
 from rfl_inverse_controller.policy import Sidecar, write_sidecar
 from rfl_inverse_controller.regressor import RegressorSpec
@@ -107,18 +107,8 @@ def export_lqr(config_path: str | Path, out_dir: str | Path) -> Path:
     model = load_model_file(model_file)
     design = design_lqr(model, tuple(cfg["q_output"]), float(cfg["r_input"]))
     name = str(cfg.get("name", "lqr"))
-    L = len(LQR_SPEC)
-    linear = MlpWeights(
-        weights=(design.weights.reshape(1, L),),
-        biases=(np.zeros(1),),
-        activations=("linear",),
-        input_min=-np.ones(L),
-        input_max=np.ones(L),
-        output_min=-1.0,
-        output_max=1.0,
-    )
     out_dir = Path(out_dir)
-    export_onnx(linear, out_dir / f"{name}.onnx", name=name)
+    export_onnx(linear_law(design.weights), out_dir / f"{name}.onnx", name=name)
     sidecar = Sidecar(
         name=name,
         kind="lqr",

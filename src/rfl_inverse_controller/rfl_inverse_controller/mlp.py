@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "linear_law",
     "ACTIVATIONS",
     "ARCHITECTURES",
     "LOGSIG_ACTIVE_RANGE",
@@ -490,6 +491,25 @@ def _nguyen_widrow(
     wv = wv * scale[None, :]
     w[:, varying] = wv
     return w, bv
+
+
+def linear_law(gains: ArrayLike) -> MlpWeights:
+    """A linear control law ``u = gains . phi`` as a one-layer MLP with identity normalisation.
+
+    This is how the LQR and PID baselines go through the same ONNX export and policy wrapper
+    as the networks.
+    """
+    w = np.asarray(gains, dtype=np.float64).ravel()
+    n = w.size
+    return MlpWeights(
+        weights=(w.reshape(1, n),),
+        biases=(np.zeros(1),),
+        activations=("linear",),
+        input_min=-np.ones(n),
+        input_max=np.ones(n),
+        output_min=-1.0,
+        output_max=1.0,
+    )
 
 
 def init_weights(

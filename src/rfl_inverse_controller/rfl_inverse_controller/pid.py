@@ -30,15 +30,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
-from rfl_inverse_controller.mlp import MlpWeights
+from rfl_inverse_controller.mlp import linear_law
 from rfl_inverse_controller.onnx_export import export_onnx
 from rfl_inverse_controller.policy import Sidecar, write_sidecar
 from rfl_inverse_controller.regressor import RegressorSpec
 from rfl_plant_sim.model import PlantModel, load_model_file, paper_model_path
 from rfl_plant_sim.plant import PlantSimulator
+from rfl_plant_sim.yaml_file import read_yaml_mapping
 
 __all__ = [
     "PID_SPEC",
@@ -299,14 +299,7 @@ def tune_pid(
 def load_pid_config(path: str | Path) -> dict[str, Any]:
     """Read the PID YAML (``name``, ``model_file``, ``gains: {kp, ki, kd, setpoint_weight}``)."""
     path = Path(path)
-    if not path.is_file():
-        raise PidError(f"{path}: PID configuration not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise PidError(f"{path}: not valid YAML") from exc
-    if not isinstance(data, dict):
-        raise PidError(f"{path}: expected a mapping")
+    data = read_yaml_mapping(path, "PID configuration", PidError)
     gains = data.get("gains")
     if not isinstance(gains, dict):
         raise PidError(f"{path}: missing mapping 'gains' (kp, ki, kd, setpoint_weight)")
@@ -339,18 +332,8 @@ def export_pid(
         cfg["tuning"] = {**info, "from": "export_pid(tune=True)"}
     name = str(cfg.get("name", "pid"))
     w = pid_weights(gains, model.dt)
-    L = len(PID_SPEC)
-    linear = MlpWeights(
-        weights=(w.reshape(1, L),),
-        biases=(np.zeros(1),),
-        activations=("linear",),
-        input_min=-np.ones(L),
-        input_max=np.ones(L),
-        output_min=-1.0,
-        output_max=1.0,
-    )
     out_dir = Path(out_dir)
-    export_onnx(linear, out_dir / f"{name}.onnx", name=name)
+    export_onnx(linear_law(w), out_dir / f"{name}.onnx", name=name)
     rho = {
         f"input_gain={ig},delay={d}": spectral_radius(model, gains, ig, d)
         for ig in (0.8, 1.0, 1.2)
