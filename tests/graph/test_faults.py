@@ -255,12 +255,6 @@ def test_sigint_to_the_whole_graph_loses_no_sample(tmp_path) -> None:
     assert bag_info(bag).topics["/rfl/joint_states"]["count"] == published
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known intermittent stall at sample 0 when the lock-step graph starts as separate "
-    "cold processes (2 of 6 full-suite runs on fresh clones; never reproduced warm); the "
-    "behaviour under test is also covered in-process by test_hil_faults and test_plant_faults",
-)
 def test_lockstep_dead_controller_ends_the_run(tmp_path) -> None:
     """In lock-step the plant cannot step without commands: its watchdog (1 s) ends the run
     with one clear error line and exit code 1; the recorder's bag is closed and complete."""

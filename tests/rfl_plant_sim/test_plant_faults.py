@@ -162,8 +162,7 @@ def test_lockstep_watchdog_ends_the_run(context, clock) -> None:
     plant = make_plant(context, mode="lockstep")
     try:
         plant.start()
-        plant._check_lockstep_watchdog()  # arms the watchdog at sample 0
-        command(plant, 0.5)
+        command(plant, 0.5)  # the first command arms the watchdog
         clock.t += 0.9
         plant._check_lockstep_watchdog()
         assert not plant.finished
@@ -173,6 +172,20 @@ def test_lockstep_watchdog_ends_the_run(context, clock) -> None:
         assert "no command for sample 1 within 1 s" in plant.fault
         command(plant, 0.5)  # too late: ignored
         assert plant.sim.k == 1 and plant.ignored_commands == 1
+    finally:
+        plant.destroy_node()
+
+
+def test_lockstep_watchdog_waits_for_a_slow_first_command(context, clock) -> None:
+    """A cold controller process may answer sample 0 late: that is no silent controller."""
+    plant = make_plant(context, mode="lockstep")
+    try:
+        plant.start()
+        clock.t += 5.0
+        plant._check_lockstep_watchdog()
+        assert not plant.finished and plant.fault is None
+        command(plant, 0.5)
+        assert plant.sim.k == 1
     finally:
         plant.destroy_node()
 

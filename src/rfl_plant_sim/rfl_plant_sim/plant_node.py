@@ -27,7 +27,8 @@ controller-silence watchdog
     ``safe_voltage_v`` (default 0 V) instead of the held command, logs once, counts the trip
     (``watchdog_trips``) and the samples (``watchdog_samples``), and resumes the controller's
     commands as soon as they return. Before the first command (DDS discovery at start-up can
-    lose the first samples) the plant applies ``safe_voltage_v`` and the watchdog is not armed. In lock-step the plant cannot step without a command: the
+    lose the first samples) the plant applies ``safe_voltage_v`` and the watchdog is not armed.
+    In lock-step the plant cannot step without a command: once the first command arrived, the
     watchdog ends the run (``fault``, the process exits 1, ``rfl hil`` fails with one line).
 non-finite commands
     are ignored and counted (``non_finite_commands``, logged once): in real time the last good
@@ -349,8 +350,9 @@ class PlantNode(Node):
         if not self.started or self.finished:
             return
         now = time.monotonic()
-        if self._last_command_t is None:  # sample 0 is out: the watchdog starts now
-            self._last_command_t = now
+        if self._last_command_t is None:
+            # Armed by the first command, as in real time: a cold controller process may take
+            # longer than watchdog_s to answer sample 0 (imports, first-call set-up).
             return
         silent = now - self._last_command_t
         if silent > self.watchdog_s:
