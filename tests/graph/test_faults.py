@@ -33,6 +33,8 @@ STOP_TIMEOUT_S = 15.0
 #: LOCALHOST, rmw_fastrtps configures shared memory itself and ignores the variable.)
 UDP_ONLY = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
 START_TIMEOUT_S = 60.0
+#: The SIGKILL test kills the recorder once the run is this far (well past the first chunks).
+KILL_AFTER_SAMPLES = 1500
 
 
 class Proc:
@@ -304,8 +306,7 @@ def test_recorder_sigkill_then_repair(tmp_path) -> None:
     observer = None
     try:
         observer = GraphNode(lockstep=True)
-        t0 = observer.wait_samples(1)
-        time.sleep(max(0.0, t0 + 3.0 - time.monotonic()))
+        observer.wait_samples(KILL_AFTER_SAMPLES)  # an event, not a fixed sleep: cold starts vary
         recorder.p.kill()
         t_kill = time.monotonic()
         recorder.p.wait(STOP_TIMEOUT_S)
