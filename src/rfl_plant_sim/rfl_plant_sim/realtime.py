@@ -205,7 +205,7 @@ def run_realtime_node(factory: Callable[[], Any], args: list[str] | None = None)
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    from rfl_plant_sim.ros_common import NodeLifecycle
+    from rfl_plant_sim.ros_common import NodeLifecycle, release_node
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     life = NodeLifecycle().install()
@@ -243,13 +243,7 @@ def run_realtime_node(factory: Callable[[], Any], args: list[str] | None = None)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            close = getattr(node, "close", None)
-            if callable(close):
-                close()
-            if executor is not None:
-                executor.remove_node(node)
-            node.destroy_node()
+        release_node(node, executor)
         if executor is not None:
             executor.shutdown()
         rclpy.try_shutdown()

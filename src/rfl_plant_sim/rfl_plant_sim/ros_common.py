@@ -16,7 +16,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from rfl_plant_sim.wire import QOS_DEPTH
 
-__all__ = ["NodeLifecycle", "rfl_qos", "run_node", "stamp_to_ns"]
+__all__ = ["NodeLifecycle", "release_node", "rfl_qos", "run_node", "stamp_to_ns"]
 
 
 def rfl_qos(lockstep: bool) -> QoSProfile:
@@ -116,6 +116,19 @@ class NodeLifecycle:
             sys.exit(self.code)
 
 
+def release_node(node: Node | None, executor: object | None = None) -> None:
+    """Tear a node down: its own ``close()`` if it has one (a recorder closes its bag), then
+    off the executor, then destroyed."""
+    if node is None:
+        return
+    close = getattr(node, "close", None)
+    if callable(close):
+        close()
+    if executor is not None:
+        executor.remove_node(node)  # type: ignore[attr-defined]
+    node.destroy_node()
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
     """The ROS 2 demos' main: init, spin, destroy, shutdown on SIGINT, SIGTERM or shutdown.
 
@@ -136,10 +149,6 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            close = getattr(node, "close", None)
-            if callable(close):
-                close()
-            node.destroy_node()
+        release_node(node)
         rclpy.try_shutdown()
     life.finish(node)
