@@ -8,3 +8,9 @@ import random
 # Before any rclpy import: a random domain per test run so parallel runs do not mix.
 os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(20, 200))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+# The nodes' Fast DDS discovery profile, for the test process's own participants and the node
+# processes it starts (the node mains set it too; docs/discovery.md).
+from rfl_plant_sim.ros_common import use_discovery_profile  # noqa: E402
+
+use_discovery_profile()

@@ -217,8 +217,11 @@ def test_realtime_controller_killed_mid_run(tmp_path) -> None:
     seen = dict(zip((k for _t, k in samples), zip((t for t, _k in samples), seen_efforts)))
     t_first_safe, effort = seen[first_safe]
     assert effort == 0.25
-    reaction_s = t_first_safe - commands[-1]  # the observer's receive jitter included
-    assert 0.03 <= reaction_s <= 0.15, reaction_s
+    # The observer's receive times carry its own queueing (tens of ms when the test process is
+    # busy), so it bounds the reaction from above only; the lower bound is the plant's own
+    # measure of the silence below.
+    reaction_s = t_first_safe - commands[-1]
+    assert 0.0 < reaction_s <= 0.15, reaction_s
     trips = plant.grep("watchdog: no command")
     assert len(trips) == 1 and not plant.grep("resumed")
     silent_ms = float(re.search(r"no command for ([\d.]+) ms", trips[0]).group(1))

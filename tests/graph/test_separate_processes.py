@@ -97,11 +97,6 @@ def test_lockstep_graph_of_separate_processes(tmp_path) -> None:
     assert np.isfinite(run.ref_deg).all()
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="on one fresh-clone CI run of five the recorder process recorded none of the 200 "
-    "replayed messages (cold start of both processes); cause not yet found, see the issue note",
-)
 def test_player_republishes_a_bag(tmp_path) -> None:
     from rfl_msgs_tools.hil import run_hil
 

@@ -137,3 +137,6 @@ rfl_player:
     topics: [/rfl/joint_states, /rfl/voltage, /rfl/reference, /clock]
     # Wait at most this long for a subscriber on each topic before playing anyway, s.
     wait_for_subscribers_s: 2.0
+    # After the last message, wait at most this long for every subscriber to acknowledge every
+    # message (reliable QoS) before the node exits, s.
+    wait_for_acked_s: 5.0

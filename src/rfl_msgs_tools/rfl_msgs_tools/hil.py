@@ -160,10 +160,10 @@ def run_hil(
         Bad input (checked before the graph starts) or a graph that fails to connect or stalls.
     """
     import rclpy
-    from rclpy.signals import SignalHandlerOptions
 
     # Issue 5: executor, tick source, QoS, layout, SCHED_FIFO (rfl_msgs_tools.hil_rt).
     from rfl_msgs_tools.hil_rt import LoopOptions, run_hil_processes, write_stats_json
+    from rfl_plant_sim.ros_common import init_rclpy
     from rfl_plant_sim.realtime import (
         current_scheduling,
         drive_plant,
@@ -207,7 +207,7 @@ def run_hil(
     from rfl_reference.reference_node import ReferenceNode
 
     context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    init_rclpy(context=context)
     stop = {"signal": None}
 
     def on_signal(signum: int, _frame: object) -> None:

@@ -163,7 +163,6 @@ def run_hil_processes(
     import rclpy
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import String
 
     from rfl_inverse_controller.policy import OnnxPolicy, resolve_controller
@@ -172,6 +171,7 @@ def run_hil_processes(
     from rfl_msgs_tools.recorder_node import RecorderNode
     from rfl_plant_sim.model import load_model_file, paper_model_path
     from rfl_plant_sim.realtime import make_executor
+    from rfl_plant_sim.ros_common import init_rclpy
     from rfl_plant_sim.wire import (
         CLOCK_TOPIC,
         CONTROLLER_STATS_TOPIC,
@@ -211,7 +211,7 @@ def run_hil_processes(
                    "controller": str(sidecar_path), "mode": mode, "dt_s": model.dt}
 
     context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    init_rclpy(context=context)
     stop: dict[str, Any] = {"signal": None}
 
     def on_signal(signum: int, _frame: object) -> None:

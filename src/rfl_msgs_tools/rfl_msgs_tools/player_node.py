@@ -2,13 +2,16 @@
 
 Messages are republished as their recorded CDR bytes. ``rate`` scales the recorded log-time
 gaps (2.0 plays twice as fast); ``rate`` 0 plays as fast as possible. The node exits when the
-bag is done.
+bag is done and every subscriber acknowledged every message (reliable QoS: a message a
+subscriber has not yet taken is resent until then, at most ``wait_for_acked_s``), so a player
+that ends right after its last message does not take the unacknowledged ones with it.
 """
 
 from __future__ import annotations
 
 import time
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from rfl_msgs_tools.bag_io import RFL_TOPIC_TYPES, BagError, open_reader
@@ -20,6 +23,9 @@ __all__ = ["PlayerNode", "main"]
 #: Default of ``wait_for_subscribers_s``: how long the player waits for a subscriber on each
 #: topic before it starts anyway, s.
 WAIT_FOR_SUBSCRIBERS_S = 2.0
+#: Default of ``wait_for_acked_s``: how long the player waits, after its last message, for the
+#: subscribers to acknowledge every message, s.
+WAIT_FOR_ACKED_S = 5.0
 
 
 class PlayerNode(Node):
@@ -31,12 +37,14 @@ class PlayerNode(Node):
         self.declare_parameter("rate", 1.0)
         self.declare_parameter("topics", list(RFL_TOPIC_TYPES))
         self.declare_parameter("wait_for_subscribers_s", WAIT_FOR_SUBSCRIBERS_S)
+        self.declare_parameter("wait_for_acked_s", WAIT_FOR_ACKED_S)
         p = self.get_parameter
         from pathlib import Path
 
         self.bag = Path(str(p("bag").value))
         self.rate = float(p("rate").value)
         self.wait_for_subscribers_s = float(p("wait_for_subscribers_s").value)
+        self.wait_for_acked_s = float(p("wait_for_acked_s").value)
         wanted = [str(t) for t in p("topics").value]
         reader = open_reader(self.bag)
         conns = [c for c in reader.connections if c.topic in wanted]
@@ -83,9 +91,15 @@ class PlayerNode(Node):
             self._next = None
 
     def _finish(self) -> None:
-        self.done = True
         self._timer.cancel()
         self._reader.close()
+        timeout = Duration(nanoseconds=int(max(self.wait_for_acked_s, 0.0) * 1e9))
+        unacked = [t for t, pub in self.pubs.items() if not pub.wait_for_all_acked(timeout)]
+        if unacked:
+            self.get_logger().warning(
+                f"not acknowledged within {self.wait_for_acked_s} s on {', '.join(unacked)}"
+            )
+        self.done = True
         self.get_logger().info(f"played {self.published} messages from {self.bag}")
 
     def close(self) -> None:

@@ -203,11 +203,10 @@ def run_realtime_node(factory: Callable[[], Any], args: list[str] | None = None)
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    from rclpy.signals import SignalHandlerOptions
 
-    from rfl_plant_sim.ros_common import NodeLifecycle, release_node
+    from rfl_plant_sim.ros_common import NodeLifecycle, init_rclpy, release_node
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_rclpy(args)
     life = NodeLifecycle().install()
     node = None
     executor = None

@@ -16,7 +16,49 @@ from rclpy.signals import SignalHandlerOptions
 
 from rfl_plant_sim.wire import QOS_DEPTH
 
-__all__ = ["NodeLifecycle", "release_node", "rfl_qos", "run_node", "stamp_to_ns"]
+__all__ = [
+    "NodeLifecycle",
+    "init_rclpy",
+    "release_node",
+    "rfl_qos",
+    "run_node",
+    "stamp_to_ns",
+    "use_discovery_profile",
+]
+
+#: The Fast DDS participant profile of the RFL nodes: faster periodic announcements (see
+#: ``config/fastdds_discovery.xml`` and docs/discovery.md).
+DISCOVERY_PROFILE = "fastdds_discovery.xml"
+#: RMW implementations that read a Fast DDS XML profile.
+FASTDDS_RMWS = ("", "rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
+
+
+def use_discovery_profile() -> str | None:
+    """Point Fast DDS at the RFL participant profile unless the user configured one.
+
+    Sets ``FASTDDS_DEFAULT_PROFILES_FILE`` in this process's environment (so child processes
+    inherit it) when it is unset, the RMW is Fast DDS and no ``DEFAULT_FASTDDS_PROFILES.xml``
+    sits in the working directory. Must run before the first ``rclpy.init`` of the process.
+    Returns the profile in use by this rule, or None when the user's configuration stands.
+    """
+    if os.environ.get("RMW_IMPLEMENTATION", "") not in FASTDDS_RMWS:
+        return None
+    if os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE") or os.path.exists(
+        "DEFAULT_FASTDDS_PROFILES.xml"
+    ):
+        return None
+    from rfl_plant_sim.paths import package_data_dir
+
+    path = str(package_data_dir("rfl_plant_sim", "config") / DISCOVERY_PROFILE)
+    os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = path
+    return path
+
+
+def init_rclpy(args: list[str] | None = None, context: object | None = None) -> None:
+    """``rclpy.init`` as every RFL process does it: the discovery profile
+    (:func:`use_discovery_profile`) and no rclpy signal handlers (:class:`NodeLifecycle`)."""
+    use_discovery_profile()
+    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
 
 
 def rfl_qos(lockstep: bool) -> QoSProfile:
@@ -136,7 +178,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None
     ``shutdown_when_done``) ends the process, so a launch file's shutdown-on-exit fires.
     Signals, start errors, draining and exit codes: :class:`NodeLifecycle`.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_rclpy(args)
     life = NodeLifecycle().install()
     node = None
     try:
