@@ -245,3 +245,41 @@ def test_alpha_limit_default_and_disabled(context, clock) -> None:
 def test_fault_parameters_are_checked(context, params, message) -> None:
     with pytest.raises(ValueError, match=message):
         make_plant(context, **params)
+
+
+@pytest.mark.parametrize("fraction", [0.9, 0.0])
+def test_realtime_catch_up_after_a_stall_is_slewed(context, monkeypatch, fraction) -> None:
+    """After a 30 ms stall the loop ticks at least ``fraction`` of a period apart until it is
+    back on its schedule (0: back to back); 500 periods behind it re-anchors instead."""
+    from rfl_plant_sim import plant_node
+
+    fake = FakeClock()
+    monkeypatch.setattr(plant_node.time, "perf_counter", fake)
+    plant = make_plant(context, mode="realtime", tick_source="loop", watchdog_s=-1.0,
+                       catch_up_period_fraction=fraction)
+    dt = 0.002
+    try:
+        plant.start()  # sample 0 at t_start
+        t_start = fake.t
+        assert plant.next_deadline() == pytest.approx(t_start + dt)  # on schedule
+        fake.t = t_start + dt
+        plant.on_deadline()
+        fake.t += 0.030  # the process stalls for 30 ms
+        ticks = []
+        while True:
+            due = plant.next_deadline()
+            if due <= t_start + (plant.sim.k + 1) * dt + 1e-12 and due > fake.t:
+                break  # back on schedule: the next tick waits for its own deadline
+            fake.t = max(fake.t, due)
+            ticks.append(fake.t)
+            plant.on_deadline()
+        periods = [b - a for a, b in zip(ticks, ticks[1:])]
+        assert min(periods) == pytest.approx(fraction * dt, abs=1e-12)
+        # the stall leaves 14 periods of backlog: made up 10 % of a period per tick, 140 ticks
+        # (back to back: 14)
+        assert len(ticks) == (140 if fraction else 14)
+        assert plant.deadline_resyncs == 0
+        fake.t += 1.5  # a stall of more than 500 periods: re-anchored, no catch-up
+        assert plant.next_deadline() == fake.t and plant.deadline_resyncs == 1
+    finally:
+        plant.destroy_node()

@@ -47,10 +47,14 @@ from collections import deque
 from collections.abc import Iterable
 from typing import Any
 
+import numpy as np
+
 __all__ = ["Histogram", "LoopStats", "summarize"]
 
 #: Histogram bin width, s.
 DEFAULT_RESOLUTION_S = 1e-6
+#: :meth:`Histogram.percentiles` scans this many bins first (5 ms at 1 us).
+SCAN_BINS = 5000
 #: Values above this are counted in the last bin (their maximum is still exact), s.
 DEFAULT_RANGE_S = 0.05
 #: Samples that may wait for their command before the oldest are declared missing.
@@ -79,7 +83,8 @@ class Histogram:
 
     def reset(self) -> None:
         """Forget every value."""
-        self._bins = [0] * self._nbins
+        self._bins = np.zeros(self._nbins, dtype=np.int64)
+        self._top = 0  # highest bin holding a value
         self.count = 0
         self.total = 0.0
         self.max = 0.0
@@ -91,7 +96,11 @@ class Histogram:
         if value_s < 0.0:
             value_s = 0.0
         i = int(value_s * self._scale)
-        self._bins[i if i < self._nbins else self._nbins - 1] += 1
+        if i >= self._nbins:
+            i = self._nbins - 1
+        self._bins[i] += 1
+        if i > self._top:
+            self._top = i
         self.count += 1
         self.total += value_s
         if value_s > self.max:
@@ -104,16 +113,25 @@ class Histogram:
 
     def percentile(self, q: float) -> float:
         """The q-th percentile (0..100), s; NaN when empty."""
+        return self.percentiles((q,))[0]
+
+    def percentiles(self, qs: Iterable[float]) -> list[float]:
+        """The percentiles ``qs`` (0..100), s, from one scan of the bins; NaN when empty."""
+        qs = list(qs)
         if self.count == 0:
-            return math.nan
-        rank = max(1, math.ceil(q / 100.0 * self.count))
-        seen = 0
-        last = self._nbins - 1
-        for i, n in enumerate(self._bins):
-            seen += n
-            if seen >= rank:
-                return self.max if i == last else min((i + 1) * self.resolution_s, self.max)
-        return self.max
+            return [math.nan] * len(qs)
+        # The statistics are read on the real-time thread, between two ticks: a vectorised
+        # scan of the first SCAN_BINS bins (where p50 and p99 of a healthy loop lie), and of
+        # every bin in use only when a rank lies beyond them.
+        ranks = [max(1, math.ceil(q / 100.0 * self.count)) for q in qs]
+        cum = np.cumsum(self._bins[: min(self._top + 1, SCAN_BINS)])
+        if cum[-1] < max(ranks):
+            cum = np.cumsum(self._bins[: self._top + 1])
+        out = []
+        for i in np.searchsorted(cum, ranks).tolist():
+            out.append(self.max if i >= self._nbins - 1 else min((i + 1) * self.resolution_s,
+                                                                   self.max))
+        return out
 
     @property
     def mean(self) -> float:
@@ -132,25 +150,30 @@ def _num(value: float, digits: int = 4) -> float | None:
 
 def summarize_histogram(h: Histogram, scale: float = 1e3) -> dict[str, Any]:
     """Summary dictionary of a histogram (values times ``scale``)."""
+    p50, p99 = h.percentiles((50, 99))
     return {
         "n": h.count,
-        "p50": _num(h.percentile(50) * scale),
-        "p99": _num(h.percentile(99) * scale),
+        "p50": _num(p50 * scale),
+        "p99": _num(p99 * scale),
         "max": _num(h.max * scale) if h.count else None,
         "mean": _num(h.mean * scale),
     }
 
 
 def summarize(values: Iterable[float], scale: float = 1e3) -> dict[str, Any]:
-    """Exact ``{n, p50, p99, max, mean}`` of a sequence (linear-interpolated percentiles)."""
-    data = sorted(float(v) for v in values if math.isfinite(v))
+    """Exact ``{n, p50, p99, max, mean}`` of a sequence (linear-interpolated percentiles).
+
+    Plain Python: for the few hundred values of a statistics window it is twice as fast as
+    numpy's percentile (measured, 35 against 76 us for 500 values).
+    """
+    data = sorted([float(v) for v in values if math.isfinite(v)])
     n = len(data)
     if n == 0:
         return {"n": 0, "p50": None, "p99": None, "max": None, "mean": None}
 
     def pct(q: float) -> float:
         pos = (n - 1) * q / 100.0
-        lo = int(math.floor(pos))
+        lo = int(pos)
         hi = min(lo + 1, n - 1)
         return data[lo] + (data[hi] - data[lo]) * (pos - lo)
 

@@ -63,6 +63,7 @@ from rfl_plant_sim.plant import PlantSample, PlantSimulator
 from rfl_plant_sim.realtime import (
     DEFAULT_BUSY_WAIT_S,
     EXECUTORS,
+    CATCH_UP_PERIOD_FRACTION,
     MAX_CATCH_UP_PERIODS,
     TICK_SOURCES,
     loop_qos,
@@ -216,7 +217,10 @@ class PlantNode(Node):
         now = time.perf_counter()
         self.loop_stats.published(sample.k, now)
         self.pub_state.publish(msg)
-        if now >= self._stats_due:
+        # Real time: the statistics go out with a command (_on_voltage); here only when no
+        # command did for a whole extra period (a silent controller).
+        slack = self.stats_period_s if self.mode == "realtime" else 0.0
+        if now >= self._stats_due + slack:
             self.publish_loop_stats()
 
     def _advance(self, command_v: float) -> None:
@@ -241,6 +245,10 @@ class PlantNode(Node):
         else:
             self.latest_command_v = command
             self.command_fresh = True
+            # The periodic statistics (~0.5 ms of work) go out here, where the period has the
+            # most slack left: the sample's command is in and the next tick is ~1.7 ms away.
+            if time.perf_counter() >= self._stats_due:
+                self.publish_loop_stats()
 
     def _on_tick(self) -> None:
         if self.finished:
@@ -430,6 +438,7 @@ class PlantNode(Node):
         self.declare_parameter("rt_priority", 0)
         self.declare_parameter("busy_wait_us", round(DEFAULT_BUSY_WAIT_S * 1e6, 3))
         self.declare_parameter("stats_period_s", 1.0)
+        self.declare_parameter("catch_up_period_fraction", CATCH_UP_PERIOD_FRACTION)
         p = self.get_parameter
         self.tick_source = str(p("tick_source").value)
         if self.tick_source not in TICK_SOURCES:
@@ -444,6 +453,12 @@ class PlantNode(Node):
         self.rt_priority = int(p("rt_priority").value)
         self.busy_wait_s = max(0.0, float(p("busy_wait_us").value) * 1e-6)
         self.stats_period_s = float(p("stats_period_s").value)
+        self.catch_up_period_fraction = float(p("catch_up_period_fraction").value)
+        if not 0.0 <= self.catch_up_period_fraction <= 1.0:
+            raise ValueError(
+                "parameter catch_up_period_fraction must be in [0, 1], got "
+                f"{self.catch_up_period_fraction}"
+            )
         self.t_start = math.nan
         self._deadline_offset = 0.0
         self.deadline_resyncs = 0
@@ -508,8 +523,13 @@ class PlantNode(Node):
     def next_deadline(self) -> float | None:
         """perf_counter time at which the next real-time tick is due (None: not loop-driven).
 
-        Sample k is due at ``t_start + k dt``. A plant more than a few periods behind
-        re-anchors its deadlines (counted in ``deadline_resyncs``) rather than bursting.
+        Sample k is due at ``t_start + k dt``. Behind schedule (after a stall of the process)
+        the plant catches up, but ticks no sooner than ``catch_up_period_fraction`` · dt after
+        its previous tick: with the default 0.9 a 30 ms stall is made up over the next ~150
+        samples, each period 10 % short, instead of a burst of 15 back-to-back ticks the
+        controller cannot answer (0 restores the burst). More than
+        :data:`~rfl_plant_sim.realtime.MAX_CATCH_UP_PERIODS` behind, it re-anchors its
+        deadlines (counted in ``deadline_resyncs``) instead.
         """
         if self.mode != "realtime" or self.tick_source != "loop" or not self.started:
             return None
@@ -520,7 +540,10 @@ class PlantNode(Node):
             self._deadline_offset += now - due
             self.loop_stats.reanchor(now - due)
             self.deadline_resyncs += 1
-            due = now
+            return now
+        last = self.loop_stats.last_t  # the previous tick's publish time (nan before it)
+        if last == last:
+            due = max(due, last + self.catch_up_period_fraction * dt)
         return due
 
     def on_deadline(self) -> None:

@@ -46,6 +46,9 @@ DEFAULT_BUSY_WAIT_S = 300e-6
 #: Fall this many periods (1 s) behind and the loop re-anchors its deadlines instead of
 #: catching up (shorter stalls are caught up, so the sample clock keeps wall time).
 MAX_CATCH_UP_PERIODS = 500
+#: Default plant parameter ``catch_up_period_fraction``: while catching up, ticks come at
+#: least this fraction of a period apart (0: back to back).
+CATCH_UP_PERIOD_FRACTION = 0.9
 #: spin_once timeout while the plant has not started, s.
 IDLE_SPIN_S = 0.01
 
