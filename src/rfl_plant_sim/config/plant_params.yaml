@@ -61,7 +61,7 @@ rfl_plant:
     # Busy wait before each deadline, us (covers the executor's wake-up latency).
     busy_wait_us: 300.0
     # Catching up after a stall, ticks come at least this fraction of a period apart
-    # (0 = back to back; 0.9 spreads a 30 ms stall over ~150 slightly short periods).
+    # (0 = back to back; 0.9 spreads a 30 ms stall over 140 periods 10 % short).
     catch_up_period_fraction: 0.9
     # Period of the JSON loop statistics on /rfl/loop_stats, s (0 = only the final one).
     stats_period_s: 1.0

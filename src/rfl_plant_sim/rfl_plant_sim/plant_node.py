@@ -245,7 +245,7 @@ class PlantNode(Node):
         else:
             self.latest_command_v = command
             self.command_fresh = True
-            # The periodic statistics (~0.5 ms of work) go out here, where the period has the
+            # The periodic statistics (0.3-0.6 ms of work) go out here, where the period has the
             # most slack left: the sample's command is in and the next tick is ~1.7 ms away.
             if time.perf_counter() >= self._stats_due:
                 self.publish_loop_stats()
@@ -525,9 +525,9 @@ class PlantNode(Node):
 
         Sample k is due at ``t_start + k dt``. Behind schedule (after a stall of the process)
         the plant catches up, but ticks no sooner than ``catch_up_period_fraction`` · dt after
-        its previous tick: with the default 0.9 a 30 ms stall is made up over the next ~150
-        samples, each period 10 % short, instead of a burst of 15 back-to-back ticks the
-        controller cannot answer (0 restores the burst). More than
+        its previous tick: with the default 0.9 a 30 ms stall (14 periods behind) is made up over
+        the next 140 samples, each period 10 % short, instead of a burst of 14 back-to-back
+        ticks the controller cannot answer (0 restores the burst). More than
         :data:`~rfl_plant_sim.realtime.MAX_CATCH_UP_PERIODS` behind, it re-anchors its
         deadlines (counted in ``deadline_resyncs``) instead.
         """
@@ -542,7 +542,7 @@ class PlantNode(Node):
             self.deadline_resyncs += 1
             return now
         last = self.loop_stats.last_t  # the previous tick's publish time (nan before it)
-        if last == last:
+        if math.isfinite(last):
             due = max(due, last + self.catch_up_period_fraction * dt)
         return due
 
