@@ -183,10 +183,11 @@ def test_realtime_controller_killed_mid_run(tmp_path) -> None:
     bag = tmp_path / "bag"
     observer = None
     procs = [
-        Proc(node("recorder_node", f"output:={bag}")),
+        Proc(node("recorder_node", f"output:={bag}", "wait_for_commands:=true")),
         Proc(node("reference_node", "scenario:=step", "mode:=realtime")),
     ]
-    ctrl = Proc(node("controller_node", "controller:=lqr", "mode:=realtime"))
+    ctrl = Proc(node("controller_node", "controller:=lqr", "mode:=realtime",
+                     "min_command_subscribers:=2"))
     plant = Proc(node("plant_node", "mode:=realtime", "duration_s:=4.0", "min_subscribers:=4",
                       "safe_voltage_v:=0.25", "shutdown_when_done:=true"))
     try:
@@ -209,9 +210,11 @@ def test_realtime_controller_killed_mid_run(tmp_path) -> None:
     assert np.all(np.isfinite(u))
     first_safe = int(np.flatnonzero(u != 0.25)[-1]) + 1  # safe from here to the end
     assert 1000 <= first_safe <= 1300
-    # The recorder records the commands it received: those sent before it discovered the
-    # controller are lost in real time (volatile QoS), none after the controller died.
-    assert 0 < info.topics["/rfl/voltage"]["count"] <= first_safe, info.topics
+    # Controller and recorder took joint_states only once the recorder's match with the
+    # controller's commands stood from both ends (min_command_subscribers 2,
+    # wait_for_commands), so the recorder holds every command it sent: one per sample
+    # up to the last one, 25-50 samples (the watchdog's 50-100 ms) before the first safe one.
+    assert first_safe - 55 <= info.topics["/rfl/voltage"]["count"] <= first_safe - 20, info.topics
     # reaction: from the controller's last command to the first sample stepped with the safe
     # voltage, both on the observer's receive clock
     seen = dict(zip((k for _t, k in samples), zip((t for t, _k in samples), seen_efforts)))

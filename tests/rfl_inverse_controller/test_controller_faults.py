@@ -105,3 +105,4 @@ def test_mismatched_sidecar_fails_at_start_with_one_line(tmp_path: Path) -> None
     lines = [line for line in r.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "cannot start" in lines[0]
     assert "5 terms but lqr.onnx takes 6 inputs" in lines[0]
+

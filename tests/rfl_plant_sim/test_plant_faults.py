@@ -25,16 +25,6 @@ class FakeClock:
 
 
 @pytest.fixture
-def context():
-    import rclpy
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
-@pytest.fixture
 def clock(monkeypatch):
     from rfl_plant_sim import plant_node
 

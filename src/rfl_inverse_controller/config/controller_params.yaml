@@ -13,6 +13,10 @@ rfl_controller:
     mode: realtime
     # Sample period, s; must equal the plant model's dt (0.002 s for the paper model).
     dt_s: 0.002
+    # Subscribe to /rfl/joint_states only once /rfl/voltage has this many subscribers (1: the
+    # plant; 2 with a recorder, so a real-time run cannot start before the recorder gets the
+    # commands). The plant waits for its min_subscribers, so it waits for this too.
+    min_command_subscribers: 1
     # Inference: auto (numpy evaluation of the ONNX weights where the graph allows, checked
     # against onnxruntime at start; else onnxruntime) | onnxruntime | numpy.
     backend: auto

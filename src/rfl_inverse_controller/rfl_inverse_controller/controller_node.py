@@ -10,6 +10,14 @@ In lock-step it waits until those samples arrived (the reference node publishes 
 plant's clock), so the run is deterministic. In real time it never waits: a missing sample is
 replaced by the newest earlier one (zero-order hold).
 
+Start-up handshake
+    The controller subscribes to ``/rfl/joint_states`` only once ``/rfl/voltage`` has
+    ``min_command_subscribers`` matched subscribers (default 1: the plant). The plant waits for
+    its ``min_subscribers`` on joint_states, so with 2 (plant and recorder) a real-time run does
+    not start before the recorder would receive the commands: DDS discovery between node
+    processes can take a few hundred ms (docs/discovery.md), and real-time commands sent before
+    it are gone (volatile QoS).
+
 Before the first reference
     In real time the controller answers every state sample with 0 V and keeps its regressor
     window empty (it neither waits nor guesses a reference); the window fills from the first
@@ -57,6 +65,8 @@ __all__ = ["ControllerNode", "main"]
 
 #: Reference samples kept behind the current sample (older ones are dropped).
 REFERENCE_KEEP_BEHIND = 4
+#: How often a controller waiting for ``min_command_subscribers`` checks its publisher, s.
+READY_POLL_S = 0.01
 #: Compute-time samples kept for statistics.
 COMPUTE_HISTORY = 100_000
 
@@ -69,6 +79,7 @@ class ControllerNode(Node):
         self.declare_parameter("controller", "lqr")
         self.declare_parameter("mode", "realtime")
         self.declare_parameter("dt_s", 0.002)
+        self.declare_parameter("min_command_subscribers", 1)
         p = self.get_parameter
         self.policy = load_policy(str(p("controller").value))
         self.dt_ns = int(round(float(p("dt_s").value) * 1e9))
@@ -77,12 +88,17 @@ class ControllerNode(Node):
         self.core = ControllerCore(self.evaluate, self.policy.regressor, self.dt_ns / 1e9)
         self.lead = self.core.preview_samples
         self.pub = self.create_publisher(Float64, VOLTAGE_TOPIC, qos)
-        # raw=True + rfl_plant_sim.cdr: the same fields without rclpy's message objects (issue 5).
-        self.create_subscription(JointState, JOINT_STATES_TOPIC,
-                                 joint_state_callback(self._on_state, JointState), qos, raw=True)
         self.create_subscription(JointState, REFERENCE_TOPIC,
                                  joint_state_callback(self._on_reference, JointState), qos,
                                  raw=True)
+        self._qos = qos
+        self.min_command_subscribers = int(p("min_command_subscribers").value)
+        self._state_sub = None
+        self._ready_timer = None
+        if self._command_subscribers_ready():
+            self._subscribe_states()
+        else:
+            self._ready_timer = self.create_timer(READY_POLL_S, self._check_ready)
         self.reference: dict[int, float] = {}
         self.newest_reference = -1
         self.pending: deque[JointState] = deque()
@@ -93,6 +109,30 @@ class ControllerNode(Node):
             f"controller '{self.policy.name}' ({self.policy.sidecar.kind}), "
             f"{len(self.policy.regressor)} regressor terms, preview {self.lead} samples"
         )
+
+    # -- start-up handshake ----------------------------------------------------------------
+    def _command_subscribers_ready(self) -> bool:
+        return self.pub.get_subscription_count() >= self.min_command_subscribers
+
+    def _check_ready(self) -> None:
+        if self._command_subscribers_ready():
+            self._ready_timer.cancel()  # type: ignore[union-attr]
+            self._subscribe_states()
+
+    def _subscribe_states(self) -> None:
+        """Subscribe to the plant's samples: from now on the plant counts this controller
+        among its ``min_subscribers``, so with ``min_command_subscribers`` 2 (plant and
+        recorder) a real-time run cannot start before the recorder receives the commands."""
+        # raw=True + rfl_plant_sim.cdr: the same fields without rclpy's message objects (issue 5).
+        self._state_sub = self.create_subscription(
+            JointState, JOINT_STATES_TOPIC, joint_state_callback(self._on_state, JointState),
+            self._qos, raw=True,
+        )
+        if self.min_command_subscribers > 1:
+            self.get_logger().info(
+                f"{self.pub.get_subscription_count()} subscribers on {VOLTAGE_TOPIC}: "
+                f"taking {JOINT_STATES_TOPIC}"
+            )
 
     def _on_reference(self, msg: JointState) -> None:
         index = stamp_to_ns(msg.header.stamp) // self.dt_ns

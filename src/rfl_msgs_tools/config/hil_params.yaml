@@ -94,6 +94,10 @@ rfl_controller:
     mode: realtime
     # Sample period, s (= the plant model's dt).
     dt_s: 0.002
+    # Subscribe to /rfl/joint_states only once /rfl/voltage has this many subscribers (1: the
+    # plant; 2 with a recorder, so a real-time run cannot start before the recorder gets the
+    # commands). The plant waits for its min_subscribers, so it waits for this too.
+    min_command_subscribers: 1
     # Inference: auto (numpy evaluation of the ONNX weights where the graph allows, checked
     # against onnxruntime at start; else onnxruntime) | onnxruntime | numpy.
     backend: auto
@@ -118,6 +122,10 @@ rfl_recorder:
     lockstep: false
     # The open MCAP chunk reaches the disk at least this often, s (what a SIGKILL can lose).
     chunk_interval_s: 0.5
+    # Subscribe to /rfl/joint_states only once /rfl/voltage has a publisher, so a plant waiting
+    # for its min_subscribers does not start before the commands reach the bag (the launch
+    # file and rfl hil --layout multi set true).
+    wait_for_commands: false
     # ROS 2 built-in: log times from /clock (simulated time, ns) instead of the wall clock.
     use_sim_time: false
     # Reliability of the subscriptions in real time: reliable | best_effort (accepts both kinds

@@ -16,6 +16,10 @@ rfl_recorder:
     # Crash safety: the open MCAP chunk reaches the disk at least this often (wall clock, s),
     # so a killed recorder loses at most that much; `rfl bag repair BAG` recovers the rest.
     chunk_interval_s: 0.5
+    # Subscribe to /rfl/joint_states only once /rfl/voltage has a publisher, so a plant waiting
+    # for its min_subscribers does not start before the commands reach the bag (the launch
+    # file and rfl hil --layout multi set true).
+    wait_for_commands: false
     # ROS 2 built-in: stamp each message's log time with /clock (simulated time, ns) instead of
     # the wall clock. Set true in lockstep mode.
     use_sim_time: false

@@ -8,6 +8,9 @@ Launch arguments
 ----------------
 mode         realtime | lockstep (default realtime). In lockstep the plant publishes /clock,
              the recorder runs with use_sim_time and transient-local QoS (lockstep: true).
+             The controller waits for 2 subscribers of its commands (plant and recorder)
+             and the recorder for their publisher (wait_for_commands) before they take
+             joint_states, so the plant starts only once the recorder gets the commands.
              In both modes the plant waits for its subscribers before the first sample and
              ends after duration_s (shutdown_when_done), which ends the launch.
 controller   shipped controller name or sidecar path (default lqr).
@@ -132,8 +135,11 @@ def _graph(context):
     params['rfl_plant'].update(mode=mode, duration_s=duration_s, shutdown_when_done=True,
                                min_subscribers=2 if lockstep else 3)
     params['rfl_reference'].update(scenario=scenario, mode=mode, preview_s=preview_s)
-    params['rfl_controller'].update(controller=controller, mode=mode)
-    params['rfl_recorder'].update(output=bag, lockstep=lockstep, use_sim_time=lockstep)
+    # The controller takes joint_states only once plant and recorder subscribe to its
+    # commands, so the plant cannot start before the recorder would get them.
+    params['rfl_controller'].update(controller=controller, mode=mode, min_command_subscribers=2)
+    params['rfl_recorder'].update(output=bag, lockstep=lockstep, use_sim_time=lockstep,
+                                  wait_for_commands=True)
 
     folder = tempfile.mkdtemp(prefix='rfl_hil_launch_')
     actions = []

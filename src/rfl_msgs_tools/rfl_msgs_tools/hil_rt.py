@@ -208,7 +208,8 @@ def run_hil_processes(
     if alpha_limit_rad is not None:
         plant_params["alpha_limit_rad"] = alpha_limit_rad
     ctrl_params = {**shared, **files.get("rfl_controller", {}),
-                   "controller": str(sidecar_path), "mode": mode, "dt_s": model.dt}
+                   "controller": str(sidecar_path), "mode": mode, "dt_s": model.dt,
+                   "min_command_subscribers": 2}  # plant and recorder (node docstring)
 
     context = rclpy.Context()
     init_rclpy(context=context)
@@ -238,7 +239,7 @@ def run_hil_processes(
             "rfl_recorder",
             {"output": str(out), "lockstep": lockstep, "use_sim_time": False,
                  "clock_source": "clock_topic" if lockstep else "node",
-             "compression": compression},
+             "compression": compression, "wait_for_commands": True},
             files,
         ))
         nodes.append(recorder)

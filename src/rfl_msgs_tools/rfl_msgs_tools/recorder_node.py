@@ -4,6 +4,15 @@ Subscriptions are ``raw=True``: the wire CDR bytes go to the bag without re-seri
 message logged at its receive time on the node's clock, as rosbag2 does (with
 ``use_sim_time`` in lock-step, that is the simulated clock).
 
+Start-up (``wait_for_commands``)
+--------------------------------
+With ``wait_for_commands`` the recorder subscribes to ``/rfl/joint_states`` only once its
+``/rfl/voltage`` subscription has matched a publisher. The plant waits for its
+``min_subscribers`` on joint_states, so a real-time run cannot start before the recorder takes
+the commands (real-time commands are volatile: those sent before the match are lost). Together
+with the controller's ``min_command_subscribers`` (the writer's side of the same match) the
+launch file and ``rfl hil --layout multi`` set both.
+
 Crash safety (issue 6)
 ----------------------
 - SIGINT or SIGTERM (:func:`run_node`): the node first takes the messages already delivered
@@ -26,13 +35,15 @@ from rclpy.node import Node
 
 from rfl_msgs_tools.bag_io import RFL_TOPIC_TYPES, BagWriter
 from rfl_plant_sim.realtime import loop_qos
-from rfl_plant_sim.wire import CLOCK_TOPIC
+from rfl_plant_sim.wire import CLOCK_TOPIC, JOINT_STATES_TOPIC, VOLTAGE_TOPIC
 from rfl_plant_sim.ros_common import run_node
 
 __all__ = ["RecorderNode", "main"]
 
 #: Default ``chunk_interval_s``: the most a SIGKILL'd recorder loses, s.
 CHUNK_INTERVAL_S = 0.5
+#: How often a recorder with ``wait_for_commands`` checks for the commands' publisher, s.
+READY_POLL_S = 0.01
 #: :meth:`RecorderNode.drain` stops when no message arrived for this long, s ...
 DRAIN_QUIET_S = 0.2
 #: ... or after this long in any case, s.
@@ -57,6 +68,7 @@ class RecorderNode(Node):
         self.declare_parameter("reliability", "reliable")
         self.declare_parameter("clock_source", "node")
         self.declare_parameter("chunk_interval_s", CHUNK_INTERVAL_S)
+        self.declare_parameter("wait_for_commands", False)
         p = self.get_parameter
         chunk_interval = float(p("chunk_interval_s").value)
         if not chunk_interval > 0:
@@ -79,19 +91,39 @@ class RecorderNode(Node):
             chunk_interval, self._flush_chunk, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
         # best_effort subscriptions (issue 5) match best-effort and reliable publishers alike.
-        qos = loop_qos(str(p("reliability").value), bool(p("lockstep").value))
-        self._subs = [
-            self.create_subscription(
-                _message_class(RFL_TOPIC_TYPES[t]),
-                t,
-                lambda data, topic=t: self._on_message(topic, data),
-                qos,
-                raw=True,
-            )
-            for t in topics
-        ]
+        self._qos = loop_qos(str(p("reliability").value), bool(p("lockstep").value))
+        # wait_for_commands: joint_states last, once /rfl/voltage has a publisher (below).
+        self._deferred = [JOINT_STATES_TOPIC] if (
+            bool(p("wait_for_commands").value)
+            and JOINT_STATES_TOPIC in topics and VOLTAGE_TOPIC in topics
+        ) else []
+        self._subs = {t: self._subscribe(t) for t in topics if t not in self._deferred}
+        self._ready_timer = (
+            self.create_timer(READY_POLL_S, self._check_commands) if self._deferred else None
+        )
         self._init_log_clock()
         self.get_logger().info(f"recording {', '.join(topics)} to {self.writer.path}")
+
+    def _subscribe(self, topic: str) -> object:
+        return self.create_subscription(
+            _message_class(RFL_TOPIC_TYPES[topic]),
+            topic,
+            lambda data, topic=topic: self._on_message(topic, data),
+            self._qos,
+            raw=True,
+        )
+
+    def _check_commands(self) -> None:
+        """``wait_for_commands``: subscribe to joint_states once the commands' publisher has
+        matched. A plant waiting for its ``min_subscribers`` then cannot start before this
+        recorder takes the controller's commands (with the controller's
+        ``min_command_subscribers`` the match is checked from both ends)."""
+        if self._subs[VOLTAGE_TOPIC].get_publisher_count() < 1:  # type: ignore[attr-defined]
+            return
+        self._ready_timer.cancel()  # type: ignore[union-attr]
+        for topic in self._deferred:
+            self._subs[topic] = self._subscribe(topic)
+        self._deferred = []
 
     @property
     def counts(self) -> dict[str, int]:
