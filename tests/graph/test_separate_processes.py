@@ -74,9 +74,12 @@ def test_lockstep_graph_of_separate_processes(tmp_path) -> None:
         "    min_subscribers: 2\n"
     )
     procs = [
-        Proc(_node("recorder_node", f"output:={bag}", "lockstep:=true", "use_sim_time:=true")),
+        # as the launch file starts them, start-up handshake included
+        Proc(_node("recorder_node", f"output:={bag}", "lockstep:=true", "use_sim_time:=true",
+                   "wait_for_commands:=true")),
         Proc(_node("reference_node", "scenario:=step", "mode:=lockstep")),
-        Proc(_node("controller_node", "controller:=lqr", "mode:=lockstep")),
+        Proc(_node("controller_node", "controller:=lqr", "mode:=lockstep",
+                   "min_command_subscribers:=2")),
     ]
     plant = Proc(
         [*_node("plant_node"), "--params-file", str(params)], watch="finished after"

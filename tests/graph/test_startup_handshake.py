@@ -18,7 +18,10 @@ def spin_until(executor, condition, seconds: float) -> bool:
     return condition()
 
 
-def test_recorder_waits_for_the_commands_publisher(context, tmp_path) -> None:
+@pytest.mark.parametrize("lockstep", [False, True])
+def test_recorder_waits_for_the_commands_publisher(context, tmp_path, lockstep) -> None:
+    """Also in lock-step with ``use_sim_time``, before any /clock (as the launch file runs it:
+    the plant publishes /clock only once the recorder took joint_states)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
@@ -30,6 +33,8 @@ def test_recorder_waits_for_the_commands_publisher(context, tmp_path) -> None:
     recorder = RecorderNode(context=context, parameter_overrides=[
         Parameter("output", value=str(tmp_path / "bag")),
         Parameter("wait_for_commands", value=True),
+        Parameter("lockstep", value=lockstep),
+        Parameter("use_sim_time", value=lockstep),
     ])
     other = rclpy.create_node("rfl_test_controller", context=context)
     executor = SingleThreadedExecutor(context=context)
@@ -41,7 +46,7 @@ def test_recorder_waits_for_the_commands_publisher(context, tmp_path) -> None:
     try:
         assert not spin_until(executor, states_taken, 0.3)
         assert other.count_subscribers("/rfl/joint_states") == 0
-        other.create_publisher(Float64, "/rfl/voltage", rfl_qos(False))
+        other.create_publisher(Float64, "/rfl/voltage", rfl_qos(lockstep))
         assert spin_until(executor, states_taken, 5.0)
         assert spin_until(executor, lambda: other.count_subscribers("/rfl/joint_states") == 1,
                           5.0)

@@ -43,6 +43,7 @@ import time
 from collections import deque
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
@@ -98,7 +99,11 @@ class ControllerNode(Node):
         if self._command_subscribers_ready():
             self._subscribe_states()
         else:
-            self._ready_timer = self.create_timer(READY_POLL_S, self._check_ready)
+            # Steady clock: with use_sim_time a ROS-time timer would wait for /clock, which the
+            # plant only publishes once this controller subscribed to joint_states.
+            self._ready_timer = self.create_timer(
+                READY_POLL_S, self._check_ready, clock=Clock(clock_type=ClockType.STEADY_TIME)
+            )
         self.reference: dict[int, float] = {}
         self.newest_reference = -1
         self.pending: deque[JointState] = deque()

@@ -98,9 +98,11 @@ class RecorderNode(Node):
             and JOINT_STATES_TOPIC in topics and VOLTAGE_TOPIC in topics
         ) else []
         self._subs = {t: self._subscribe(t) for t in topics if t not in self._deferred}
-        self._ready_timer = (
-            self.create_timer(READY_POLL_S, self._check_commands) if self._deferred else None
-        )
+        # A steady-clock timer: with use_sim_time a ROS-time timer would wait for /clock, which
+        # the plant only publishes once this recorder subscribed to joint_states.
+        self._ready_timer = self.create_timer(
+            READY_POLL_S, self._check_commands, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        ) if self._deferred else None
         self._init_log_clock()
         self.get_logger().info(f"recording {', '.join(topics)} to {self.writer.path}")
 
