@@ -11,7 +11,6 @@ shutdown); the one SIGKILL'd recorder uses UDP only (:data:`UDP_ONLY`), so it le
 from __future__ import annotations
 
 import math
-import os
 import re
 import signal
 import subprocess
@@ -25,81 +24,15 @@ import pytest
 
 from rfl_msgs_tools.bag_io import bag_info, read_run
 
+from node_processes import START_TIMEOUT_S, STOP_TIMEOUT_S, Proc, node
+
 pytestmark = pytest.mark.graph
-BIN = Path(sys.executable).parent
-STOP_TIMEOUT_S = 15.0
 #: Environment of the process killed with SIGKILL: UDP transport only, so it holds no Fast DDS
 #: shared-memory segment that would stay in /dev/shm. (With ROS_AUTOMATIC_DISCOVERY_RANGE
 #: LOCALHOST, rmw_fastrtps configures shared memory itself and ignores the variable.)
 UDP_ONLY = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
-START_TIMEOUT_S = 60.0
 #: The SIGKILL test kills the recorder once the run is this far (well past the first chunks).
 KILL_AFTER_SAMPLES = 1500
-
-
-class Proc:
-    """A node process; its stderr lines are collected (and one may be waited for)."""
-
-    def __init__(self, args: list[str], env: dict[str, str] | None = None) -> None:
-        self.lines: list[str] = []
-        self._cond = threading.Condition()
-        self.p = subprocess.Popen(
-            args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
-        )
-        self.stdout = ""
-        threading.Thread(target=self._read, daemon=True).start()
-        threading.Thread(target=self._read_stdout, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.p.stderr is not None
-        for line in self.p.stderr:
-            with self._cond:
-                self.lines.append(line)
-                self._cond.notify_all()
-
-    def _read_stdout(self) -> None:
-        assert self.p.stdout is not None
-        self.stdout = self.p.stdout.read()
-
-    def wait_for(self, text: str, timeout: float = START_TIMEOUT_S) -> str:
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while True:
-                for line in self.lines:
-                    if text in line:
-                        return line
-                left = deadline - time.monotonic()
-                if left <= 0 or self.p.poll() is not None and not self._more(text):
-                    raise AssertionError(f"no {text!r} in:\n{self.log}")
-                self._cond.wait(min(left, 0.1))
-
-    def _more(self, text: str) -> bool:
-        return any(text in line for line in self.lines)
-
-    @property
-    def log(self) -> str:
-        return "".join(self.lines[-30:])
-
-    def grep(self, text: str) -> list[str]:
-        return [line for line in self.lines if text in line]
-
-    def stop(self, sig: int = signal.SIGINT) -> int:
-        if self.p.poll() is None:
-            self.p.send_signal(sig)
-            try:
-                self.p.wait(STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait()
-        return self.p.returncode
-
-
-def node(exe: str, *params: str) -> list[str]:
-    path = BIN / exe
-    if not path.exists():
-        pytest.skip(f"{exe} is not installed in {BIN}")
-    return [str(path), "--ros-args", *[a for p in params for a in ("-p", p)]]
 
 
 class GraphNode:

@@ -2,13 +2,8 @@
 
 from __future__ import annotations
 
-import os
 import shutil
 import signal
-import subprocess
-import sys
-import threading
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,49 +16,11 @@ from rfl_plant_sim.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant import PlantSimulator
 from rfl_reference.scenarios import load_scenario
 
+from node_processes import STOP_TIMEOUT_S, Proc, node
+
 pytestmark = pytest.mark.graph
-BIN = Path(sys.executable).parent
 #: Upper bound for a sub-second lock-step run to finish on a loaded 2-core machine, s.
 RUN_TIMEOUT_S = 60.0
-STOP_TIMEOUT_S = 15.0
-
-
-class Proc:
-    """A node process whose stderr is watched for a line."""
-
-    def __init__(self, args: list[str], watch: str | None = None) -> None:
-        self.event = threading.Event()
-        self.lines: list[str] = []
-        self.watch = watch
-        self.p = subprocess.Popen(
-            args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        )
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.p.stderr is not None
-        for line in self.p.stderr:
-            self.lines.append(line)
-            if self.watch and self.watch in line:
-                self.event.set()
-
-    def stop(self) -> int:
-        if self.p.poll() is None:
-            self.p.send_signal(signal.SIGINT)
-            try:
-                self.p.wait(STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait()
-        return self.p.returncode
-
-
-def _node(exe: str, *params: str) -> list[str]:
-    path = BIN / exe
-    if not path.exists():
-        pytest.skip(f"{exe} is not installed in {BIN}")
-    return [str(path), "--ros-args", *[a for p in params for a in ("-p", p)]]
 
 
 def test_lockstep_graph_of_separate_processes(tmp_path) -> None:
@@ -75,18 +32,18 @@ def test_lockstep_graph_of_separate_processes(tmp_path) -> None:
     )
     procs = [
         # as the launch file starts them, start-up handshake included
-        Proc(_node("recorder_node", f"output:={bag}", "lockstep:=true", "use_sim_time:=true",
+        Proc(node("recorder_node", f"output:={bag}", "lockstep:=true", "use_sim_time:=true",
                    "wait_for_commands:=true")),
-        Proc(_node("reference_node", "scenario:=step", "mode:=lockstep")),
-        Proc(_node("controller_node", "controller:=lqr", "mode:=lockstep",
+        Proc(node("reference_node", "scenario:=step", "mode:=lockstep")),
+        Proc(node("controller_node", "controller:=lqr", "mode:=lockstep",
                    "min_command_subscribers:=2")),
     ]
     plant = Proc(
-        [*_node("plant_node"), "--params-file", str(params)], watch="finished after"
+        [*node("plant_node"), "--params-file", str(params)]
     )
     procs.append(plant)
     try:
-        assert plant.event.wait(RUN_TIMEOUT_S), "".join(plant.lines[-20:])
+        plant.wait_for("finished after", RUN_TIMEOUT_S)
     finally:
         codes = [p.stop() for p in reversed(procs)]
     assert all(code in (0, -signal.SIGINT, 130) for code in codes), codes
@@ -106,12 +63,12 @@ def test_player_republishes_a_bag(tmp_path) -> None:
     source = tmp_path / "source"
     run_hil("lqr", "step", "lockstep", source, duration_s=0.4)
     copy = tmp_path / "copy"
-    recorder = Proc(_node("recorder_node", f"output:={copy}", "topics:=['/rfl/joint_states']"))
-    player = Proc(_node("player_node", f"bag:={source}", "rate:=0.0",
+    recorder = Proc(node("recorder_node", f"output:={copy}", "topics:=['/rfl/joint_states']"))
+    player = Proc(node("player_node", f"bag:={source}", "rate:=0.0",
                         "topics:=['/rfl/joint_states']",
-                        f"wait_for_subscribers_s:={RUN_TIMEOUT_S}"), watch="played")
+                        f"wait_for_subscribers_s:={RUN_TIMEOUT_S}"))
     try:
-        assert player.event.wait(RUN_TIMEOUT_S), "".join(player.lines[-20:])
+        player.wait_for("played", RUN_TIMEOUT_S)
         player.p.wait(STOP_TIMEOUT_S)
     finally:
         player.stop()

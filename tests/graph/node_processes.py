@@ -1,0 +1,98 @@
+"""Node executables as processes for the graph tests: start one, watch its log, end it.
+
+Importable from the graph tests (``pythonpath`` in pyproject.toml): ``from node_processes
+import Proc, node``.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+#: Where the venv (or colcon) put the node executables.
+BIN = Path(sys.executable).parent
+#: Default wait for a log line (a cold process on a loaded 2-core machine), s.
+START_TIMEOUT_S = 60.0
+#: How long a signalled process may take to exit before it is killed, s.
+STOP_TIMEOUT_S = 15.0
+
+
+def node(exe: str, *params: str) -> list[str]:
+    """The command line of node executable ``exe`` with ``-p NAME:=VALUE`` parameters
+    (skips the test when the executable is not installed)."""
+    path = BIN / exe
+    if not path.exists():
+        pytest.skip(f"{exe} is not installed in {BIN}")
+    return [str(path), "--ros-args", *[a for p in params for a in ("-p", p)]]
+
+
+class Proc:
+    """A node process; its stderr lines are collected (and one may be waited for), its
+    stdout is kept whole."""
+
+    def __init__(self, args: list[str], env: dict[str, str] | None = None) -> None:
+        self.lines: list[str] = []
+        self._cond = threading.Condition()
+        self._eof = False
+        self.p = subprocess.Popen(
+            args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
+        )
+        self.stdout = ""
+        threading.Thread(target=self._read, daemon=True).start()
+        threading.Thread(target=self._read_stdout, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.p.stderr is not None
+        for line in self.p.stderr:
+            with self._cond:
+                self.lines.append(line)
+                self._cond.notify_all()
+        with self._cond:
+            self._eof = True
+            self._cond.notify_all()
+
+    def _read_stdout(self) -> None:
+        assert self.p.stdout is not None
+        self.stdout = self.p.stdout.read()
+
+    def wait_for(self, text: str, timeout: float = START_TIMEOUT_S) -> str:
+        """The first stderr line holding ``text``; AssertionError with the log when none came
+        within ``timeout`` s or the process ended without it."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                for line in self.lines:
+                    if text in line:
+                        return line
+                left = deadline - time.monotonic()
+                if left <= 0 or self._eof:
+                    raise AssertionError(f"no {text!r} in:\n{self.log}")
+                self._cond.wait(min(left, 0.1))
+
+    @property
+    def log(self) -> str:
+        """The last 30 stderr lines."""
+        return "".join(self.lines[-30:])
+
+    def grep(self, text: str) -> list[str]:
+        """Every stderr line holding ``text``."""
+        return [line for line in self.lines if text in line]
+
+    def stop(self, sig: int = signal.SIGINT) -> int:
+        """Send ``sig`` (if still running), kill after :data:`STOP_TIMEOUT_S`; the exit code."""
+        if self.p.poll() is None:
+            self.p.send_signal(sig)
+            try:
+                self.p.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+        return self.p.returncode
