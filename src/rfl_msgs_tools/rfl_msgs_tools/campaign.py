@@ -217,6 +217,41 @@ def _step_rank(metrics: dict[str, Any]) -> tuple[int, float]:
     return (0 if metrics["meets_criteria"]["all"] else 1, float(metrics["iae"]))
 
 
+def _goal_checks(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Issue 7 point 3 for every neural controller, from its runs' bag metrics.
+
+    The IAE limit is 1.3x the IAE of this campaign's ``lqr`` run on the same scenario when
+    there is one, else the shipped LQR's offline IAE.
+    """
+    from rfl_inverse_controller.training.preview import GOAL, LQR_IAE_REFERENCE, goal_check
+
+    lqr_iae = dict(LQR_IAE_REFERENCE)
+    lqr_iae.update({r["scenario"]: float(r["metrics"]["iae"]) for r in runs
+                    if r["controller"] == "lqr"})
+    by_controller: dict[str, dict[str, Any]] = {}
+    for r in runs:
+        if _is_neural(r["kind"]):
+            by_controller.setdefault(r["controller"], {})[r["scenario"]] = r["metrics"]
+    checks = {c: goal_check(m, lqr_iae) for c, m in by_controller.items()}
+    return {"goal": dict(GOAL), "lqr_iae": lqr_iae, "checks": checks,
+            "met": sorted(c for c, v in checks.items() if all(x["all"] for x in v.values()))}
+
+
+def _best_neural(runs: Sequence[dict[str, Any]], goal: dict[str, Any]) -> tuple[str | None, str]:
+    """``best_neural`` and the rule that chose it (see :func:`run_campaign`)."""
+    if goal["met"]:
+        ratio = {c: np.mean([r["metrics"]["iae"] / goal["lqr_iae"][r["scenario"]]
+                             for r in runs if r["controller"] == c]) for c in goal["met"]}
+        return min(goal["met"], key=lambda c: ratio[c]), (
+            "among neural controllers meeting the issue-7 goal on every scenario (from their "
+            "bags), the lowest mean IAE relative to the LQR")
+    neural_steps = [r for r in runs if r["scenario"] == "step" and _is_neural(r["kind"])]
+    best = min(neural_steps, key=lambda r: _step_rank(r["metrics"]))["controller"] \
+        if neural_steps else None
+    return best, ("no neural controller meets the issue-7 goal on every scenario: among neural "
+                  "controllers, the step run meeting criteria (15)-(17) with the lowest IAE")
+
+
 def run_campaign(
     out: str | Path,
     controllers: Sequence[str],
@@ -272,9 +307,8 @@ def run_campaign(
             path = plot_runs(recs, out / "figures" / f"{scenario}.png",
                              title=f"θ and α, {SCENARIO_TITLES.get(scenario, scenario)}")
             figures[scenario] = str(path.relative_to(out))
-    neural_steps = [r for r in runs if r["scenario"] == "step" and _is_neural(r["kind"])]
-    best = min(neural_steps, key=lambda r: _step_rank(r["metrics"]))["controller"] \
-        if neural_steps else None
+    goal = _goal_checks(runs)
+    best, rule = _best_neural(runs, goal)
     paper = load_paper_results()
     tables = campaign_tables(runs, paper)
     (out / "tables.md").write_text("\n".join(t.markdown() for t in tables))
@@ -283,8 +317,8 @@ def run_campaign(
         "scenarios": list(scenarios),
         "runs": runs,
         "best_neural": best,
-        "best_neural_rule": "among neural controllers, the step run meeting criteria "
-                            "(15)-(17) with the lowest IAE",
+        "best_neural_rule": rule,
+        "goal": goal,
         "figures": figures,
         "paper": paper,
     }
