@@ -180,6 +180,29 @@ def _cmd_train_preview(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_specialized(args: argparse.Namespace) -> int:
+    from rfl_inverse_controller.policy import models_dir
+    from rfl_inverse_controller.training.specialized import (
+        load_specialized_recipe,
+        train_specialized,
+    )
+    from rfl_plant_sim.model import load_model_file, paper_model_path
+    from rfl_plant_sim.paths import package_data_dir
+
+    config = args.config or package_data_dir("rfl_inverse_controller", "config") / \
+        "specialized.yaml"
+    recipe = load_specialized_recipe(config)
+    model = load_model_file(args.model or recipe.model_file or paper_model_path())
+    path = train_specialized(model, args.out or models_dir(), recipe,
+                             progress=lambda line: print(line, flush=True))
+    side = json.loads(path.read_text())
+    checks = side["metrics"]["goal_check"]
+    worst = {k: v["settling_time_s"] for k, v in side["metrics"]["scenarios"].items()}
+    print(f"wrote {path}: worst settling {worst} s, goal met on "
+          f"{[k for k, v in checks.items() if v['all']]}")
+    return 0
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from rfl_inverse_controller.mlp import ARCHITECTURES
     from rfl_inverse_controller.training.data import DataRecipe
@@ -540,6 +563,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also record the LP minimum settling time of steps missing the goal")
     p.add_argument("--out", default=None, help="folder (default: the shipped models folder)")
     p.set_defaults(func=_cmd_train_preview)
+
+    p = sub.add_parser("train-specialized",
+                       help="train a preview MLP in closed loop through the plant model to ONNX")
+    p.add_argument("--config", default=None,
+                   help="recipe YAML (default: the shipped specialized.yaml)")
+    p.add_argument("--model", default=None, help="plant model file (default: the recipe's)")
+    p.add_argument("--out", default=None, help="folder (default: the shipped models folder)")
+    p.set_defaults(func=_cmd_train_specialized)
 
     p = sub.add_parser("campaign", help="controllers x scenarios through the lock-step graph")
     p.add_argument("--out", required=True)
