@@ -17,8 +17,8 @@ from rfl_msgs_tools.robustness import run_robustness
 
 __all__ = ["DEFAULT_CONTROLLERS", "run_demo"]
 
-#: What `make demo` runs: the baseline, the paper's selected model, the working neural one.
-DEFAULT_CONTROLLERS = ("lqr", "C5", "P50")
+#: What `make demo` runs: the baseline, the paper's selected model, the two working neural ones.
+DEFAULT_CONTROLLERS = ("lqr", "C5", "P50", "S200")
 
 
 def run_demo(
