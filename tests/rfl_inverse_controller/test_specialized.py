@@ -98,7 +98,7 @@ def test_grid_pairs_stay_within_the_level_limit() -> None:
     assert (20.0, 30.0) not in pairs
 
 
-def test_shipped_recipe_loads_and_bad_fields_are_named(tmp_path: Path) -> None:
+def test_shipped_recipe_loads() -> None:
     recipe = load_specialized_recipe(package_data_dir("rfl_inverse_controller", "config")
                                      / "specialized.yaml")
     assert recipe.name == SHIPPED and recipe.preview == 200
@@ -108,21 +108,19 @@ def test_shipped_recipe_loads_and_bad_fields_are_named(tmp_path: Path) -> None:
     assert stages[2]["loss"]["settle_after_s"] == 1.95
     assert stages[2]["loss"]["weights"] == recipe.loss["weights"]
     assert stages[0]["loss"] == recipe.loss
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("name: X\nwarm_up: {}\n", r"bad.yaml: unknown field 'warm_up'"),
+    ("loss: {weights: {iae: -1}}\n", r"loss.weights.iae"),
+    ("episodes: {post_s: 1.5}\n", r"post_s \(1.5\) must exceed"),
+    ("lbfgs: {stages: [{rounds: 2, leak: 0.1}]}\n", r"stages\[0\]: unknown field 'leak'"),
+    ("preview_offsets: [0, 12, 12]\n", "preview_offsets"),
+])
+def test_bad_recipe_fields_are_named(tmp_path: Path, text: str, message: str) -> None:
     bad = tmp_path / "bad.yaml"
-    bad.write_text("name: X\nwarm_up: {}\n")
-    with pytest.raises(SpecializedError, match=r"bad.yaml: unknown field 'warm_up'"):
-        load_specialized_recipe(bad)
-    bad.write_text("loss: {weights: {iae: -1}}\n")
-    with pytest.raises(SpecializedError, match=r"loss.weights.iae"):
-        load_specialized_recipe(bad)
-    bad.write_text("episodes: {post_s: 1.5}\n")
-    with pytest.raises(SpecializedError, match=r"post_s \(1.5\) must exceed"):
-        load_specialized_recipe(bad)
-    bad.write_text("lbfgs: {stages: [{rounds: 2, leak: 0.1}]}\n")
-    with pytest.raises(SpecializedError, match=r"stages\[0\]: unknown field 'leak'"):
-        load_specialized_recipe(bad)
-    bad.write_text("preview_offsets: [0, 12, 12]\n")
-    with pytest.raises(SpecializedError, match="preview_offsets"):
+    bad.write_text(text)
+    with pytest.raises(SpecializedError, match=message):
         load_specialized_recipe(bad)
 
 

@@ -92,7 +92,9 @@ __all__ = [
     "closed_loop_metrics",
     "constant_ahead",
     "goal_check",
+    "goal_metrics_record",
     "minimum_settling_time",
+    "mlp_architecture",
     "predictive_inverse_weights",
     "preview_dataset",
     "preview_name",
@@ -398,6 +400,28 @@ def goal_check(
     return out
 
 
+def goal_metrics_record(runs: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """The sidecar's ``metrics``: the offline runs of :func:`closed_loop_metrics` and their goal
+    check."""
+    return {
+        "source": "offline closed loop (simulate_closed_loop == lock-step graph), Euler, 10 V",
+        "scenarios": dict(runs),
+        "lqr_iae": dict(LQR_IAE_REFERENCE),
+        "goal": dict(GOAL),
+        "goal_check": goal_check(runs),
+    }
+
+
+def mlp_architecture(hidden: Sequence[int]) -> dict[str, Any]:
+    """The sidecar's ``architecture`` of a logsig MLP with a linear output."""
+    return {
+        "type": "mlp",
+        "hidden": list(hidden),
+        "activations": ["logsig"] * len(hidden) + ["purelin"],
+        "normalisation": "mapminmax [-1, 1] on inputs and output, inside the ONNX graph",
+    }
+
+
 def minimum_settling_time(
     model: PlantModel,
     r_from_deg: float,
@@ -603,13 +627,7 @@ def train_preview(
         sidecar_path = write_sidecar(tmp, out_dir / f"{name}.json")
         policy = OnnxPolicy(sidecar_path)
         runs = closed_loop_metrics(policy, spec, model)
-        metrics = {
-            "source": "offline closed loop (simulate_closed_loop == lock-step graph), Euler, 10 V",
-            "scenarios": runs,
-            "lqr_iae": dict(LQR_IAE_REFERENCE),
-            "goal": dict(GOAL),
-            "goal_check": goal_check(runs),
-        }
+        metrics = goal_metrics_record(runs)
         if settling_bound:
             metrics["settling_lower_bound"] = _settling_bounds(model, runs, preview)
     training["wall_s"] = round(time.perf_counter() - start, 1)
@@ -618,12 +636,7 @@ def train_preview(
         kind=PREVIEW_KIND,
         onnx_file=f"{name}.onnx",
         regressor=spec,
-        architecture={
-            "type": "mlp",
-            "hidden": list(hidden),
-            "activations": ["logsig"] * len(hidden) + ["purelin"],
-            "normalisation": "mapminmax [-1, 1] on inputs and output, inside the ONNX graph",
-        },
+        architecture=mlp_architecture(hidden),
         training=training,
         metrics=metrics,
         description=(

@@ -51,11 +51,11 @@ from rfl_inverse_controller.onnx_export import export_onnx
 from rfl_inverse_controller.policy import Sidecar, load_policy, write_sidecar
 from rfl_inverse_controller.regressor import RegressorSpec
 from rfl_inverse_controller.training.preview import (
-    GOAL,
-    LQR_IAE_REFERENCE,
     SATURATION_V,
     closed_loop_metrics,
     goal_check,
+    goal_metrics_record,
+    mlp_architecture,
 )
 from rfl_plant_sim.model import PlantModel
 from rfl_plant_sim.yaml_file import read_yaml_mapping
@@ -609,13 +609,7 @@ def train_specialized(
     export_onnx(weights, out_dir / f"{name}.onnx", name=name)
     metrics: dict[str, Any] = {}
     if evaluate and runs is not None:
-        metrics = {
-            "source": "offline closed loop (simulate_closed_loop == lock-step graph), Euler, 10 V",
-            "scenarios": runs,
-            "lqr_iae": dict(LQR_IAE_REFERENCE),
-            "goal": dict(GOAL),
-            "goal_check": goal_check(runs),
-        }
+        metrics = goal_metrics_record(runs)
     training = {
         "algorithm": ("warm start by imitation of the teacher (Adam, L-BFGS), then L-BFGS on a "
                       "closed-loop loss by back-propagation through time through the plant "
@@ -634,12 +628,7 @@ def train_specialized(
         kind=SPECIALIZED_KIND,
         onnx_file=f"{name}.onnx",
         regressor=spec,
-        architecture={
-            "type": "mlp",
-            "hidden": list(recipe.hidden),
-            "activations": ["logsig"] * len(recipe.hidden) + ["purelin"],
-            "normalisation": "mapminmax [-1, 1] on inputs and output, inside the ONNX graph",
-        },
+        architecture=mlp_architecture(recipe.hidden),
         training=training,
         metrics=metrics,
         description=(
