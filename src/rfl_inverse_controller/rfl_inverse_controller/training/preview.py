@@ -57,6 +57,8 @@ C5-like (12, 2), 5, 10 and 20 hidden units all give the same closed loop to with
 Voltage limit: the 30° steps of ``variable_periodic_step`` cannot settle in 2 s with
 |u| <= 10 V. :func:`minimum_settling_time` (an LP over all voltage sequences) gives 2.058 s
 without preview and 2.034 s with 12 samples of it for the -10 -> 20° step; P50 takes 2.054 s.
+With 200 samples of preview the bound is 1.944 s, and the closed-loop trained ``S200``
+(:mod:`~rfl_inverse_controller.training.specialized`) settles that step in 1.986 s.
 """
 
 from __future__ import annotations
