@@ -511,14 +511,20 @@ def train_specialized(
     recipe: SpecializedRecipe,
     progress: Callable[[str], None] | None = None,
     evaluate: bool = True,
+    num_threads: int = 1,
 ) -> Path:
     """Warm-start, train in closed loop and write ``DIR/NAME.onnx``, ``.json``, ``.log.jsonl``.
+
+    With the default ``num_threads=1`` a run is bit-for-bit repeatable: the shipped recipe
+    reproduces the shipped ``S200.onnx`` byte for byte (measured); more torch threads change
+    the order of floating-point reductions.
 
     The round whose exported network meets most of the goal (then lowest loss) is kept when
     ``evaluate`` is set (each round's network is run through :func:`closed_loop_metrics`);
     otherwise the last round's.
     """
     torch = _torch()
+    torch.set_num_threads(int(num_threads))
     torch.manual_seed(recipe.seed)
     say = progress or (lambda _msg: None)
     start = time.perf_counter()
