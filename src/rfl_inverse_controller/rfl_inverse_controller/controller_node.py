@@ -43,7 +43,6 @@ import time
 from collections import deque
 
 import numpy as np
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
@@ -53,7 +52,7 @@ from rfl_inverse_controller.policy import load_policy
 from rfl_plant_sim.cdr import joint_state_callback
 from rfl_plant_sim.loop_stats import Histogram
 from rfl_plant_sim.realtime import loop_qos, run_realtime_node
-from rfl_plant_sim.ros_common import stamp_to_ns
+from rfl_plant_sim.ros_common import call_when_ready, stamp_to_ns
 from rfl_plant_sim.wire import (
     CONTROLLER_STATS_TOPIC,
     JOINT_STATES_TOPIC,
@@ -66,8 +65,6 @@ __all__ = ["ControllerNode", "main"]
 
 #: Reference samples kept behind the current sample (older ones are dropped).
 REFERENCE_KEEP_BEHIND = 4
-#: How often a controller waiting for ``min_command_subscribers`` checks its publisher, s.
-READY_POLL_S = 0.01
 #: Compute-time samples kept for statistics.
 COMPUTE_HISTORY = 100_000
 
@@ -95,15 +92,7 @@ class ControllerNode(Node):
         self._qos = qos
         self.min_command_subscribers = int(p("min_command_subscribers").value)
         self._state_sub = None
-        self._ready_timer = None
-        if self._command_subscribers_ready():
-            self._subscribe_states()
-        else:
-            # Steady clock: with use_sim_time a ROS-time timer would wait for /clock, which the
-            # plant only publishes once this controller subscribed to joint_states.
-            self._ready_timer = self.create_timer(
-                READY_POLL_S, self._check_ready, clock=Clock(clock_type=ClockType.STEADY_TIME)
-            )
+        call_when_ready(self, self._command_subscribers_ready, self._subscribe_states)
         self.reference: dict[int, float] = {}
         self.newest_reference = -1
         self.pending: deque[JointState] = deque()
@@ -118,11 +107,6 @@ class ControllerNode(Node):
     # -- start-up handshake ----------------------------------------------------------------
     def _command_subscribers_ready(self) -> bool:
         return self.pub.get_subscription_count() >= self.min_command_subscribers
-
-    def _check_ready(self) -> None:
-        if self._command_subscribers_ready():
-            self._ready_timer.cancel()  # type: ignore[union-attr]
-            self._subscribe_states()
 
     def _subscribe_states(self) -> None:
         """Subscribe to the plant's samples: from now on the plant counts this controller

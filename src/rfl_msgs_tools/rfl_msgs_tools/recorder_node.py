@@ -35,15 +35,13 @@ from rclpy.node import Node
 
 from rfl_msgs_tools.bag_io import RFL_TOPIC_TYPES, BagWriter
 from rfl_plant_sim.realtime import loop_qos
+from rfl_plant_sim.ros_common import call_when_ready, run_node
 from rfl_plant_sim.wire import CLOCK_TOPIC, JOINT_STATES_TOPIC, VOLTAGE_TOPIC
-from rfl_plant_sim.ros_common import run_node
 
 __all__ = ["RecorderNode", "main"]
 
 #: Default ``chunk_interval_s``: the most a SIGKILL'd recorder loses, s.
 CHUNK_INTERVAL_S = 0.5
-#: How often a recorder with ``wait_for_commands`` checks for the commands' publisher, s.
-READY_POLL_S = 0.01
 #: :meth:`RecorderNode.drain` stops when no message arrived for this long, s ...
 DRAIN_QUIET_S = 0.2
 #: ... or after this long in any case, s.
@@ -98,11 +96,8 @@ class RecorderNode(Node):
             and JOINT_STATES_TOPIC in topics and VOLTAGE_TOPIC in topics
         ) else []
         self._subs = {t: self._subscribe(t) for t in topics if t not in self._deferred}
-        # A steady-clock timer: with use_sim_time a ROS-time timer would wait for /clock, which
-        # the plant only publishes once this recorder subscribed to joint_states.
-        self._ready_timer = self.create_timer(
-            READY_POLL_S, self._check_commands, clock=Clock(clock_type=ClockType.STEADY_TIME)
-        ) if self._deferred else None
+        if self._deferred:
+            call_when_ready(self, self._commands_matched, self._subscribe_deferred)
         self._init_log_clock()
         self.get_logger().info(f"recording {', '.join(topics)} to {self.writer.path}")
 
@@ -115,14 +110,14 @@ class RecorderNode(Node):
             raw=True,
         )
 
-    def _check_commands(self) -> None:
+    def _commands_matched(self) -> bool:
+        return self._subs[VOLTAGE_TOPIC].get_publisher_count() >= 1  # type: ignore[attr-defined]
+
+    def _subscribe_deferred(self) -> None:
         """``wait_for_commands``: subscribe to joint_states once the commands' publisher has
         matched. A plant waiting for its ``min_subscribers`` then cannot start before this
         recorder takes the controller's commands (with the controller's
         ``min_command_subscribers`` the match is checked from both ends)."""
-        if self._subs[VOLTAGE_TOPIC].get_publisher_count() < 1:  # type: ignore[attr-defined]
-            return
-        self._ready_timer.cancel()  # type: ignore[union-attr]
         for topic in self._deferred:
             self._subs[topic] = self._subscribe(topic)
         self._deferred = []

@@ -8,6 +8,7 @@ import sys
 from collections.abc import Callable
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -18,6 +19,7 @@ from rfl_plant_sim.wire import QOS_DEPTH
 
 __all__ = [
     "NodeLifecycle",
+    "call_when_ready",
     "init_rclpy",
     "release_node",
     "rfl_qos",
@@ -52,6 +54,31 @@ def use_discovery_profile() -> str | None:
     path = str(package_data_dir("rfl_plant_sim", "config") / DISCOVERY_PROFILE)
     os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = path
     return path
+
+
+#: How often :func:`call_when_ready` checks its condition, s.
+READY_POLL_S = 0.01
+
+
+def call_when_ready(node: Node, ready: Callable[[], bool], then: Callable[[], None]) -> None:
+    """Call ``then()`` once ``ready()`` holds: now, or from a timer polling every
+    :data:`READY_POLL_S` that cancels itself (the start-up handshakes of the controller and
+    the recorder).
+
+    The timer runs on the steady clock: with ``use_sim_time`` a ROS-time timer would wait for
+    ``/clock``, which the plant only publishes once the handshake let this node subscribe to
+    joint_states.
+    """
+    if ready():
+        then()
+        return
+
+    def poll() -> None:
+        if ready():
+            timer.cancel()
+            then()
+
+    timer = node.create_timer(READY_POLL_S, poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def init_rclpy(args: list[str] | None = None, context: object | None = None) -> None:
