@@ -37,6 +37,7 @@ i.e. on exactly what the lock-step graph runs.
 from __future__ import annotations
 
 import json
+import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -568,7 +569,10 @@ def train_specialized(
 
     def score(weights: MlpWeights) -> tuple[tuple[int, float], dict[str, Any]]:
         """(goal points, -slowest settling time) of the exported network: higher is better."""
-        runs = closed_loop_metrics(_as_policy(weights, spec, out_dir, name), spec, model)
+        # scored from a scratch folder: out_dir keeps its files until the best round is known
+        with tempfile.TemporaryDirectory(prefix="rfl_specialized_") as scratch:
+            policy = _as_policy(weights, spec, Path(scratch), name)
+            runs = closed_loop_metrics(policy, spec, model)
         checks = goal_check(runs)
         times = [np.inf if m["settling_time_s"] is None else m["settling_time_s"]
                  for m in runs.values()]
