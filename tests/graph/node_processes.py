@@ -16,12 +16,17 @@ from pathlib import Path
 
 import pytest
 
+from rfl_plant_sim.ros_common import EXIT_FAULT, TEARDOWN_DEADLINE_S
+
 #: Where the venv (or colcon) put the node executables.
 BIN = Path(sys.executable).parent
 #: Default wait for a log line (a cold process on a loaded 2-core machine), s.
 START_TIMEOUT_S = 60.0
 #: How long a signalled process may take to exit before it is killed, s.
 STOP_TIMEOUT_S = 15.0
+#: The line faulthandler prints when a node process's teardown outlives its deadline
+#: (``rfl_plant_sim.ros_common.TEARDOWN_DEADLINE_S``), before the stacks and exit code 1.
+TEARDOWN_TIMEOUT = f"Timeout (0:00:{TEARDOWN_DEADLINE_S:02.0f})!"
 
 
 def node(exe: str, *params: str) -> list[str]:
@@ -85,6 +90,19 @@ class Proc:
     def grep(self, text: str) -> list[str]:
         """Every stderr line holding ``text``."""
         return [line for line in self.lines if text in line]
+
+    def ended_by_teardown_deadline(self) -> bool:
+        """Whether the process exited 1 through its teardown deadline (a hung DDS teardown
+        after its own ``close()``, which a test of a clean stop accepts). Looks once the
+        process's stderr is closed; prints the process's stacks to the test's output."""
+        if self.p.poll() != EXIT_FAULT:
+            return False
+        with self._cond:
+            self._cond.wait_for(lambda: self._eof, timeout=START_TIMEOUT_S)
+        if not self.grep(TEARDOWN_TIMEOUT):
+            return False
+        print(f"{Path(self.p.args[0]).name}: teardown deadline fired\n{self.log}")
+        return True
 
     def stop(self, sig: int = signal.SIGINT) -> int:
         """Send ``sig`` (if still running), kill after :data:`STOP_TIMEOUT_S`; the exit code."""

@@ -128,7 +128,8 @@ def test_realtime_controller_killed_mid_run(tmp_path) -> None:
         observer.wait_samples(1000)  # 2 s into the run (1 s after the step)
         assert ctrl.stop() in (0, -signal.SIGINT)  # the controller dies (cleanly)
         plant.wait_for("finished after", timeout=30)
-        assert plant.p.wait(STOP_TIMEOUT_S) == 0  # a real-time trip is not a fault
+        # a real-time trip is not a fault
+        assert plant.p.wait(STOP_TIMEOUT_S) == 0 or plant.ended_by_teardown_deadline()
         time.sleep(0.2)
         samples, seen_efforts = list(observer.samples), list(observer.efforts)
         commands = list(observer.commands)
@@ -190,7 +191,9 @@ def test_sigint_to_the_whole_graph_loses_no_sample(tmp_path) -> None:
             observer.close()
         for p in [plant, *others, recorder]:
             p.stop()
-    assert codes == [0, 0, 0, 0], codes
+    clean = [code == 0 or p.ended_by_teardown_deadline()
+             for p, code in zip([plant, *others, recorder], codes)]
+    assert all(clean), codes
     final = plant.wait_for("finished after", timeout=5)  # logged at shutdown
     published = int(re.search(r"finished after (\d+) samples", final).group(1)) + 1
     assert bag_info(bag).topics["/rfl/joint_states"]["count"] == published
@@ -302,7 +305,7 @@ def test_dropped_and_nan_commands_in_real_time(tmp_path) -> None:
     try:
         injector = GraphNode(lockstep=False, reply=reply)
         final = plant.wait_for("finished after", timeout=60)
-        assert plant.p.wait(STOP_TIMEOUT_S) == 0
+        assert plant.p.wait(STOP_TIMEOUT_S) == 0 or plant.ended_by_teardown_deadline()
     finally:
         if injector is not None:
             injector.close()

@@ -207,7 +207,7 @@ def run_realtime_node(factory: Callable[[], Any], args: list[str] | None = None)
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from rfl_plant_sim.ros_common import NodeLifecycle, init_rclpy, release_node
+    from rfl_plant_sim.ros_common import NodeLifecycle, init_rclpy
 
     init_rclpy(args)
     life = NodeLifecycle().install()
@@ -245,7 +245,7 @@ def run_realtime_node(factory: Callable[[], Any], args: list[str] | None = None)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        release_node(node, executor)
+        life.release(node, executor)
         if executor is not None:
             executor.shutdown()
         rclpy.try_shutdown()

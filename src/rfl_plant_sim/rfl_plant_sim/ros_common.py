@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -21,7 +22,6 @@ __all__ = [
     "NodeLifecycle",
     "call_when_ready",
     "init_rclpy",
-    "release_node",
     "rfl_qos",
     "run_node",
     "stamp_to_ns",
@@ -118,6 +118,13 @@ EXIT_BAD_INPUT = 2
 EXIT_FAULT = 1
 #: Errors of a node's constructor that are bad input, reported as one line (issue 6).
 START_ERRORS = (ValueError, OSError, KeyError, RuntimeError, ParameterException)
+#: How long a stopping node process may spend in ROS teardown (node destroyed, executor and
+#: rclpy shut down, interpreter exit) once its own ``close()`` is done, s. Rarely (twice in
+#: some 200 whole-graph SIGINTs: once in CI, once on a loaded 2-core machine) ``destroy_node``
+#: hangs for good inside ``rcl_node_fini`` (Fast DDS, GIL held); past this deadline the
+#: process prints every thread's stack and exits with :data:`EXIT_FAULT`. Normal teardown of
+#: eight node processes signalled at once, on the same loaded machine: under 0.5 s.
+TEARDOWN_DEADLINE_S = 5.0
 
 
 class NodeLifecycle:
@@ -131,6 +138,8 @@ class NodeLifecycle:
       one line and gives exit code 2, no traceback (``RFL_DEBUG=1`` re-raises it).
     - :meth:`drain`: after a signal, a node with ``drain(spin)`` (the recorder) keeps spinning
       briefly through ``spin(timeout_s)``.
+    - :meth:`release`: the node's own ``close()`` (a recorder closes its bag), then the ROS
+      teardown under :data:`TEARDOWN_DEADLINE_S`.
     - :meth:`finish`: restores the signal handlers and exits 2 (start failed), 1 (the node
       has a non-empty ``fault``, e.g. a lock-step plant whose controller went silent) or
       returns (0).
@@ -174,6 +183,27 @@ class NodeLifecycle:
         if self.stopped and callable(drain) and rclpy.ok():
             drain(spin)
 
+    def release(self, node: Node | None, executor: object | None = None) -> None:
+        """Tear a node down: its own ``close()`` if it has one, then, under the teardown
+        deadline, off the executor and destroyed.
+
+        The deadline is faulthandler's watchdog thread, which needs no GIL (a Python timer could
+        not run while ``destroy_node`` blocks in C with the GIL held). It stays armed until the
+        process exits, so it also covers rclpy's shutdown and the interpreter's exit: this is
+        for process mains only. When it fires, the process prints ``Timeout (0:00:05)!`` and
+        every thread's stack and exits 1; what the node recorded was closed before.
+        """
+        if node is not None:
+            close = getattr(node, "close", None)
+            if callable(close):
+                close()
+        faulthandler.dump_traceback_later(TEARDOWN_DEADLINE_S, exit=True)
+        if node is None:
+            return
+        if executor is not None:
+            executor.remove_node(node)  # type: ignore[attr-defined]
+        node.destroy_node()
+
     def finish(self, node: Node | None) -> None:
         """Restore the signal handlers; exit non-zero after a start error or a node fault."""
         for signum, handler in self._previous.items():
@@ -183,19 +213,6 @@ class NodeLifecycle:
             self.code = self.code or EXIT_FAULT
         if self.code:
             sys.exit(self.code)
-
-
-def release_node(node: Node | None, executor: object | None = None) -> None:
-    """Tear a node down: its own ``close()`` if it has one (a recorder closes its bag), then
-    off the executor, then destroyed."""
-    if node is None:
-        return
-    close = getattr(node, "close", None)
-    if callable(close):
-        close()
-    if executor is not None:
-        executor.remove_node(node)  # type: ignore[attr-defined]
-    node.destroy_node()
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
@@ -218,6 +235,6 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        release_node(node)
+        life.release(node)
         rclpy.try_shutdown()
     life.finish(node)
