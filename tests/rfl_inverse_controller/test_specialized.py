@@ -27,7 +27,9 @@ from rfl_inverse_controller.training.specialized import (
     load_specialized_recipe,
     rollout,
     specialized_spec,
+    Episodes,
     step_episodes,
+    teacher_dataset,
     train_specialized,
 )
 from rfl_plant_sim.model import load_model_file, paper_model_path
@@ -63,6 +65,33 @@ def test_torch_closed_loop_is_the_plant_simulator(tmp_path: Path) -> None:
     assert_allclose(theta.detach().numpy()[0], rec.theta_deg, atol=1e-9)
     assert_allclose(alpha.detach().numpy()[0], rec.alpha_deg, atol=1e-9)
     assert_allclose(u.detach().numpy()[0], rec.command_v, atol=1e-9)
+
+
+def test_teacher_dataset_is_the_teachers_simulated_closed_loop() -> None:
+    """The warm start's data: the student's regressors and the teacher's clamped voltages along
+    the teacher's own loop, which is what simulate_closed_loop (== lock-step graph) runs."""
+    teacher = load_policy("P50")
+    scenario = load_scenario("step")
+    rec = simulate_closed_loop(PlantSimulator(MODEL, saturation_v=10.0), teacher,
+                               teacher.regressor, scenario, duration_s=2.0)
+    n = rec.t_s.size
+    dt_ns = seconds_to_ns(MODEL.dt)
+    R = np.array([[scenario.value_at_ns(k * dt_ns) for k in range(n + max(OFFSETS))]])
+    X, Y = teacher_dataset(MODEL, "P50", OFFSETS, Episodes(np.zeros(1), R[:, -1], R, 0, n))
+    assert X.shape == (n, len(specialized_spec(OFFSETS))) and Y.shape == (n,)
+    assert np.max(np.abs(Y)) == 10.0  # the step saturates the teacher: the clamp is exercised
+    assert_allclose(Y, np.clip(rec.command_v, -10.0, 10.0), atol=1e-9)
+    measured = np.column_stack([rec.theta_deg, rec.alpha_deg, rec.theta_rate_deg_s,
+                                rec.alpha_rate_deg_s, rec.u_prev_v])
+    assert_allclose(X[:, len(OFFSETS):], measured, atol=1e-9)
+    assert_allclose(X[:, 0], rec.ref_deg, atol=0)
+    assert_allclose(X[:-100, 3], rec.ref_deg[100:], atol=0)  # offset 100: 100 samples ahead
+
+
+def test_teacher_with_past_measurements_is_refused() -> None:
+    with pytest.raises(SpecializedError, match="teacher C5: its regressor"):
+        teacher_dataset(MODEL, "C5", OFFSETS, step_episodes([(0.0, 20.0)], 0.1, 0.1, 100,
+                                                            MODEL.dt))
 
 
 def test_initial_state_is_at_rest_on_the_level() -> None:

@@ -415,8 +415,14 @@ def teacher_dataset(
     model: PlantModel, teacher: str | Path, offsets: Sequence[int], ep: Episodes
 ) -> tuple[FloatArray, FloatArray]:
     """Regressors of :func:`specialized_spec` and the teacher's clamped voltages along the
-    teacher's own closed loop on ``ep`` (numpy; the teacher is any exported controller whose
-    regressor holds only current measurements, ``u(k-1)`` and reference samples)."""
+    teacher's own closed loop on ``ep``, rows sample-major (the teacher is any exported
+    controller whose regressor holds only current measurements, ``u(k-1)`` and reference
+    samples).
+
+    The loop is :func:`rollout` (no gradient) with the teacher as its policy, so the warm start
+    sees the plant the closed-loop training and the simulator step.
+    """
+    torch = _torch()
     policy = load_policy(teacher)
     spec = policy.regressor
     if spec.max_lag > 1 or any(t.signal == "u" and t.delay != 1 for t in spec.terms) or \
@@ -425,23 +431,22 @@ def teacher_dataset(
         raise SpecializedError(
             f"teacher {teacher}: its regressor {spec.labels} is not made of current "
             "measurements, u(k-1) and reference samples")
-    Ad, Bd = model.discrete()
-    x, u_prev = initial_state(model, ep.r0)
-    idx = np.asarray(offsets)
-    column = {"theta": 0, "alpha": 1, "theta_dot": 2, "alpha_dot": 3, "u": 4}
-    X, Y = [], []
-    for k in range(ep.n):
-        y = x @ model.C.T
-        y_dot = (x @ model.A.T + u_prev[:, None] * model.B[:, 0]) @ model.C.T
-        meas = np.concatenate([y, y_dot, u_prev[:, None]], axis=1)
-        X.append(np.concatenate([ep.R[:, k + idx], meas], axis=1))
+    first = len(offsets)  # rollout's regressor: the reference samples, then the measurements
+    column = {s: first + i for i, s in enumerate(("theta", "alpha", "theta_dot", "alpha_dot", "u"))}
+    rows: list[FloatArray] = []
+
+    def teach(phi: Any) -> Any:
+        k = len(rows)  # rollout calls the policy once per sample, in order
+        row = phi.numpy()
+        rows.append(row)
         tphi = np.column_stack([ep.R[:, k - t.delay] if t.signal == "theta_ref"
-                                else meas[:, column[t.signal]] for t in spec.terms])
-        u = np.clip(policy.batch(tphi), -SATURATION_V, SATURATION_V)
-        Y.append(u)
-        x = x @ Ad.T + u[:, None] * Bd[:, 0]
-        u_prev = u
-    return np.concatenate(X), np.concatenate(Y)
+                                else row[:, column[t.signal]] for t in spec.terms])
+        return torch.from_numpy(np.clip(policy.batch(tphi), -SATURATION_V, SATURATION_V))
+
+    x0, u0 = initial_state(model, ep.r0)
+    with torch.no_grad():
+        _theta, _alpha, commands = rollout(model, teach, offsets, ep.R, ep.n, x0, u0)
+    return np.concatenate(rows), commands.numpy().T.reshape(-1)
 
 
 def fit_teacher(net: TorchMlp, X: FloatArray, Y: FloatArray, warm: Mapping[str, Any],
