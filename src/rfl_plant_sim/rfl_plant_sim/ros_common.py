@@ -121,9 +121,12 @@ START_ERRORS = (ValueError, OSError, KeyError, RuntimeError, ParameterException)
 #: How long a stopping node process may spend in ROS teardown (node destroyed, executor and
 #: rclpy shut down, interpreter exit) once its own ``close()`` is done, s. Rarely (twice in
 #: some 200 whole-graph SIGINTs: once in CI, once on a loaded 2-core machine) ``destroy_node``
-#: hangs for good inside ``rcl_node_fini`` (Fast DDS, GIL held); past this deadline the
-#: process prints every thread's stack and exits with :data:`EXIT_FAULT`. Normal teardown of
-#: eight node processes signalled at once, on the same loaded machine: under 0.5 s.
+#: hangs for good inside ``rcl_node_fini`` with the GIL held: gdb shows rmw_fastrtps's
+#: ``destroy_participant`` spinning in Fast DDS 3.2's ``DomainParticipant::set_listener``
+#: while a receive thread, handling another participant's leaving endpoints, waits on a mutex
+#: in the participant listener's ``on_writer_discovery``/``on_reader_discovery``. Past this
+#: deadline the process prints every thread's stack and exits with :data:`EXIT_FAULT`.
+#: Normal teardown of eight node processes signalled at once, loaded machine: under 0.5 s.
 TEARDOWN_DEADLINE_S = 5.0
 
 
