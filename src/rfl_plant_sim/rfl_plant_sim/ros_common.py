@@ -119,8 +119,9 @@ EXIT_FAULT = 1
 #: Errors of a node's constructor that are bad input, reported as one line (issue 6).
 START_ERRORS = (ValueError, OSError, KeyError, RuntimeError, ParameterException)
 #: How long a stopping node process may spend in ROS teardown (node destroyed, executor and
-#: rclpy shut down, interpreter exit) once its own ``close()`` is done, s. Rarely (twice in
-#: some 200 whole-graph SIGINTs: once in CI, once on a loaded 2-core machine) ``destroy_node``
+#: rclpy shut down, interpreter exit) once its own ``close()`` is done, s. Rarely (the
+#: four-node graph: 2 of some 200 whole-graph SIGINTs, one in CI; eight node processes
+#: stopped together on a loaded 2-core machine: 4 of 88) one process's ``destroy_node``
 #: hangs for good inside ``rcl_node_fini`` with the GIL held: gdb shows rmw_fastrtps's
 #: ``destroy_participant`` spinning in Fast DDS 3.2's ``DomainParticipant::set_listener``
 #: while a receive thread, handling another participant's leaving endpoints, waits on a mutex
