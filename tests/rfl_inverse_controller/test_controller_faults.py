@@ -23,16 +23,13 @@ DT_NS = 2_000_000
 
 
 @pytest.fixture
-def controller():
-    import rclpy
+def controller(context):
     from rclpy.parameter import Parameter
 
     from rfl_inverse_controller.controller_node import ControllerNode
 
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
     node = ControllerNode(
-        context=ctx,
+        context=context,
         parameter_overrides=[Parameter("controller", value="lqr"),
                              Parameter("mode", value="realtime"),
                              Parameter("stats_period_s", value=0.0)],
@@ -42,7 +39,6 @@ def controller():
     node.sent = sent  # type: ignore[attr-defined]
     yield node
     node.destroy_node()
-    rclpy.try_shutdown(context=ctx)
 
 
 def state(k: int, theta: float = 0.0, n: int = 2) -> JointState:
@@ -105,4 +101,3 @@ def test_mismatched_sidecar_fails_at_start_with_one_line(tmp_path: Path) -> None
     lines = [line for line in r.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "cannot start" in lines[0]
     assert "5 terms but lqr.onnx takes 6 inputs" in lines[0]
-

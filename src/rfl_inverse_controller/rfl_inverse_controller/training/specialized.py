@@ -525,9 +525,9 @@ def train_specialized(
     reproduces the shipped ``S200.onnx`` byte for byte (measured); more torch threads change
     the order of floating-point reductions.
 
-    The round whose exported network meets most of the goal (then lowest loss) is kept when
-    ``evaluate`` is set (each round's network is run through :func:`closed_loop_metrics`);
-    otherwise the last round's.
+    When ``evaluate`` is set, each round's exported network is run through
+    :func:`closed_loop_metrics` and the round with the most goal points, then the shortest
+    slowest settling, then the lowest loss is kept; otherwise the round with the lowest loss.
     """
     torch = _torch()
     torch.set_num_threads(int(num_threads))
