@@ -159,9 +159,17 @@ def test_realtime_controller_killed_mid_run(tmp_path) -> None:
     # measure of the silence below.
     reaction_s = t_first_safe - commands[-1]
     assert 0.0 < reaction_s <= 0.15, reaction_s
-    trips = plant.grep("watchdog: no command")
-    assert len(trips) == 1 and not plant.grep("resumed")
-    silent_ms = float(re.search(r"no command for ([\d.]+) ms", trips[0]).group(1))
+    # A controller process stalled over 50 ms while alive (a loaded 2-core machine) trips the
+    # watchdog too, and commands resume; its death trips it once more, for good, at the first
+    # safe sample.
+    watchdog = [line for line in plant.lines if "watchdog: no command" in line
+                or "commands resumed" in line]
+    trips = [line for line in watchdog if "watchdog: no command" in line]
+    assert ["resumed" in line for line in watchdog] == [False, True] * (len(trips) - 1) + [False]
+    final_trip = trips[-1]
+    # "from sample k": sample k is stepped with the safe voltage, so sample k + 1 carries it
+    assert int(re.search(r"from sample (\d+)", final_trip).group(1)) + 1 == first_safe
+    silent_ms = float(re.search(r"no command for ([\d.]+) ms", final_trip).group(1))
     assert 50.0 < silent_ms <= 100.0  # the plant's own measure of the silence at the trip
     print(f"watchdog reaction: {silent_ms:.1f} ms of silence at the trip (plant), "
           f"{reaction_s * 1e3:.0f} ms from the last command to the first safe sample (observer)")
