@@ -20,14 +20,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from rfl_inverse_controller.closed_loop import simulate_closed_loop
-from rfl_inverse_controller.mlp import ARCHITECTURES, init_weights
-from rfl_inverse_controller.policy import load_policy, models_dir
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.mlp import ARCHITECTURES, init_weights
+from rfl_inverse_controller.policy.exported import load_policy, models_dir
 from rfl_inverse_controller.training.data import DataRecipe
 from rfl_inverse_controller.training.lm import jtj_flops, jtj_jte
 from rfl_inverse_controller.training.pipeline import make_paper_dataset
-from rfl_plant_sim.model import load_model_file, paper_model_path
-from rfl_plant_sim.plant import PlantSimulator
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]

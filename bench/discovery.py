@@ -44,7 +44,7 @@ def probe(name: str, names: list[str], delay_s: float, duration_s: float) -> Non
     from rclpy.node import Node
     from std_msgs.msg import Float64
 
-    from rfl_plant_sim.ros_common import rfl_qos
+    from rfl_plant_sim.common.node_main import rfl_qos
 
     rclpy.init()
     node = Node(f"probe_{name}")

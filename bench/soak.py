@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         codes = {name: procs[name].stop()
                  for name in ("plant", "controller", "reference", "recorder")}
 
-    from rfl_msgs_tools.bag_io import bag_info
+    from rfl_msgs_tools.bag.io import bag_info
 
     try:
         counts = {t: m["count"] for t, m in bag_info(bag).topics.items()}

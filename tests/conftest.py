@@ -13,7 +13,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 # The nodes' Fast DDS discovery profile, for the test process's own participants and the node
 # processes it starts (the node mains set it too; docs/discovery.md).
-from rfl_plant_sim.ros_common import use_discovery_profile  # noqa: E402
+from rfl_plant_sim.common.node_main import use_discovery_profile  # noqa: E402
 
 use_discovery_profile()
 

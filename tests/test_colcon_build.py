@@ -200,9 +200,9 @@ def test_installed_packages_find_their_data_through_the_ament_index(
     )
     probe = (
         "import rfl_plant_sim\n"
-        "from rfl_plant_sim.model import paper_model_path\n"
+        "from rfl_plant_sim.plant.model import paper_model_path\n"
         "from rfl_reference.scenarios import default_scenarios_path\n"
-        "from rfl_inverse_controller.policy import resolve_controller\n"
+        "from rfl_inverse_controller.policy.exported import resolve_controller\n"
         "for p in (rfl_plant_sim.__file__, paper_model_path(), default_scenarios_path(),\n"
         "          resolve_controller('lqr')):\n"
         "    print(p)\n"

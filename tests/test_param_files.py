@@ -97,7 +97,7 @@ def _parameters(name: str, args: list[str] | None, bag: Path) -> dict:
 @pytest.fixture(scope="module")
 def tiny_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Write a one-message bag for the player."""
-    from rfl_msgs_tools.bag_io import _typestore, write_messages
+    from rfl_msgs_tools.bag.io import _typestore, write_messages
 
     float64 = _typestore().types["std_msgs/msg/Float64"]
     path = tmp_path_factory.mktemp("bag") / "tiny"

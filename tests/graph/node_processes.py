@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from rfl_plant_sim.ros_common import EXIT_FAULT, TEARDOWN_DEADLINE_S
+from rfl_plant_sim.common.node_main import EXIT_FAULT, TEARDOWN_DEADLINE_S
 
 #: Where the venv (or colcon) put the node executables.
 BIN = Path(sys.executable).parent
@@ -25,7 +25,7 @@ START_TIMEOUT_S = 60.0
 #: How long a signalled process may take to exit before it is killed, s.
 STOP_TIMEOUT_S = 15.0
 #: The line faulthandler prints when a node process's teardown outlives its deadline
-#: (``rfl_plant_sim.ros_common.TEARDOWN_DEADLINE_S``), before the stacks and exit code 1.
+#: (``rfl_plant_sim.common.node_main.TEARDOWN_DEADLINE_S``), before the stacks and exit code 1.
 TEARDOWN_TIMEOUT = f"Timeout (0:00:{TEARDOWN_DEADLINE_S:02.0f})!"
 
 

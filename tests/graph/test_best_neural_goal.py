@@ -64,7 +64,7 @@ def _goal_metrics(theta: np.ndarray, alpha: np.ndarray, ref: np.ndarray) -> dict
 
 def test_campaign_best_neural_meets_the_goal_from_its_bags(tmp_path: Path) -> None:
     out = tmp_path / "campaign"
-    subprocess.run([sys.executable, "-m", "rfl_msgs_tools.cli", "campaign", "--out", str(out),
+    subprocess.run([sys.executable, "-m", "rfl_msgs_tools.cli.main", "campaign", "--out", str(out),
                     "--controllers", "lqr", "P50", "S200"], check=True, timeout=600,
                    capture_output=True)
     campaign = json.loads((out / "campaign.json").read_text())

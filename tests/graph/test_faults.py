@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rfl_msgs_tools.bag_io import bag_info, read_run
+from rfl_msgs_tools.bag.io import bag_info, read_run
 
 from node_processes import START_TIMEOUT_S, STOP_TIMEOUT_S, Proc, node
 
@@ -50,7 +50,7 @@ class GraphNode:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64
 
-        from rfl_plant_sim.ros_common import rfl_qos
+        from rfl_plant_sim.common.node_main import rfl_qos
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
@@ -268,7 +268,7 @@ def test_recorder_sigkill_then_repair(tmp_path) -> None:
             p.stop()
         recorder.stop()
     assert not (bag / "metadata.yaml").exists()
-    r = subprocess.run([sys.executable, "-m", "rfl_msgs_tools.cli", "bag", "repair", str(bag),
+    r = subprocess.run([sys.executable, "-m", "rfl_msgs_tools.cli.main", "bag", "repair", str(bag),
                         "--out", str(tmp_path / "repaired")],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
@@ -348,7 +348,7 @@ def test_sigint_of_a_realtime_hil_run_keeps_every_sample(tmp_path) -> None:
     from rosbags.highlevel import AnyReader
 
     bag = tmp_path / "bag"
-    hil = Proc([sys.executable, "-m", "rfl_msgs_tools.cli", "hil", "--controller", "lqr",
+    hil = Proc([sys.executable, "-m", "rfl_msgs_tools.cli.main", "hil", "--controller", "lqr",
                 "--scenario", "step", "--mode", "realtime", "--out", str(bag)])
     try:
         hil.wait_for("rfl hil: running")

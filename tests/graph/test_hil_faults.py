@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from rfl_inverse_controller.controller_node import ControllerNode
-from rfl_msgs_tools import cli
-from rfl_msgs_tools.bag_io import bag_info, read_run
+from rfl_msgs_tools.cli import main as cli
+from rfl_msgs_tools.bag.io import bag_info, read_run
 
 pytestmark = pytest.mark.graph
 

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from rfl_inverse_controller.closed_loop import simulate_closed_loop
-from rfl_inverse_controller.policy import load_policy
-from rfl_msgs_tools.bag_io import bag_info, read_run
-from rfl_msgs_tools.hil import HilError, run_hil
-from rfl_msgs_tools.metrics import compute_metrics
-from rfl_plant_sim.model import load_model_file, paper_model_path
-from rfl_plant_sim.plant import PlantSimulator, simulate_open_loop
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.exported import load_policy
+from rfl_msgs_tools.bag.io import bag_info, read_run
+from rfl_msgs_tools.hil.inprocess import HilError, run_hil
+from rfl_reference.tracking.metrics import compute_metrics
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant.simulator import PlantSimulator, simulate_open_loop
 from rfl_reference.scenarios import load_scenario
 
 pytestmark = pytest.mark.graph

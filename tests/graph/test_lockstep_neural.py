@@ -5,12 +5,12 @@ from __future__ import annotations
 import pytest
 from numpy.testing import assert_allclose
 
-from rfl_inverse_controller.closed_loop import simulate_closed_loop
-from rfl_inverse_controller.policy import load_policy, models_dir
-from rfl_msgs_tools.bag_io import read_run
-from rfl_msgs_tools.hil import run_hil
-from rfl_plant_sim.model import load_model_file, paper_model_path
-from rfl_plant_sim.plant import PlantSimulator
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.exported import load_policy, models_dir
+from rfl_msgs_tools.bag.io import read_run
+from rfl_msgs_tools.hil.inprocess import run_hil
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
 
 pytestmark = pytest.mark.graph

@@ -12,11 +12,11 @@ import os
 import numpy as np
 import pytest
 
-from rfl_msgs_tools.bag_io import bag_info, read_run
-from rfl_msgs_tools.bench import bag_loop_timing
-from rfl_msgs_tools.cli import main as rfl
-from rfl_msgs_tools.hil import run_hil
-from rfl_msgs_tools.hil_rt import LoopOptions
+from rfl_msgs_tools.bag.io import bag_info, read_run
+from rfl_msgs_tools.bench.suite import bag_loop_timing
+from rfl_msgs_tools.cli.main import main as rfl
+from rfl_msgs_tools.hil.inprocess import run_hil
+from rfl_msgs_tools.hil.processes import LoopOptions
 
 pytestmark = pytest.mark.graph
 N = 1000  # 2 s at 500 Hz

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from rfl_inverse_controller.closed_loop import simulate_closed_loop
-from rfl_inverse_controller.policy import load_policy
-from rfl_msgs_tools.bag_io import bag_info, read_run
-from rfl_plant_sim.model import load_model_file, paper_model_path
-from rfl_plant_sim.plant import PlantSimulator
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.exported import load_policy
+from rfl_msgs_tools.bag.io import bag_info, read_run
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
 
 from node_processes import STOP_TIMEOUT_S, Proc, node
@@ -58,7 +58,7 @@ def test_lockstep_graph_of_separate_processes(tmp_path) -> None:
 
 
 def test_player_republishes_a_bag(tmp_path) -> None:
-    from rfl_msgs_tools.hil import run_hil
+    from rfl_msgs_tools.hil.inprocess import run_hil
 
     source = tmp_path / "source"
     run_hil("lqr", "step", "lockstep", source, duration_s=0.4)
@@ -80,8 +80,8 @@ def test_player_republishes_a_bag(tmp_path) -> None:
 
 def test_rfl_hil_multi_process_layout_realtime(tmp_path) -> None:
     """``rfl hil --layout multi``: plant and controller as processes, real time (issue 5)."""
-    from rfl_msgs_tools.hil import run_hil
-    from rfl_msgs_tools.hil_rt import LoopOptions
+    from rfl_msgs_tools.hil.inprocess import run_hil
+    from rfl_msgs_tools.hil.processes import LoopOptions
 
     bag = tmp_path / "rt"
     summary = run_hil("lqr", "step", "realtime", bag, duration_s=2.0,
@@ -98,8 +98,8 @@ def test_rfl_hil_multi_process_layout_realtime(tmp_path) -> None:
 
 
 def test_rfl_hil_multi_process_layout_lockstep_equals_offline(tmp_path) -> None:
-    from rfl_msgs_tools.hil import run_hil
-    from rfl_msgs_tools.hil_rt import LoopOptions
+    from rfl_msgs_tools.hil.inprocess import run_hil
+    from rfl_msgs_tools.hil.processes import LoopOptions
 
     bag = tmp_path / "ls"
     summary = run_hil("lqr", "step", "lockstep", bag, duration_s=0.6,

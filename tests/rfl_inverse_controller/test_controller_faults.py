@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from sensor_msgs.msg import JointState
 
-from rfl_inverse_controller.policy import models_dir
+from rfl_inverse_controller.policy.exported import models_dir
 
 pytestmark = pytest.mark.graph  # builds rclpy nodes (no DDS traffic is needed)
 DT_NS = 2_000_000

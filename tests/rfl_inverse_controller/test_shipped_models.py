@@ -9,12 +9,12 @@ import sys
 import numpy as np
 import pytest
 
-from rfl_inverse_controller.mlp import ARCHITECTURES
-from rfl_inverse_controller.policy import OnnxPolicy, models_dir
-from rfl_inverse_controller.regressor import PAPER_SPEC
+from rfl_inverse_controller.policy.mlp import ARCHITECTURES
+from rfl_inverse_controller.policy.exported import OnnxPolicy, models_dir
+from rfl_inverse_controller.policy.regressor import PAPER_SPEC
 from rfl_inverse_controller.training.data import DataRecipe
 from rfl_inverse_controller.training.pipeline import make_paper_dataset
-from rfl_plant_sim.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 
 MODEL = load_model_file(paper_model_path())
 SHIPPED = [a for a in ARCHITECTURES if (models_dir() / f"{a}.json").is_file()]
@@ -51,7 +51,7 @@ def test_c5_reproduces_u_on_independent_data() -> None:
 
 def test_rfl_train_writes_onnx_and_sidecar(tmp_path) -> None:
     result = subprocess.run(
-        [sys.executable, "-m", "rfl_msgs_tools.cli", "train", "--arch", "C5",
+        [sys.executable, "-m", "rfl_msgs_tools.cli.main", "train", "--arch", "C5",
          "--data-seconds", "100", "--seed", "1", "--out", str(tmp_path)],
         capture_output=True, text=True, timeout=600,
     )
@@ -65,7 +65,7 @@ def test_rfl_train_writes_onnx_and_sidecar(tmp_path) -> None:
 
 def test_unknown_architecture_is_a_clean_error(tmp_path) -> None:
     result = subprocess.run(
-        [sys.executable, "-m", "rfl_msgs_tools.cli", "train", "--arch", "C9", "--out",
+        [sys.executable, "-m", "rfl_msgs_tools.cli.main", "train", "--arch", "C9", "--out",
          str(tmp_path)], capture_output=True, text=True, timeout=60,
     )
     assert result.returncode == 2 and "unknown architecture 'C9'" in result.stderr

@@ -10,7 +10,7 @@ gains:
   ki: 8.83534713310209      # V/(deg s)
   kd: -0.29660992939149877  # V s/deg (negative: see tuning.note)
   setpoint_weight: 0.5723794037701193   # b, proportional set-point weight (0..1)
-# How the gains were found: rfl_inverse_controller.pid.tune_pid(paper model) with its defaults
+# How the gains were found: rfl_inverse_controller.design.pid.tune_pid(paper model) with its defaults
 # (`rfl design-pid --tune` re-runs it; about 2-4 min on one core).
 tuning:
   method: scipy differential_evolution (seed 0, popsize 10, maxiter 30) then Nelder-Mead (200 evaluations)

@@ -27,7 +27,7 @@ Before the first reference
 
 Faults (issue 6)
     - A sidecar that does not match its ONNX file (or a missing model) fails at start-up: the
-      process logs one line and exits 2 (:class:`rfl_plant_sim.ros_common.NodeLifecycle`).
+      process logs one line and exits 2 (:class:`rfl_plant_sim.common.node_main.NodeLifecycle`).
     - A non-finite measurement, reference or policy output (and a malformed message: fewer than
       two positions/velocities or no effort) makes the controller hold its last good output
       (0 V before the first) without letting the bad sample into its window
@@ -47,13 +47,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
-from rfl_inverse_controller.controller_core import ControllerCore
-from rfl_inverse_controller.policy import load_policy
-from rfl_plant_sim.cdr import joint_state_callback
-from rfl_plant_sim.loop_stats import Histogram
-from rfl_plant_sim.realtime import loop_qos, run_realtime_node
-from rfl_plant_sim.ros_common import call_when_ready, stamp_to_ns
-from rfl_plant_sim.wire import (
+from rfl_inverse_controller.policy.controller_core import ControllerCore
+from rfl_inverse_controller.policy.exported import load_policy
+from rfl_plant_sim.common.cdr import joint_state_callback
+from rfl_plant_sim.common.loop_stats import Histogram
+from rfl_plant_sim.common.realtime import loop_qos, run_realtime_node
+from rfl_plant_sim.common.node_main import call_when_ready, stamp_to_ns
+from rfl_plant_sim.common.wire import (
     CONTROLLER_STATS_TOPIC,
     JOINT_STATES_TOPIC,
     REFERENCE_TOPIC,
@@ -112,7 +112,7 @@ class ControllerNode(Node):
         """Subscribe to the plant's samples: from now on the plant counts this controller
         among its ``min_subscribers``, so with ``min_command_subscribers`` 2 (plant and
         recorder) a real-time run cannot start before the recorder receives the commands."""
-        # raw=True + rfl_plant_sim.cdr: the same fields without rclpy's message objects (issue 5).
+        # raw=True + rfl_plant_sim.common.cdr: the same fields without rclpy's message objects (issue 5).
         self._state_sub = self.create_subscription(
             JointState, JOINT_STATES_TOPIC, joint_state_callback(self._on_state, JointState),
             self._qos, raw=True,
@@ -193,7 +193,7 @@ class ControllerNode(Node):
     # -- real time and statistics (issue 5; docs/realtime.md) ------------------------------
     def _init_realtime(self) -> object:
         """Declare backend/executor/QoS/statistics parameters; returns the loop topics' QoS."""
-        from rfl_inverse_controller.fast_policy import BACKENDS, make_policy
+        from rfl_inverse_controller.policy.numpy_eval import BACKENDS, make_policy
 
         self.declare_parameter("backend", "auto")
         self.declare_parameter("executor", "events")

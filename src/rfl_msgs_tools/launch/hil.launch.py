@@ -89,7 +89,7 @@ def _parameters_file(folder, node, params):
 
 def _preview_s(controller, dt_s):
     """Return the preview the controller's sidecar asks for, s."""
-    from rfl_inverse_controller.policy import Sidecar, resolve_controller
+    from rfl_inverse_controller.policy.exported import Sidecar, resolve_controller
 
     sidecar = Sidecar.read(resolve_controller(controller))
     return sidecar.regressor.max_lead * dt_s

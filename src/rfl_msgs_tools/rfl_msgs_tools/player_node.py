@@ -14,9 +14,9 @@ import time
 from rclpy.duration import Duration
 from rclpy.node import Node
 
-from rfl_msgs_tools.bag_io import RFL_TOPIC_TYPES, BagError, open_reader
+from rfl_msgs_tools.bag.io import RFL_TOPIC_TYPES, BagError, open_reader
 from rfl_msgs_tools.recorder_node import _message_class
-from rfl_plant_sim.ros_common import rfl_qos, run_node
+from rfl_plant_sim.common.node_main import rfl_qos, run_node
 
 __all__ = ["PlayerNode", "main"]
 

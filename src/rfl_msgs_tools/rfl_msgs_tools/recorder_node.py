@@ -33,10 +33,10 @@ from collections.abc import Callable
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from rfl_msgs_tools.bag_io import RFL_TOPIC_TYPES, BagWriter
-from rfl_plant_sim.realtime import loop_qos
-from rfl_plant_sim.ros_common import call_when_ready, run_node
-from rfl_plant_sim.wire import CLOCK_TOPIC, JOINT_STATES_TOPIC, VOLTAGE_TOPIC
+from rfl_msgs_tools.bag.io import RFL_TOPIC_TYPES, BagWriter
+from rfl_plant_sim.common.realtime import loop_qos
+from rfl_plant_sim.common.node_main import call_when_ready, run_node
+from rfl_plant_sim.common.wire import CLOCK_TOPIC, JOINT_STATES_TOPIC, VOLTAGE_TOPIC
 
 __all__ = ["RecorderNode", "main"]
 

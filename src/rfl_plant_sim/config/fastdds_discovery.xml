@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS participant profile of the RFL nodes (rfl_plant_sim.ros_common.use_discovery_profile).
+  Fast DDS participant profile of the RFL nodes (rfl_plant_sim.common.node_main.use_discovery_profile).
 
   A participant re-announces itself every 0.25 s instead of Fast DDS's default 3 s. Measured on
   the project's 2-core machines (docs/discovery.md): when node processes start a second or two

@@ -8,11 +8,11 @@ realtime
     The plant advances at ``rate_hz`` on wall-clock time with the latest command held
     (zero-order hold). Late or missing commands are counted, never waited for. The tick comes
     from absolute ``time.perf_counter`` deadlines (``tick_source: loop``, default; the node's
-    main or ``rfl hil`` drives it, :func:`rfl_plant_sim.realtime.drive_plant`) or from an rclpy
+    main or ``rfl hil`` drives it, :func:`rfl_plant_sim.common.realtime.drive_plant`) or from an rclpy
     wall timer (``tick_source: timer``). Loop statistics (rate, period deviation, round trip,
     late and missing commands, the controller's compute time) go out as JSON on
     ``/rfl/loop_stats`` every ``stats_period_s`` and once more, final, at the end
-    (:mod:`rfl_plant_sim.loop_stats`; docs/realtime.md). ``rt_priority`` > 0 asks for SCHED_FIFO.
+    (:mod:`rfl_plant_sim.common.loop_stats`; docs/realtime.md). ``rt_priority`` > 0 asks for SCHED_FIFO.
     With ``autostart: false`` a message on ``/rfl/plant_start`` starts the plant.
 lockstep
     The plant advances one sample only after the command for the current sample arrived, and
@@ -57,10 +57,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
-from rfl_plant_sim.loop_stats import LoopStats
-from rfl_plant_sim.model import load_model_file, paper_model_path
-from rfl_plant_sim.plant import PlantSample, PlantSimulator
-from rfl_plant_sim.realtime import (
+from rfl_plant_sim.common.loop_stats import LoopStats
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant.simulator import PlantSample, PlantSimulator
+from rfl_plant_sim.common.realtime import (
     DEFAULT_BUSY_WAIT_S,
     EXECUTORS,
     CATCH_UP_PERIOD_FRACTION,
@@ -69,7 +69,7 @@ from rfl_plant_sim.realtime import (
     loop_qos,
     run_realtime_node,
 )
-from rfl_plant_sim.wire import (
+from rfl_plant_sim.common.wire import (
     CLOCK_TOPIC,
     CONTROLLER_STATS_TOPIC,
     JOINT_NAMES,
@@ -498,7 +498,7 @@ class PlantNode(Node):
             pass
 
     def loop_summary(self, final: bool = False) -> dict:
-        """The loop statistics so far (see :mod:`rfl_plant_sim.loop_stats`)."""
+        """The loop statistics so far (see :mod:`rfl_plant_sim.common.loop_stats`)."""
         out = self.loop_stats.summary(final=final)
         out.update(mode=self.mode, tick_source=self.tick_source, executor=self.executor_kind,
                    deadline_resyncs=self.deadline_resyncs, final=final)
@@ -528,7 +528,7 @@ class PlantNode(Node):
         its previous tick: with the default 0.9 a 30 ms stall (14 periods behind) is made up over
         the next 140 samples, each period 10 % short, instead of a burst of 14 back-to-back
         ticks the controller cannot answer (0 restores the burst). More than
-        :data:`~rfl_plant_sim.realtime.MAX_CATCH_UP_PERIODS` behind, it re-anchors its
+        :data:`~rfl_plant_sim.common.realtime.MAX_CATCH_UP_PERIODS` behind, it re-anchors its
         deadlines (counted in ``deadline_resyncs``) instead.
         """
         if self.mode != "realtime" or self.tick_source != "loop" or not self.started:
@@ -547,7 +547,7 @@ class PlantNode(Node):
         return due
 
     def on_deadline(self) -> None:
-        """The real-time tick, called by :func:`rfl_plant_sim.realtime.drive_plant`."""
+        """The real-time tick, called by :func:`rfl_plant_sim.common.realtime.drive_plant`."""
         self._on_tick()
 
 

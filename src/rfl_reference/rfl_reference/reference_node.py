@@ -13,9 +13,9 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from rfl_plant_sim.realtime import loop_qos
-from rfl_plant_sim.ros_common import rfl_qos, run_node, stamp_to_ns
-from rfl_plant_sim.wire import (
+from rfl_plant_sim.common.realtime import loop_qos
+from rfl_plant_sim.common.node_main import rfl_qos, run_node, stamp_to_ns
+from rfl_plant_sim.common.wire import (
     CLOCK_TOPIC,
     JOINT_STATES_TOPIC,
     REFERENCE_JOINT,

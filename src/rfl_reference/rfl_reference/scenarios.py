@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rfl_plant_sim.yaml_file import read_yaml_mapping
+from rfl_plant_sim.common.yaml_file import read_yaml_mapping
 
 __all__ = [
     "NS_PER_S",
@@ -204,6 +204,6 @@ def load_scenario(name: str, path: str | Path | None = None) -> Scenario:
 
 def default_scenarios_path() -> Path:
     """The shipped scenario file (SPEC §4 defaults)."""
-    from rfl_plant_sim.paths import package_data_dir
+    from rfl_plant_sim.common.paths import package_data_dir
 
     return package_data_dir("rfl_reference", "config") / "scenarios.yaml"

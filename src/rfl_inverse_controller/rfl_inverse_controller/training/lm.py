@@ -7,7 +7,7 @@ The algorithm follows MATLAB's ``trainlm`` (Neural Network Toolbox, 2012+ code b
   (``LMConfig.normalise_on = "all"``); ``"train"`` uses the training samples only.
 * **Division** (``dividerand``): a random permutation drawn from ``seed``; the validation and
   test counts are ``round(ratio N)`` (half away from zero), the training set takes the rest.
-* **Initialisation**: :func:`rfl_inverse_controller.mlp.init_weights` (Nguyen-Widrow for the
+* **Initialisation**: :func:`rfl_inverse_controller.policy.mlp.init_weights` (Nguyen-Widrow for the
   ``logsig`` layers, ``rands`` for the linear output layer, as ``initnw`` does).
 * **Performance**: the mean squared error.  By default (``LMConfig.performance = "normalised"``)
   it is the MSE of the *normalised* output, the project's reading of the paper; ``"raw"`` gives
@@ -60,7 +60,7 @@ import scipy.linalg.lapack
 import torch
 from numpy.typing import ArrayLike, NDArray
 
-from rfl_inverse_controller.mlp import (
+from rfl_inverse_controller.policy.mlp import (
     MAPMINMAX_YMAX,
     MAPMINMAX_YMIN,
     MlpError,
@@ -518,17 +518,14 @@ def _accumulate_upper(jj: torch.Tensor, jac: torch.Tensor, edges: Sequence[int])
         jj[start:stop, start:].addmm_(jac[:, start:stop].mT, jac[:, start:])
 
 
-def _symmetrise_upper(jj: torch.Tensor, edges: Sequence[int]) -> torch.Tensor:
-    """Full symmetric matrix from the upper block triangle filled by :func:`_accumulate_upper`.
+def _symmetrise_upper(jj: torch.Tensor) -> torch.Tensor:
+    """Exactly symmetric matrix from the upper block triangle filled by :func:`_accumulate_upper`.
 
-    The diagonal blocks are complete; each strictly-lower block is the transpose of its mirror.
+    The upper triangle is kept and mirrored. A diagonal block computed as ``Jᵀ J`` by the BLAS is
+    not always symmetric to the last bit (it depends on the kernel the CPU gets), so its lower
+    half is not used either. The Cholesky solve reads the upper triangle only.
     """
-    if len(edges) == 2:
-        return jj
-    full = jj.clone()
-    for start, stop in zip(edges[:-1], edges[1:]):
-        full[start:stop, :start] = jj[:start, start:stop].mT
-    return full
+    return torch.triu(jj) + torch.triu(jj, diagonal=1).mT
 
 
 class _Accumulator:
@@ -558,7 +555,7 @@ class _Accumulator:
             sse += float(err @ err)
             _accumulate_upper(self.jj, jac, self.edges)
             self.je.addmv_(jac.mT, err)
-        return _symmetrise_upper(self.jj, self.edges), self.je.clone(), sse
+        return _symmetrise_upper(self.jj), self.je.clone(), sse
 
 
 def jtj_jte(

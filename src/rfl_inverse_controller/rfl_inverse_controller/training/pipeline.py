@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from rfl_inverse_controller.mlp import ARCHITECTURES, MlpError
-from rfl_inverse_controller.onnx_export import export_onnx
-from rfl_inverse_controller.policy import Sidecar, write_sidecar
-from rfl_inverse_controller.regressor import PAPER_SPEC, RegressorSpec
+from rfl_inverse_controller.policy.mlp import ARCHITECTURES, MlpError
+from rfl_inverse_controller.policy.onnx_export import export_onnx
+from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
+from rfl_inverse_controller.policy.regressor import PAPER_SPEC, RegressorSpec
 from rfl_inverse_controller.training.data import (
     DataRecipe,
     array_hash,
@@ -21,7 +21,7 @@ from rfl_inverse_controller.training.data import (
     open_loop_record,
     random_step_voltage,
 )
-from rfl_plant_sim.model import PlantModel
+from rfl_plant_sim.plant.model import PlantModel
 
 __all__ = ["make_paper_dataset", "train_architecture"]
 

@@ -74,14 +74,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rfl_inverse_controller.closed_loop import simulate_closed_loop
-from rfl_inverse_controller.mlp import MlpWeights
-from rfl_inverse_controller.onnx_export import export_onnx
-from rfl_inverse_controller.policy import Sidecar, write_sidecar
-from rfl_inverse_controller.regressor import RegressorSpec, build_regressor_matrix
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.mlp import MlpWeights
+from rfl_inverse_controller.policy.onnx_export import export_onnx
+from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
+from rfl_inverse_controller.policy.regressor import RegressorSpec, build_regressor_matrix
 from rfl_inverse_controller.training.data import array_hash, open_loop_record
-from rfl_plant_sim.model import PlantModel
-from rfl_plant_sim.plant import PlantSimulator
+from rfl_plant_sim.plant.model import PlantModel
+from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
 
 __all__ = [
@@ -355,7 +355,7 @@ def closed_loop_metrics(
     ``overshoot_pct``, ``ess_deg``, ``alpha_peak_deg``, ``iae``, ``rmse_deg``, ``itae``,
     ``u_max_v`` (largest |command|) and the per-step settling times.
     """
-    from rfl_msgs_tools.metrics import compute_metrics
+    from rfl_reference.tracking.metrics import compute_metrics
 
     out: dict[str, dict[str, Any]] = {}
     for name in scenarios:
@@ -623,7 +623,7 @@ def train_preview(
     export_onnx(weights, out_dir / f"{name}.onnx", name=name)
     metrics: dict[str, Any] = {}
     if evaluate:
-        from rfl_inverse_controller.policy import OnnxPolicy
+        from rfl_inverse_controller.policy.exported import OnnxPolicy
 
         tmp = Sidecar(name=name, kind=PREVIEW_KIND, onnx_file=f"{name}.onnx", regressor=spec)
         sidecar_path = write_sidecar(tmp, out_dir / f"{name}.json")

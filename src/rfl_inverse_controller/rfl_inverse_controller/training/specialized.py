@@ -26,7 +26,7 @@ plant model in torch.
    Each round's network is exported and scored on the three scenarios; the round with the
    most goal points, then the shortest slowest settling, is kept.
 
-The rollout is the plant of :class:`~rfl_plant_sim.plant.PlantSimulator` written in torch: the
+The rollout is the plant of :class:`~rfl_plant_sim.plant.simulator.PlantSimulator` written in torch: the
 same ``x(k+1) = Ad x(k) + Bd sat(u(k))`` with ``(Ad, Bd) = model.discrete()`` and the same
 measurement (rates from the left, ``C (A x(k) + B u(k-1))``). A test holds the two equal to
 round-off for the exported network, and the metrics are always computed by
@@ -47,10 +47,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rfl_inverse_controller.mlp import MlpWeights, mapminmax_ranges
-from rfl_inverse_controller.onnx_export import export_onnx
-from rfl_inverse_controller.policy import Sidecar, load_policy, write_sidecar
-from rfl_inverse_controller.regressor import RegressorSpec
+from rfl_inverse_controller.policy.mlp import MlpWeights, mapminmax_ranges
+from rfl_inverse_controller.policy.onnx_export import export_onnx
+from rfl_inverse_controller.policy.exported import Sidecar, load_policy, write_sidecar
+from rfl_inverse_controller.policy.regressor import RegressorSpec
 from rfl_inverse_controller.training.preview import (
     SATURATION_V,
     closed_loop_metrics,
@@ -58,8 +58,8 @@ from rfl_inverse_controller.training.preview import (
     goal_metrics_record,
     mlp_architecture,
 )
-from rfl_plant_sim.model import PlantModel
-from rfl_plant_sim.yaml_file import read_yaml_mapping
+from rfl_plant_sim.plant.model import PlantModel
+from rfl_plant_sim.common.yaml_file import read_yaml_mapping
 
 __all__ = [
     "SPECIALIZED_KIND",
@@ -333,7 +333,7 @@ def rollout(
     """Closed loop in torch: returns θ, α (deg) and the commanded u (V), each (E, n).
 
     ``policy`` maps the (E, L) regressor of :func:`specialized_spec` to (E,) voltages; the plant
-    steps as :class:`~rfl_plant_sim.plant.PlantSimulator` does (Euler or ZOH from
+    steps as :class:`~rfl_plant_sim.plant.simulator.PlantSimulator` does (Euler or ZOH from
     ``model.discrete()``, saturation ``saturation_v``, rates from the left). ``leak`` > 0 lets
     that fraction of the gradient through a saturated sample (the values stay clamped): a
     saturated command then still learns which way to move.
@@ -657,7 +657,7 @@ def train_specialized(
 
 def _as_policy(weights: MlpWeights, spec: RegressorSpec, out_dir: Path, name: str):  # type: ignore[no-untyped-def]
     """The exported form of ``weights`` (ONNX + sidecar in ``out_dir``), loaded as a policy."""
-    from rfl_inverse_controller.policy import OnnxPolicy
+    from rfl_inverse_controller.policy.exported import OnnxPolicy
 
     export_onnx(weights, out_dir / f"{name}.onnx", name=name)
     side = Sidecar(name=name, kind=SPECIALIZED_KIND, onnx_file=f"{name}.onnx", regressor=spec)

@@ -1,0 +1,1 @@
+"""Model-based controller designs exported as policies: LQR and PID."""

@@ -1,0 +1,1 @@
+"""The closed loop without ROS: simulation and linearisation of plant + controller."""

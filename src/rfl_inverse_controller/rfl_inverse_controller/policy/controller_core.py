@@ -1,0 +1,96 @@
+"""One control step, without ROS: measurement + reference preview -> voltage.
+
+Shared by the controller node and the offline closed-loop simulator, so a lock-step run through
+the graph and an offline run compute the same voltages.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rfl_inverse_controller.policy.regressor import RegressorSpec, RegressorWindow
+
+__all__ = ["ControllerCore"]
+
+FloatArray = NDArray[np.float64]
+
+
+class ControllerCore:
+    """Builds phi(k) with a :class:`RegressorWindow` and evaluates the policy on it.
+
+    Parameters
+    ----------
+    policy
+        Maps one regressor vector (the spec's units) to a voltage, V.
+    spec
+        The policy's regressor.
+    dt_s
+        Sample period, s.
+
+    Notes
+    -----
+    If a measurement, a reference value or the policy output is non-finite, the controller
+    holds its last good output (0 V before the first one), counts the event in
+    ``non_finite_events`` and does not let the bad sample into its window.
+    """
+
+    def __init__(
+        self, policy: Callable[[FloatArray], float], spec: RegressorSpec, dt_s: float
+    ) -> None:
+        self.policy = policy
+        self.spec = spec
+        self.window = RegressorWindow(spec, dt_s)
+        self.last_output_v = 0.0
+        self.non_finite_events = 0
+        self.steps = 0
+        self.last_compute_s = 0.0
+
+    @property
+    def preview_samples(self) -> int:
+        """How many samples of reference preview the policy needs."""
+        return self.spec.max_lead
+
+    def reset(self) -> None:
+        """Forget the window and the held output."""
+        self.window.reset()
+        self.last_output_v = 0.0
+        self.non_finite_events = 0
+        self.steps = 0
+
+    def step(
+        self,
+        theta_deg: float,
+        alpha_deg: float,
+        theta_dot_deg_s: float,
+        alpha_dot_deg_s: float,
+        u_prev_v: float,
+        reference_deg: Sequence[float] | FloatArray,
+    ) -> float:
+        """The voltage u(k) for sample k (V); ``reference_deg`` is theta_ref(k .. k + lead)."""
+        start = time.perf_counter()
+        self.steps += 1
+        isfinite = math.isfinite
+        ref = np.asarray(reference_deg, dtype=np.float64).ravel()
+        if not (
+            isfinite(theta_deg)
+            and isfinite(alpha_deg)
+            and isfinite(theta_dot_deg_s)
+            and isfinite(alpha_dot_deg_s)
+            and isfinite(u_prev_v)
+            and (isfinite(ref[0]) if ref.size == 1 else bool(np.isfinite(ref).all()))
+        ):
+            self.non_finite_events += 1
+            return self.last_output_v
+        self.window.push(theta_deg, alpha_deg, theta_dot_deg_s, alpha_dot_deg_s, u_prev_v, ref)
+        u = float(self.policy(self.window.vector()))
+        if math.isfinite(u):
+            self.last_output_v = u
+        else:
+            self.non_finite_events += 1
+        self.last_compute_s = time.perf_counter() - start
+        return self.last_output_v

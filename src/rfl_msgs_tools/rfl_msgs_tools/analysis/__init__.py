@@ -1,0 +1,1 @@
+"""Offline analyses over runs: identification, BIBO fit, local certificate, robustness."""

@@ -1,0 +1,1 @@
+"""rosbag2/MCAP bags: writing, reading, inspection and repair."""

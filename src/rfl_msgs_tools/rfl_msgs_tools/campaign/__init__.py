@@ -1,0 +1,1 @@
+"""Campaigns: every controller on every scenario through the graph, and the demo."""

@@ -1,0 +1,42 @@
+"""``make demo``: the campaign over the shipped default controllers, the robustness sweeps of
+the same controllers, and the HTML report of both.
+
+The defaults are ``lqr``, the paper's ``C5`` and the best working neural controller shipped;
+names that are not shipped are skipped with a note.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from rfl_inverse_controller.policy.exported import models_dir
+from rfl_msgs_tools.campaign.campaign import DEFAULT_SCENARIOS, run_campaign
+from rfl_msgs_tools.present.report import render_report
+from rfl_msgs_tools.analysis.robustness import run_robustness
+
+__all__ = ["DEFAULT_CONTROLLERS", "run_demo"]
+
+#: What `make demo` runs: the baseline, the paper's selected model, the two working neural ones.
+DEFAULT_CONTROLLERS = ("lqr", "C5", "P50", "S200")
+
+
+def run_demo(
+    out: Path,
+    controllers: Sequence[str] | None = None,
+    scenarios: Sequence[str] | None = None,
+) -> Path:
+    """Run the campaign and the report into ``out``; returns the report path."""
+    wanted = list(controllers or DEFAULT_CONTROLLERS)
+    shipped = {p.stem for p in models_dir().glob("*.json")}
+    chosen = [c for c in wanted if c in shipped or Path(c).suffix == ".json"]
+    for missing in sorted(set(wanted) - set(chosen)):
+        print(f"demo: controller {missing} is not shipped; skipped")
+    run_campaign(out, chosen, list(scenarios or DEFAULT_SCENARIOS))
+    print()
+    print((out / "tables.md").read_text())
+    print("robustness sweeps of the same controllers on the step (offline, same code):")
+    run_robustness(chosen).write(out / "robustness")
+    report = render_report(out)
+    print(f"bags, figures and tables under {out}/; report: {report}")
+    return report

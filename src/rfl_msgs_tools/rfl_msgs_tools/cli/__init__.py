@@ -1,0 +1,1 @@
+"""The ``rfl`` command line, one module per command group."""

@@ -1,0 +1,119 @@
+"""PNG figures of runs (matplotlib, Agg backend: no display needed)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from rfl_plant_sim.common.records import RunRecord
+
+__all__ = ["plot_identification", "plot_poles", "plot_run", "plot_runs"]
+
+FIGURE_DPI = 110
+
+
+def _pyplot():  # type: ignore[no-untyped-def]
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: str | Path) -> Path:
+    """Lay out, write the PNG (creating its folder) and release the figure."""
+    plt = _pyplot()
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=FIGURE_DPI)
+    plt.close(fig)
+    return path
+
+
+def plot_run(record: RunRecord, path: str | Path, title: str = "") -> Path:
+    """θ with θ_ref, α, and u against time, one PNG."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    axes[0].plot(record.t_s, record.ref_deg, "k--", lw=1, label="θ_ref")
+    axes[0].plot(record.t_s, record.theta_deg, lw=1.2, label="θ")
+    axes[0].set_ylabel("θ [deg]")
+    axes[0].legend(loc="best")
+    axes[1].plot(record.t_s, record.alpha_deg, lw=1.0, color="tab:orange")
+    axes[1].set_ylabel("α [deg]")
+    axes[2].plot(record.t_s, record.command_v, lw=0.8, color="tab:green", label="commanded")
+    axes[2].plot(record.t_s, record.applied_v, lw=0.8, color="tab:red", alpha=0.6,
+                 label="applied")
+    axes[2].set_ylabel("u [V]")
+    axes[2].set_xlabel("t [s]")
+    axes[2].legend(loc="best")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    if title:
+        axes[0].set_title(title)
+    return _save(fig, path)
+
+
+def plot_runs(
+    records: Sequence[tuple[str, RunRecord]], path: str | Path, title: str = ""
+) -> Path:
+    """θ (with θ_ref) and α of several labelled runs of one scenario, one PNG."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    if records:
+        first = records[0][1]
+        axes[0].plot(first.t_s, first.ref_deg, "k--", lw=1, label="θ_ref")
+    for label, rec in records:
+        axes[0].plot(rec.t_s, rec.theta_deg, lw=1.0, label=label)
+        axes[1].plot(rec.t_s, rec.alpha_deg, lw=0.8, label=label)
+    axes[0].set_ylabel("θ [deg]")
+    axes[1].set_ylabel("α [deg]")
+    axes[1].set_xlabel("t [s]")
+    axes[0].legend(loc="best", fontsize=8)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    if title:
+        axes[0].set_title(title)
+    return _save(fig, path)
+
+
+def plot_poles(poles: Sequence[complex], path: str | Path, title: str = "") -> Path:
+    """Poles in the z-plane with the unit circle, one PNG."""
+    import numpy as np
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 5))
+    angle = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(angle), np.sin(angle), "k-", lw=0.8, label="|z| = 1")
+    p = np.asarray(poles, dtype=complex)
+    ax.plot(p.real, p.imag, "rx", ms=10, mew=2, label="poles")
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re z")
+    ax.set_ylabel("Im z")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower left")
+    if title:
+        ax.set_title(title, fontsize=9)
+    return _save(fig, path)
+
+
+def plot_identification(result: Any, path: str | Path) -> Path:
+    """Measured against free-run simulated θ and α on the validation part, per order."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    first = result.orders[0]
+    for i, name in enumerate(("θ", "α")):
+        axes[i].plot(first.t_val, first.y_val[:, i], "k-", lw=1.2, label="measured")
+        for order in result.orders:
+            style = "-" if order.n == result.selected_order else ":"
+            fit = order.fit_free_run_pct["theta" if i == 0 else "alpha"]
+            axes[i].plot(order.t_val, order.y_val_free_run[:, i], style, lw=0.8,
+                         label=f"n={order.n} ({fit:.1f} %)")
+        axes[i].set_ylabel(f"{name} [deg]")
+        axes[i].grid(True, alpha=0.3)
+        axes[i].legend(loc="upper right", fontsize=7, ncol=3)
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title(f"validation, free run; selected order {result.selected_order}")
+    return _save(fig, path)

@@ -1,0 +1,83 @@
+"""``rfl report DIR``: one self-contained HTML page of a campaign (tables and figures inline)."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+from typing import Any
+
+from rfl_msgs_tools.campaign.campaign import Table, campaign_tables
+from rfl_msgs_tools.analysis.robustness import find_robustness_json, robustness_html
+
+__all__ = ["ReportError", "render_report"]
+
+STYLE = """
+body { font-family: sans-serif; max-width: 1100px; margin: 2em auto; color: #222; }
+table { border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.9em; }
+th, td { border: 1px solid #bbb; padding: 3px 8px; text-align: right; }
+th { background: #eee; } td:first-child { text-align: left; font-weight: bold; }
+img { max-width: 100%; border: 1px solid #ddd; margin: 0.5em 0; }
+.note { color: #555; font-size: 0.85em; }
+"""
+
+
+class ReportError(ValueError):
+    """A campaign folder lacks what a report needs."""
+
+
+def _table_html(table: Table) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in table.header)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>"
+        for row in table.rows
+    )
+    note = f'<p class="note">{html.escape(table.note)}</p>' if table.note else ""
+    return f"<h3>{html.escape(table.title)}</h3><table><tr>{head}</tr>{body}</table>{note}"
+
+
+def _image(path: Path, alt: str) -> str:
+    data = base64.b64encode(path.read_bytes()).decode("ascii")
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+
+
+def render_report(folder: str | Path, extra_sections: list[tuple[str, str]] | None = None) -> Path:
+    """Write ``folder/report.html`` from ``folder/campaign.json`` and its figures."""
+    folder = Path(folder)
+    source = folder / "campaign.json"
+    if not source.is_file():
+        raise ReportError(f"{source}: not found; run 'rfl campaign --out {folder}' first")
+    try:
+        campaign: dict[str, Any] = json.loads(source.read_text())
+    except json.JSONDecodeError as exc:
+        raise ReportError(f"{source}: not valid JSON (line {exc.lineno})") from exc
+    for key in ("runs", "paper"):
+        if key not in campaign:
+            raise ReportError(f"{source}: missing field '{key}'")
+    parts = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>RFL-HIL campaign</title>",
+        f"<style>{STYLE}</style></head><body>",
+        "<h1>RFL-HIL campaign</h1>",
+        f"<p>Controllers: {html.escape(', '.join(campaign.get('controllers', {})))}. "
+        f"Best neural controller (step, criteria then IAE): "
+        f"<b>{html.escape(str(campaign.get('best_neural')))}</b>. "
+        "Every number below is computed from the run's bag; the paper's values stand beside "
+        "ours.</p>",
+    ]
+    parts += [_table_html(t) for t in campaign_tables(campaign["runs"], campaign["paper"])]
+    parts.append("<h2>Figures (analogues of the paper's Figures 5–10)</h2>")
+    for scenario, rel in campaign.get("figures", {}).items():
+        path = folder / rel
+        if path.is_file():
+            parts.append(f"<h3>{html.escape(scenario)}</h3>{_image(path, scenario)}")
+    robustness = find_robustness_json(folder)  # DIR/robustness.json or DIR/robustness/...
+    if robustness is not None:
+        parts.append("<h2>Robustness sweeps (paper §3.13, future work)</h2>")
+        parts.append(robustness_html(robustness))
+    for title, body in extra_sections or []:
+        parts.append(f"<h2>{html.escape(title)}</h2>{body}")
+    parts.append("</body></html>")
+    out = folder / "report.html"
+    out.write_text("\n".join(parts))
+    return out

@@ -1,0 +1,54 @@
+"""Wire conventions shared by every node: topic names, joint names, units, QoS depths.
+
+On the wire angles are radians and rates rad/s (REP 103); the numerical cores work in degrees
+like the paper. Stamps are integer nanoseconds at the I/O edge.
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = [
+    "CLOCK_TOPIC",
+    "CONTROLLER_STATS_TOPIC",
+    "DEG_PER_RAD",
+    "JOINT_NAMES",
+    "JOINT_STATES_TOPIC",
+    "LOOP_STATS_TOPIC",
+    "PLANT_START_TOPIC",
+    "QOS_DEPTH",
+    "REFERENCE_JOINT",
+    "REFERENCE_TOPIC",
+    "VOLTAGE_TOPIC",
+    "deg_to_rad",
+    "rad_to_deg",
+]
+
+JOINT_STATES_TOPIC = "/rfl/joint_states"
+VOLTAGE_TOPIC = "/rfl/voltage"
+REFERENCE_TOPIC = "/rfl/reference"
+CLOCK_TOPIC = "/clock"
+#: Loop statistics of the plant (std_msgs/String, JSON; rfl_plant_sim.common.loop_stats), ~1 Hz.
+LOOP_STATS_TOPIC = "/rfl/loop_stats"
+#: A std_msgs/String here starts a plant that waits (``autostart: false``), e.g. from rfl hil.
+PLANT_START_TOPIC = "/rfl/plant_start"
+#: Compute-time statistics of the controller (std_msgs/String, JSON), ~1 Hz.
+CONTROLLER_STATS_TOPIC = "/rfl/controller_stats"
+JOINT_NAMES = ("base", "tip")
+REFERENCE_JOINT = "base"
+
+#: History depth of every RFL publisher and subscription (reliable, transient local in
+#: lock-step). Deep enough that a recorder a few hundred samples behind loses nothing.
+QOS_DEPTH = 1000
+
+DEG_PER_RAD = 180.0 / math.pi
+
+
+def deg_to_rad(value_deg: float) -> float:
+    """Degrees to radians."""
+    return value_deg / DEG_PER_RAD
+
+
+def rad_to_deg(value_rad: float) -> float:
+    """Radians to degrees."""
+    return value_rad * DEG_PER_RAD

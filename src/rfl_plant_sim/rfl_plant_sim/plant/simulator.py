@@ -1,0 +1,190 @@
+"""Discrete-time plant simulator: the one stepping rule shared by the plant node, the offline
+closed-loop simulator, training-data generation and bag replay.
+
+Timing convention (SPEC §1): sample k is taken at ``t_k = k * dt``. The measurement of sample k
+is ``y(k) = C x(k)`` (plus optional noise and quantisation) and the rates published with it are
+the output derivatives from the left, ``ydot(k) = C (A x(k) + B u(k-1))``, where ``u(k-1)`` is
+the voltage applied over the previous sample. After the command ``u(k)`` arrives the state
+advances one sample with the model's integrator: ``x(k+1) = Ad x(k) + Bd sat(u(k))``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rfl_plant_sim.plant.model import PlantModel
+
+__all__ = ["PlantSample", "PlantSimulator", "simulate_open_loop"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PlantSample:
+    """One published measurement.
+
+    Attributes
+    ----------
+    k
+        Sample index; the sample time is ``k * dt``.
+    theta_deg, alpha_deg
+        Base angle and tip deflection, degrees (with noise and quantisation if enabled).
+    theta_rate_deg_s, alpha_rate_deg_s
+        Output derivatives from the left, deg/s (noise-free).
+    u_prev_v
+        The voltage applied over the previous sample, ``u(k-1)``, V (0 at k = 0).
+    """
+
+    k: int
+    theta_deg: float
+    alpha_deg: float
+    theta_rate_deg_s: float
+    alpha_rate_deg_s: float
+    u_prev_v: float
+
+
+class PlantSimulator:
+    """Steps the linear plant one sample at a time.
+
+    Parameters
+    ----------
+    model
+        The continuous-time model; its ``dt`` and ``discretization`` fix the integrator
+        unless ``integrator`` overrides it (``"euler"`` or ``"zoh"``).
+    saturation_v
+        Symmetric input limit, V: every command is clipped to ``[-saturation_v, saturation_v]``.
+    initial_state
+        ``x(0)``; zeros when None.
+    noise_std_deg
+        Standard deviation of white Gaussian noise added to the published theta and alpha, deg.
+    noise_seed
+        Seed of the noise generator (numpy PCG64), so a noisy run is reproducible.
+    quantization_deg
+        Encoder resolution, deg; 0 disables quantisation.
+    """
+
+    def __init__(
+        self,
+        model: PlantModel,
+        saturation_v: float = 10.0,
+        initial_state: FloatArray | None = None,
+        noise_std_deg: float = 0.0,
+        noise_seed: int | None = None,
+        quantization_deg: float = 0.0,
+        integrator: str | None = None,
+    ) -> None:
+        if not (math.isfinite(saturation_v) and saturation_v > 0):
+            raise ValueError(f"saturation_v must be positive, got {saturation_v!r}")
+        if not (math.isfinite(noise_std_deg) and noise_std_deg >= 0):
+            raise ValueError(f"noise_std_deg must be >= 0, got {noise_std_deg!r}")
+        if not (math.isfinite(quantization_deg) and quantization_deg >= 0):
+            raise ValueError(f"quantization_deg must be >= 0, got {quantization_deg!r}")
+        self.model = model
+        self.saturation_v = float(saturation_v)
+        self.noise_std_deg = float(noise_std_deg)
+        self.quantization_deg = float(quantization_deg)
+        self.integrator = integrator or model.discretization
+        self._Ad, self._Bd = model.discrete(self.integrator)
+        self._bd = self._Bd[:, 0]
+        self._b = model.B[:, 0]
+        x0 = np.zeros(model.order) if initial_state is None else np.asarray(initial_state, float)
+        if x0.shape != (model.order,) or not np.all(np.isfinite(x0)):
+            raise ValueError(
+                f"initial_state must hold {model.order} finite numbers, got {initial_state!r}"
+            )
+        self._x0 = x0.copy()
+        self._noise_seed = noise_seed
+        self.reset()
+
+    def reset(self) -> None:
+        """Return to ``x(0)``, ``k = 0``, ``u(-1) = 0`` and reseed the noise."""
+        self.x = self._x0.copy()
+        self.k = 0
+        self.u_prev_v = 0.0
+        self.non_finite_commands = 0
+        self.saturated_commands = 0
+        self._rng = np.random.default_rng(self._noise_seed)
+
+    @property
+    def dt(self) -> float:
+        """Sample period, s."""
+        return self.model.dt
+
+    def measure(self) -> PlantSample:
+        """The measurement of the current sample k (noise is drawn once per call)."""
+        return PlantSample(self.k, *self.measure_values())
+
+    def measure_values(self) -> tuple[float, float, float, float, float]:
+        """:meth:`measure` without the dataclass (the offline loop's fast path, issue 5):
+        ``(theta, alpha, theta_rate, alpha_rate, u_prev)`` of the current sample."""
+        C = self.model.C
+        x = self.x
+        y = C @ x
+        ydot = C @ (self.model.A @ x + self._b * self.u_prev_v)
+        if self.noise_std_deg > 0:
+            y = y + self._rng.normal(0.0, self.noise_std_deg, size=2)
+        if self.quantization_deg > 0:
+            y = np.round(y / self.quantization_deg) * self.quantization_deg
+        theta, alpha = y.tolist()
+        theta_rate, alpha_rate = ydot.tolist()
+        return theta, alpha, theta_rate, alpha_rate, self.u_prev_v
+
+    def saturate(self, command_v: float) -> float:
+        """The voltage the amplifier applies for ``command_v``: clipped, and 0 V if non-finite."""
+        if not math.isfinite(command_v):
+            return 0.0
+        return min(max(float(command_v), -self.saturation_v), self.saturation_v)
+
+    def step(self, command_v: float) -> float:
+        """Apply ``command_v`` over one sample and advance to ``k + 1``; returns the applied V.
+
+        A non-finite command applies 0 V and is counted in ``non_finite_commands``.
+        """
+        if math.isfinite(command_v):
+            limit = self.saturation_v
+            applied = min(max(float(command_v), -limit), limit)
+            if applied != command_v:
+                self.saturated_commands += 1
+        else:
+            self.non_finite_commands += 1
+            applied = 0.0
+        self.x = self._Ad @ self.x + self._bd * applied
+        self.u_prev_v = applied
+        self.k += 1
+        return applied
+
+
+def simulate_open_loop(
+    model: PlantModel,
+    voltage_v: FloatArray,
+    saturation_v: float = 10.0,
+    initial_state: FloatArray | None = None,
+    integrator: str | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Drive the plant with a voltage sequence ``u(0..N-1)`` (V).
+
+    Returns
+    -------
+    y_deg
+        (N, 2) outputs theta, alpha at samples 0..N-1, deg.
+    ydot_deg_s
+        (N, 2) rates from the left at samples 0..N-1, deg/s.
+    applied_v
+        (N,) the saturated voltages actually applied.
+    """
+    plant = PlantSimulator(model, saturation_v, initial_state, integrator=integrator)
+    u = np.asarray(voltage_v, dtype=np.float64).ravel()
+    n = u.size
+    y = np.empty((n, 2))
+    ydot = np.empty((n, 2))
+    applied = np.empty(n)
+    for k in range(n):
+        s = plant.measure()
+        y[k] = (s.theta_deg, s.alpha_deg)
+        ydot[k] = (s.theta_rate_deg_s, s.alpha_rate_deg_s)
+        applied[k] = plant.step(u[k])
+    return y, ydot, applied

@@ -1,0 +1,190 @@
+"""Robustness sweeps: basis-free plant perturbations, response flags, results, CLI, report."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.exported import load_policy
+from rfl_inverse_controller.policy.regressor import RegressorSpec
+from rfl_msgs_tools.analysis.certificate import certify
+from rfl_reference.tracking.metrics import compute_metrics
+from rfl_msgs_tools.analysis.robustness import (
+    Perturbation,
+    RobustnessError,
+    RobustnessResult,
+    flexible_mode,
+    perturb_flexible_mode,
+    response_flags,
+    robustness_html,
+    run_robustness,
+    scale_input_gain,
+)
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant.simulator import PlantSimulator
+from rfl_plant_sim.common.records import RunRecord
+from rfl_reference.scenarios import load_scenario
+
+MODEL = load_model_file(paper_model_path())
+
+
+def test_flexible_mode_of_the_paper_model() -> None:
+    lam, wn, zeta = flexible_mode(MODEL.A)
+    assert lam.real == pytest.approx(-7.86, abs=0.01) and lam.imag == pytest.approx(22.5, abs=0.1)
+    assert wn == pytest.approx(abs(lam)) and zeta == pytest.approx(-lam.real / abs(lam))
+
+
+@pytest.mark.parametrize("freq,damp", [(1.2, 1.0), (0.8, 1.0), (1.0, 1.2), (1.0, 0.8),
+                                       (1.1, 0.9)])
+def test_modal_perturbation_is_basis_free(freq, damp) -> None:
+    _, wn, zeta = flexible_mode(MODEL.A)
+    new = perturb_flexible_mode(MODEL, freq, damp)
+    _, wn2, zeta2 = flexible_mode(new.A)
+    assert wn2 == pytest.approx(freq * wn, rel=1e-9)
+    assert zeta2 == pytest.approx(damp * zeta, rel=1e-9)
+    np.testing.assert_array_equal(new.B, MODEL.B)
+    np.testing.assert_array_equal(new.C, MODEL.C)
+    eig, V = np.linalg.eig(MODEL.A)
+    for i in np.flatnonzero(np.abs(eig.imag) < 1e-9):  # the real modes keep pole and vector
+        assert np.linalg.norm(new.A @ V[:, i] - eig[i] * V[:, i]) < 1e-9
+    assert not np.iscomplexobj(new.A)
+
+
+def test_parts_convention_and_identity() -> None:
+    lam, _, _ = flexible_mode(MODEL.A)
+    new = perturb_flexible_mode(MODEL, 1.2, 0.8, convention="parts")
+    lam2, _, _ = flexible_mode(new.A)
+    assert lam2.imag == pytest.approx(1.2 * lam.imag) and lam2.real == pytest.approx(0.8 * lam.real)
+    assert perturb_flexible_mode(MODEL, 1.0, 1.0) is MODEL
+    with pytest.raises(RobustnessError):
+        perturb_flexible_mode(MODEL, 1.0, 4.0)  # zeta > 1
+    gained = scale_input_gain(MODEL, 0.8)
+    np.testing.assert_allclose(gained.dc_gain(), 0.8 * MODEL.dc_gain())
+    both = Perturbation(freq_scale=1.1, input_gain=1.2).apply(MODEL)
+    assert flexible_mode(both.A)[1] == pytest.approx(1.1 * flexible_mode(MODEL.A)[1])
+    np.testing.assert_allclose(both.B, 1.2 * MODEL.B)
+
+
+def _record(theta: np.ndarray, ref: np.ndarray, alpha: np.ndarray | None = None) -> RunRecord:
+    n = theta.size
+    z = np.zeros(n)
+    return RunRecord(t_s=np.arange(n) * 0.002, theta_deg=theta,
+                     alpha_deg=z if alpha is None else alpha, theta_rate_deg_s=z,
+                     alpha_rate_deg_s=z, u_prev_v=z + 1.0, command_v=z + 1.0, ref_deg=ref)
+
+
+def test_response_flags() -> None:
+    n = 5000
+    t = np.arange(n) * 0.002
+    ref = np.where(t >= 1.0, 20.0, 0.0)
+    still = np.where(t >= 1.0, 20.0, 0.0)
+    assert response_flags(_record(still, ref), 10.0)["stable"]
+    noisy = still + np.random.default_rng(0).normal(0, 0.1, n)
+    assert response_flags(_record(noisy, ref), 10.0, noise_std_deg=0.1)["stable"]
+    cycle = still + 1.0 * np.sin(2 * np.pi * 3.6 * t)
+    flags = response_flags(_record(cycle, ref), 10.0)
+    assert flags["bounded"] and not flags["settled"] and not flags["stable"]
+    drift = still - 2.0 * t
+    assert not response_flags(_record(drift, ref), 10.0)["settled"]
+    away = np.where(t >= 1.0, 150.0, 0.0)
+    assert not response_flags(_record(away, ref), 10.0)["bounded"]
+
+
+@pytest.fixture(scope="module")
+def small_result() -> RobustnessResult:
+    return run_robustness(
+        ["lqr"], sweeps=["input_gain", "delay", "noise", "saturation"],
+        values={"input_gain": [0.8, 1.2], "delay": [0, 2], "noise": [0.05],
+                "saturation": [5.0]},
+        duration_s=6.0, progress=False)
+
+
+def test_small_sweep_on_lqr(small_result) -> None:
+    pts = small_result.points
+    assert [p["sweep"] for p in pts] == ["input_gain"] * 2 + ["delay"] * 2 + ["noise",
+                                                                           "saturation"]
+    for p in pts:
+        assert p["stable"] and p["metrics"]["meets_criteria"]["all"], p
+        assert p["linear"]["stable"]
+    nominal = small_result.select("lqr", "delay")[0]
+    # the nominal point is the plain offline simulation
+    policy = load_policy("lqr")
+    rec = simulate_closed_loop(PlantSimulator(MODEL), policy, policy.regressor,
+                               load_scenario("step"), 6.0)
+    m = compute_metrics(rec.t_s, rec.theta_deg, rec.alpha_deg, rec.ref_deg, 0.002)
+    assert nominal["metrics"]["iae"] == pytest.approx(m.iae, rel=1e-12)
+    assert nominal["metrics"]["settling_time_s"] == pytest.approx(m.settling_time_s)
+    cert = certify(policy)
+    assert nominal["linear"]["spectral_radius"] == pytest.approx(cert.spectral_radius)
+    low = small_result.select("lqr", "input_gain")[0]
+    assert low["value"] == 0.8 and low["plant"]["dc_gain_theta_deg_per_v"] == pytest.approx(
+        0.8 * MODEL.dc_gain()[0])
+    assert low["linear"]["spectral_radius"] == pytest.approx(
+        certify(policy, model=scale_input_gain(MODEL, 0.8)).spectral_radius)
+    # slower with less gain, a little slower with a 2-sample delay
+    assert low["metrics"]["settling_time_s"] > nominal["metrics"]["settling_time_s"]
+    delayed = small_result.select("lqr", "delay")[1]
+    assert delayed["perturbation"]["delay_samples"] == 2
+
+
+def test_result_files_and_report(small_result, tmp_path) -> None:
+    data = small_result.to_dict()
+    text = json.dumps(data, allow_nan=False)
+    again = RobustnessResult.from_dict(json.loads(text))
+    assert again.points == small_result.points
+    paths = small_result.write(tmp_path / "robustness")
+    assert paths["json"].is_file() and len(paths["figures"]) == 4
+    assert all(p.stat().st_size > 10_000 for p in paths["figures"])
+    md = paths["markdown"].read_text()
+    assert "computation delay" in md and "| lqr | 0.8 |" in md
+    html_body = robustness_html(paths["json"])
+    assert html_body.count("<img") == 4 and "<table>" in html_body
+    from rfl_msgs_tools.present.report import render_report
+
+    (tmp_path / "campaign.json").write_text(json.dumps({"runs": [], "paper": {}}))
+    report = render_report(tmp_path).read_text()
+    assert "Robustness sweeps" in report and report.count("<img") == 4
+
+
+def test_unstable_controller_is_flagged() -> None:
+    spec = RegressorSpec.parse(["theta@0", "theta_ref@0"])
+
+    def wrong_sign(phi: np.ndarray) -> float:
+        return -0.5 * (phi[1] - phi[0])  # positive feedback
+
+    result = run_robustness([("wrong_sign", wrong_sign, spec)], sweeps=["saturation"],
+                            values={"saturation": [10.0]}, duration_s=6.0, progress=False)
+    (point,) = result.points
+    assert not point["stable"] and not point["metrics"]["meets_criteria"]["all"]
+    assert point["linear"]["spectral_radius"] > 1.0 and not point["linear"]["stable"]
+    assert result.controllers == {"wrong_sign": "callable"}
+
+
+def test_bad_sweeps_are_refused() -> None:
+    with pytest.raises(RobustnessError, match="unknown sweep"):
+        run_robustness(["lqr"], sweeps=["wind"], progress=False)
+    with pytest.raises(RobustnessError, match="delay values"):
+        run_robustness(["lqr"], sweeps=["delay"], values={"delay": [1.5]}, progress=False)
+
+
+def test_cli_robustness(tmp_path) -> None:
+    run = [sys.executable, "-m", "rfl_msgs_tools.cli.main", "robustness"]
+    out = tmp_path / "rob"
+    r = subprocess.run([*run, "--controllers", "lqr", "--out", str(out), "--sweeps", "delay",
+                        "--values", "delay=0,1", "--duration", "3", "--quiet", "--no-plots"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    data = json.loads((out / "robustness.json").read_text())
+    assert [p["value"] for p in data["points"]] == [0.0, 1.0]
+    assert all(math.isfinite(p["metrics"]["iae"]) for p in data["points"])
+    assert (out / "robustness.md").is_file()
+    r = subprocess.run([*run, "--controllers", "lqr", "--out", str(out), "--sweeps", "wind"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "unknown sweep 'wind'" in r.stderr
+    assert "Traceback" not in r.stderr

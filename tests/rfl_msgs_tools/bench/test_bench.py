@@ -1,0 +1,31 @@
+"""`rfl bench` runs end to end with tiny settings and writes its files (no timing asserted)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from rfl_msgs_tools.bench.suite import render_markdown, run_bench
+
+pytestmark = pytest.mark.graph
+
+
+def test_bench_writes_results_and_table(tmp_path) -> None:
+    docs = tmp_path / "benchmarks.md"
+    results = run_bench(out_dir=tmp_path / "bench", docs=docs, realtime_s=1.0, lockstep_s=0.5,
+                        rounds=1, inference_calls=50, platform_s=0.5,
+                        progress=lambda line: None)
+    data = json.loads((tmp_path / "bench" / "results.json").read_text())
+    assert data["machine"]["cores"] >= 1 and "load_average" in data["machine"]
+    assert data["machine"]["packages"]["numpy"]
+    assert data["realtime"]["bag"]["joint_states"] == 500
+    assert data["lockstep"]["samples_per_s"] > 0
+    assert {r["controller"] for r in data["inference"]} >= {"lqr"}
+    assert all(r["max_abs_diff_v"] < 1e-9 for r in data["inference"])
+    assert data["offline"][0]["x_real_time_numpy"] > 0
+    assert data["platform"]["periods"] > 100
+    text = docs.read_text()
+    for heading in ("(a) Real time", "(b) Lock-step", "(c) Offline", "(d) Controller inference"):
+        assert heading in text
+    assert render_markdown(results) == text

@@ -1,0 +1,127 @@
+"""Issue 4's acceptance checks, through the `rfl` command on bags."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from rfl_msgs_tools.bag.io import read_run, record_to_bag
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+from rfl_plant_sim.common.records import RunRecord
+
+RFL = [sys.executable, "-m", "rfl_msgs_tools.cli.main"]
+MODEL = load_model_file(paper_model_path())
+
+
+def rfl(*args: str) -> subprocess.CompletedProcess[str]:
+    result = subprocess.run([*RFL, *args], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    return result
+
+
+def test_identify_an_unseen_bag_reaches_the_targets(tmp_path) -> None:
+    """120 s, pseudo-random square voltage, 0.01 deg noise, a seed used nowhere else."""
+    bag = tmp_path / "ident"
+    rfl("excite", "--seconds", "120", "--noise-deg", "0.01", "--seed", "90210", "--out", str(bag))
+    out = tmp_path / "ident.json"
+    model_out = tmp_path / "model.yaml"
+    rfl("identify", str(bag), "--json", str(out), "--model-out", str(model_out),
+        "--plot", str(tmp_path / "ident.png"))
+    data = json.loads(out.read_text())
+    assert data["selected_order"] == 4
+    o4 = next(o for o in data["orders"] if o["n"] == 4)
+    assert o4["fit_free_run_pct"]["theta"] >= 99.0
+    assert o4["fit_free_run_pct"]["alpha"] >= 90.0
+    poles = np.array([complex(re, im) for re, im in o4["poles"]])
+    for true in MODEL.poles():
+        nearest = poles[np.argmin(np.abs(poles - true))]
+        assert abs(nearest - true) / max(abs(true), 0.2) < 0.01
+    assert o4["dc_gain"][0] == pytest.approx(MODEL.dc_gain()[0], rel=0.01)
+    lower = {o["n"]: o["fit_free_run_pct"]["theta"] for o in data["orders"]}
+    assert lower[2] < lower[4] - 0.5 and lower[3] < lower[4] - 0.5
+    # The model file closes the loop: the plant accepts it and it has the plant's poles.
+    identified = load_model_file(model_out)
+    assert identified.discretization == "euler"
+    assert np.sort_complex(identified.poles()) == pytest.approx(
+        np.sort_complex(MODEL.poles()), rel=0.01, abs=0.01)
+    assert (tmp_path / "ident.png").stat().st_size > 10_000
+
+
+def _record(t: np.ndarray, theta: np.ndarray, ref: np.ndarray) -> RunRecord:
+    zeros = np.zeros_like(t)
+    return RunRecord(t, theta, zeros, zeros, zeros, zeros, zeros, ref)
+
+
+def test_bibo_recovers_the_papers_eq20(tmp_path) -> None:
+    dt = 0.002
+    t = np.arange(10_000) * dt
+    ref = np.where(t >= 1.0, 20.0, 0.0)
+    theta = lfilter([0.0, 0.0002971], [1.0, -1.966, 0.9667], ref)
+    theta += np.random.default_rng(4).normal(0.0, 0.01, t.size)
+    bag = record_to_bag(_record(t, theta, ref), tmp_path / "eq20")
+    out = tmp_path / "bibo.json"
+    rfl("bibo", str(bag), "--json", str(out), "--plot", str(tmp_path / "poles.png"))
+    data = json.loads(out.read_text())
+    poles = sorted((complex(re, im) for re, im in data["poles"]), key=lambda p: p.imag)
+    expected = [0.9830 - 0.0203j, 0.9830 + 0.0203j]
+    for got, want in zip(poles, expected):
+        assert abs(got - want) < 2e-3
+    assert data["bibo_stable"] is True and data["fit_pct"] > 95
+
+
+def _independent_metrics(t, theta, alpha, ref, dt):
+    """A from-scratch implementation of SPEC §6 for one step (no project code)."""
+    e = ref - theta
+    k0 = int(np.argmax(np.abs(np.diff(ref)) > 0)) + 1
+    r_final, step = ref[-1], ref[-1] - ref[k0 - 1]
+    after = theta[k0:]
+    outside = np.nonzero(np.abs(after - r_final) > 0.02 * abs(step))[0]
+    settling = 0.0 if outside.size == 0 else (outside[-1] + 1) * dt
+    return {
+        "rmse_deg": float(np.sqrt(np.mean(e**2))),
+        "iae": float(np.sum(np.abs(e)) * dt),
+        "itae": float(np.sum(t * np.abs(e)) * dt),
+        "overshoot_pct": float(max(0.0, 100 * np.max(np.sign(step) * (after - r_final)) / abs(step))),
+        "settling_time_s": float(settling),
+        "ess_deg": float(np.mean(e[-int(round(1.0 / dt)):])),
+        "alpha_peak_deg": float(np.max(np.abs(alpha))),
+    }
+
+
+@pytest.mark.graph
+def test_metrics_agree_with_an_independent_computation(tmp_path) -> None:
+    bag = tmp_path / "pid"
+    rfl("hil", "--controller", "lqr", "--scenario", "step", "--out", str(bag))
+    out = tmp_path / "m.json"
+    rfl("metrics", str(bag), "--json", str(out))
+    ours = json.loads(out.read_text())
+    run = read_run(bag)
+    ref = _independent_metrics(run.t_s, run.theta_deg, run.alpha_deg, run.ref_deg, 0.002)
+    for key in ("rmse_deg", "iae", "itae", "alpha_peak_deg"):
+        assert ours[key] == pytest.approx(ref[key], rel=0.01), key
+    assert ours["overshoot_pct"] == pytest.approx(ref["overshoot_pct"], abs=0.01)
+    assert abs(ours["settling_time_s"] - ref["settling_time_s"]) <= 2 * 0.002
+    assert ours["ess_deg"] == pytest.approx(ref["ess_deg"], abs=1e-6)
+
+
+@pytest.mark.graph
+def test_campaign_and_report(tmp_path) -> None:
+    out = tmp_path / "campaign"
+    rfl("campaign", "--out", str(out), "--controllers", "lqr", "--scenarios", "step")
+    data = json.loads((out / "campaign.json").read_text())
+    (run,) = data["runs"]
+    assert run["controller"] == "lqr" and run["metrics"]["meets_criteria"]["all"]
+    assert run["bibo"]["bibo_stable"] is True
+    assert max(run["bibo"]["pole_magnitudes"]) < 1.0
+    assert data["best_neural"] is None  # lqr is not a neural controller
+    assert (out / "lqr" / "step" / "bag" / "metadata.yaml").is_file()
+    tables = (out / "tables.md").read_text()
+    assert "Table 3 analogue" in tables and "| lqr |" in tables
+    rfl("report", str(out))
+    html = (out / "report.html").read_text()
+    assert "data:image/png;base64," in html and "Table 4 analogue" in html
