@@ -21,8 +21,8 @@ import numpy as np
 import torch
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
-from rfl_inverse_controller.policy.mlp import ARCHITECTURES, init_weights
 from rfl_inverse_controller.policy.exported import load_policy, models_dir
+from rfl_inverse_controller.policy.mlp import ARCHITECTURES, init_weights
 from rfl_inverse_controller.training.data import DataRecipe
 from rfl_inverse_controller.training.lm import jtj_flops, jtj_jte
 from rfl_inverse_controller.training.pipeline import make_paper_dataset

@@ -121,7 +121,7 @@ def main() -> None:
             lags.append(trial(args.processes, args.stagger, args.duration, path))
             print(f"{label} trial {i + 1}/{args.trials}: worst pair {lags[-1]:.2f} s", flush=True)
         results[label] = {"worst_pair_lag_s": lags, **summarize(lags)}
-    out = {"utc": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+    out = {"utc": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
            "processes": args.processes, "trials": args.trials, "stagger_s": args.stagger,
            "load_average": os.getloadavg(), "results": results}
     RESULTS.parent.mkdir(parents=True, exist_ok=True)

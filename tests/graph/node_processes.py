@@ -31,7 +31,8 @@ TEARDOWN_TIMEOUT = f"Timeout (0:00:{TEARDOWN_DEADLINE_S:02.0f})!"
 
 def node(exe: str, *params: str) -> list[str]:
     """The command line of node executable ``exe`` with ``-p NAME:=VALUE`` parameters
-    (skips the test when the executable is not installed)."""
+    (skips the test when the executable is not installed).
+    """
     path = BIN / exe
     if not path.exists():
         pytest.skip(f"{exe} is not installed in {BIN}")
@@ -40,7 +41,8 @@ def node(exe: str, *params: str) -> list[str]:
 
 class Proc:
     """A node process; its stderr lines are collected (and one may be waited for), its
-    stdout is kept whole."""
+    stdout is kept whole.
+    """
 
     def __init__(self, args: list[str], env: dict[str, str] | None = None) -> None:
         self.lines: list[str] = []
@@ -70,7 +72,8 @@ class Proc:
 
     def wait_for(self, text: str, timeout: float = START_TIMEOUT_S) -> str:
         """The first stderr line holding ``text``; AssertionError with the log when none came
-        within ``timeout`` s or the process ended without it."""
+        within ``timeout`` s or the process ended without it.
+        """
         deadline = time.monotonic() + timeout
         with self._cond:
             while True:
@@ -94,7 +97,8 @@ class Proc:
     def ended_by_teardown_deadline(self) -> bool:
         """Whether the process exited 1 through its teardown deadline (a hung DDS teardown
         after its own ``close()``, which a test of a clean stop accepts). Looks once the
-        process's stderr is closed; prints the process's stacks to the test's output."""
+        process's stderr is closed; prints the process's stacks to the test's output.
+        """
         if self.p.poll() != EXIT_FAULT:
             return False
         with self._cond:

@@ -1,6 +1,7 @@
 """Issue 7's done-when: the campaign's ``best_neural`` meets the goal of point 3 on the three
 scenarios, measured from its own bags by an independent computation (the bags read with
-``mcap`` + ``mcap_ros2``, SPEC §6 written from scratch here, no project metric code)."""
+``mcap`` + ``mcap_ros2``, SPEC §6 written from scratch here, no project metric code).
+"""
 
 from __future__ import annotations
 

@@ -21,10 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from node_processes import START_TIMEOUT_S, STOP_TIMEOUT_S, Proc, node
 
 from rfl_msgs_tools.bag.io import bag_info, read_run
-
-from node_processes import START_TIMEOUT_S, STOP_TIMEOUT_S, Proc, node
 
 pytestmark = pytest.mark.graph
 #: Environment of the process killed with SIGKILL: UDP transport only, so it holds no Fast DDS
@@ -112,7 +111,8 @@ def efforts(bag: Path) -> np.ndarray:
 
 def test_realtime_controller_killed_mid_run(tmp_path) -> None:
     """The plant keeps stepping at 500 Hz and applies the safe voltage ~50 ms after the
-    controller's last command; SIGTERM closes the recorder's bag."""
+    controller's last command; SIGTERM closes the recorder's bag.
+    """
     bag = tmp_path / "bag"
     observer = None
     procs = [
@@ -177,7 +177,8 @@ def test_realtime_controller_killed_mid_run(tmp_path) -> None:
 
 def test_sigint_to_the_whole_graph_loses_no_sample(tmp_path) -> None:
     """Ctrl-C in a launch terminal signals every process at once: the recorder drains what was
-    delivered before closing, so its bag holds every sample the plant published."""
+    delivered before closing, so its bag holds every sample the plant published.
+    """
     bag = tmp_path / "bag"
     recorder = Proc(node("recorder_node", f"output:={bag}"))
     others = [
@@ -209,7 +210,8 @@ def test_sigint_to_the_whole_graph_loses_no_sample(tmp_path) -> None:
 
 def test_lockstep_dead_controller_ends_the_run(tmp_path) -> None:
     """In lock-step the plant cannot step without commands: its watchdog (1 s) ends the run
-    with one clear error line and exit code 1; the recorder's bag is closed and complete."""
+    with one clear error line and exit code 1; the recorder's bag is closed and complete.
+    """
     bag = tmp_path / "bag"
     recorder = Proc(node("recorder_node", f"output:={bag}", "lockstep:=true",
                          "use_sim_time:=true"))
@@ -243,7 +245,8 @@ def test_lockstep_dead_controller_ends_the_run(tmp_path) -> None:
 
 def test_recorder_sigkill_then_repair(tmp_path) -> None:
     """A SIGKILL'd recorder leaves a bag without footer or metadata that `rfl bag repair`
-    recovers up to about the kill (chunks reach the disk every 0.5 s)."""
+    recovers up to about the kill (chunks reach the disk every 0.5 s).
+    """
     bag = tmp_path / "bag"
     recorder = Proc(node("recorder_node", f"output:={bag}", "lockstep:=true",
                          "use_sim_time:=true"), env=UDP_ONLY)
@@ -342,7 +345,8 @@ def test_dropped_and_nan_commands_in_real_time(tmp_path) -> None:
 
 def test_sigint_of_a_realtime_hil_run_keeps_every_sample(tmp_path) -> None:
     """Done-when: SIGINT into a real-time `rfl hil` run leaves a closed bag that mcap +
-    mcap_ros2 and rosbags read, holding every sample published before the signal."""
+    mcap_ros2 and rosbags read, holding every sample published before the signal.
+    """
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader

@@ -1,5 +1,6 @@
 """`rfl hil` (one process) when the plant ends a run: a lock-step controller that goes silent,
-and the alpha safety limit (issue 6). The multi-process versions are in test_faults.py."""
+and the alpha safety limit (issue 6). The multi-process versions are in test_faults.py.
+"""
 
 from __future__ import annotations
 
@@ -7,8 +8,8 @@ import numpy as np
 import pytest
 
 from rfl_inverse_controller.controller_node import ControllerNode
-from rfl_msgs_tools.cli import main as cli
 from rfl_msgs_tools.bag.io import bag_info, read_run
+from rfl_msgs_tools.cli import main as cli
 
 pytestmark = pytest.mark.graph
 

@@ -10,10 +10,10 @@ from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_msgs_tools.bag.io import bag_info, read_run
 from rfl_msgs_tools.hil.inprocess import HilError, run_hil
-from rfl_reference.tracking.metrics import compute_metrics
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator, simulate_open_loop
 from rfl_reference.scenarios import load_scenario
+from rfl_reference.tracking.metrics import compute_metrics
 
 pytestmark = pytest.mark.graph
 MODEL = load_model_file(paper_model_path())

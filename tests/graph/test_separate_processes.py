@@ -7,6 +7,7 @@ import signal
 
 import numpy as np
 import pytest
+from node_processes import STOP_TIMEOUT_S, Proc, node
 from numpy.testing import assert_allclose
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
@@ -15,8 +16,6 @@ from rfl_msgs_tools.bag.io import bag_info, read_run
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
-
-from node_processes import STOP_TIMEOUT_S, Proc, node
 
 pytestmark = pytest.mark.graph
 #: Upper bound for a sub-second lock-step run to finish on a loaded 2-core machine, s.

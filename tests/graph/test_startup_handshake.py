@@ -1,6 +1,7 @@
 """The start-up handshake of recorder and controller (docs/discovery.md): neither takes
 /rfl/joint_states (so a plant waiting for its ``min_subscribers`` cannot start) before its side
-of the recorder <-> controller match on /rfl/voltage stands."""
+of the recorder <-> controller match on /rfl/voltage stands.
+"""
 
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ def spin_until(executor, condition, seconds: float) -> bool:
 @pytest.mark.parametrize("lockstep", [False, True])
 def test_recorder_waits_for_the_commands_publisher(context, tmp_path, lockstep) -> None:
     """Also in lock-step with ``use_sim_time``, before any /clock (as the launch file runs it:
-    the plant publishes /clock only once the recorder took joint_states)."""
+    the plant publishes /clock only once the recorder took joint_states).
+    """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter

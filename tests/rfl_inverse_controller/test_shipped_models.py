@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from rfl_inverse_controller.policy.mlp import ARCHITECTURES
 from rfl_inverse_controller.policy.exported import OnnxPolicy, models_dir
+from rfl_inverse_controller.policy.mlp import ARCHITECTURES
 from rfl_inverse_controller.policy.regressor import PAPER_SPEC
 from rfl_inverse_controller.training.data import DataRecipe
 from rfl_inverse_controller.training.pipeline import make_paper_dataset

@@ -240,7 +240,8 @@ def test_fault_parameters_are_checked(context, params, message) -> None:
 @pytest.mark.parametrize("fraction", [0.9, 0.0])
 def test_realtime_catch_up_after_a_stall_is_slewed(context, monkeypatch, fraction) -> None:
     """After a 30 ms stall the loop ticks at least ``fraction`` of a period apart until it is
-    back on its schedule (0: back to back); 500 periods behind it re-anchors instead."""
+    back on its schedule (0: back to back); 500 periods behind it re-anchors instead.
+    """
     from rfl_plant_sim import plant_node
 
     fake = FakeClock()

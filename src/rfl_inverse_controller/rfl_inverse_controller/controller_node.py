@@ -51,8 +51,8 @@ from rfl_inverse_controller.policy.controller_core import ControllerCore
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_plant_sim.common.cdr import joint_state_callback
 from rfl_plant_sim.common.loop_stats import Histogram
-from rfl_plant_sim.common.realtime import loop_qos, run_realtime_node
 from rfl_plant_sim.common.node_main import call_when_ready, stamp_to_ns
+from rfl_plant_sim.common.realtime import loop_qos, run_realtime_node
 from rfl_plant_sim.common.wire import (
     CONTROLLER_STATS_TOPIC,
     JOINT_STATES_TOPIC,
@@ -111,7 +111,8 @@ class ControllerNode(Node):
     def _subscribe_states(self) -> None:
         """Subscribe to the plant's samples: from now on the plant counts this controller
         among its ``min_subscribers``, so with ``min_command_subscribers`` 2 (plant and
-        recorder) a real-time run cannot start before the recorder receives the commands."""
+        recorder) a real-time run cannot start before the recorder receives the commands.
+        """
         # raw=True + rfl_plant_sim.common.cdr: the same fields without rclpy's message objects (issue 5).
         self._state_sub = self.create_subscription(
             JointState, JOINT_STATES_TOPIC, joint_state_callback(self._on_state, JointState),

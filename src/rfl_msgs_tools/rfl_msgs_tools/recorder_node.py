@@ -34,8 +34,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from rfl_msgs_tools.bag.io import RFL_TOPIC_TYPES, BagWriter
-from rfl_plant_sim.common.realtime import loop_qos
 from rfl_plant_sim.common.node_main import call_when_ready, run_node
+from rfl_plant_sim.common.realtime import loop_qos
 from rfl_plant_sim.common.wire import CLOCK_TOPIC, JOINT_STATES_TOPIC, VOLTAGE_TOPIC
 
 __all__ = ["RecorderNode", "main"]
@@ -117,7 +117,8 @@ class RecorderNode(Node):
         """``wait_for_commands``: subscribe to joint_states once the commands' publisher has
         matched. A plant waiting for its ``min_subscribers`` then cannot start before this
         recorder takes the controller's commands (with the controller's
-        ``min_command_subscribers`` the match is checked from both ends)."""
+        ``min_command_subscribers`` the match is checked from both ends).
+        """
         for topic in self._deferred:
             self._subs[topic] = self._subscribe(topic)
         self._deferred = []
@@ -136,7 +137,8 @@ class RecorderNode(Node):
         """``clock_source``: ``node`` (the node's clock, ROS time or sim time with
         ``use_sim_time``) or ``clock_topic`` (the newest recorded ``/clock`` value: the same
         simulated time without rclpy's time source, which costs lock-step a third of its
-        throughput; docs/realtime.md)."""
+        throughput; docs/realtime.md).
+        """
         source = str(self.get_parameter("clock_source").value)
         if source not in ("node", "clock_topic"):
             raise ValueError(f"parameter clock_source must be node or clock_topic, got {source!r}")

@@ -51,19 +51,17 @@ import numpy as np
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
-from rclpy.task import Future
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
 from rfl_plant_sim.common.loop_stats import LoopStats
-from rfl_plant_sim.plant.model import load_model_file, paper_model_path
-from rfl_plant_sim.plant.simulator import PlantSample, PlantSimulator
 from rfl_plant_sim.common.realtime import (
+    CATCH_UP_PERIOD_FRACTION,
     DEFAULT_BUSY_WAIT_S,
     EXECUTORS,
-    CATCH_UP_PERIOD_FRACTION,
     MAX_CATCH_UP_PERIODS,
     TICK_SOURCES,
     loop_qos,
@@ -79,6 +77,8 @@ from rfl_plant_sim.common.wire import (
     VOLTAGE_TOPIC,
     deg_to_rad,
 )
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant.simulator import PlantSample, PlantSimulator
 
 __all__ = ["PlantNode", "main"]
 

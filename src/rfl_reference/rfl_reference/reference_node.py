@@ -13,8 +13,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from rfl_plant_sim.common.realtime import loop_qos
 from rfl_plant_sim.common.node_main import rfl_qos, run_node, stamp_to_ns
+from rfl_plant_sim.common.realtime import loop_qos
 from rfl_plant_sim.common.wire import (
     CLOCK_TOPIC,
     JOINT_STATES_TOPIC,

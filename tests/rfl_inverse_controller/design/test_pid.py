@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.design.pid import (
     PID_SPEC,
     PidError,
@@ -19,11 +18,12 @@ from rfl_inverse_controller.design.pid import (
     pid_weights,
     spectral_radius,
 )
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import OnnxPolicy, load_policy, models_dir
 from rfl_inverse_controller.policy.regressor import RegressorSpec
 from rfl_inverse_controller.training.preview import closed_loop_metrics
-from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.common.paths import package_data_dir
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import parse_scenario
 
@@ -55,7 +55,8 @@ def test_anti_windup_increment_starts_from_the_applied_voltage() -> None:
 
 def test_no_windup_in_a_saturated_closed_loop() -> None:
     """A 60 deg step saturates the amplifier for seconds; the loop still does not overshoot
-    much, unlike a positional PID whose integral keeps growing while saturated."""
+    much, unlike a positional PID whose integral keeps growing while saturated.
+    """
     sc = parse_scenario("big", {"segments": [{"hold": 0.0, "duration_s": 0.2},
                                              {"hold": 60.0, "duration_s": 9.8}]})
     w_pid = pid_weights(GAINS, 0.002)

@@ -9,10 +9,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.design.lqr import LQR_SPEC, design_lqr, export_lqr
-from rfl_inverse_controller.policy.mlp import init_weights
-from rfl_inverse_controller.policy.onnx_export import export_onnx
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import (
     OnnxPolicy,
     PolicyError,
@@ -22,12 +20,14 @@ from rfl_inverse_controller.policy.exported import (
     resolve_controller,
     write_sidecar,
 )
+from rfl_inverse_controller.policy.mlp import init_weights
+from rfl_inverse_controller.policy.onnx_export import export_onnx
 from rfl_inverse_controller.policy.regressor import PAPER_SPEC
-from rfl_reference.tracking.metrics import compute_metrics
+from rfl_plant_sim.common.paths import package_data_dir
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
-from rfl_plant_sim.common.paths import package_data_dir
 from rfl_reference.scenarios import load_scenario
+from rfl_reference.tracking.metrics import compute_metrics
 
 MODEL = load_model_file(paper_model_path())
 
@@ -77,7 +77,7 @@ def test_shipped_lqr_is_what_the_config_designs(tmp_path) -> None:
 
 
 def test_lqr_weights_reconstruct_the_state() -> None:
-    """u from the regressor equals -K x + N r for the true state."""
+    """U from the regressor equals -K x + N r for the true state."""
     design = design_lqr(MODEL, (30.0, 30.0, 0.01, 0.01), 1.0)
     rng = np.random.default_rng(5)
     x, u_prev, r = rng.normal(size=4), 0.7, 12.0

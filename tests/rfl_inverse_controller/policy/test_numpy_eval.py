@@ -7,15 +7,15 @@ import pytest
 from numpy.testing import assert_allclose
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.exported import OnnxPolicy, PolicyError, load_policy, models_dir
+from rfl_inverse_controller.policy.mlp import ARCHITECTURES, init_weights
 from rfl_inverse_controller.policy.numpy_eval import (
     NumpyOnnxPolicy,
     fast_policy,
     make_policy,
     numpy_policy,
 )
-from rfl_inverse_controller.policy.mlp import ARCHITECTURES, init_weights
 from rfl_inverse_controller.policy.onnx_export import export_onnx
-from rfl_inverse_controller.policy.exported import OnnxPolicy, PolicyError, load_policy, models_dir
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario

@@ -1,5 +1,6 @@
 """The preview inverse model P<h>: its data recipe, its training/export path, and the shipped
-model's offline closed-loop performance against the issue-7 goal (values, not "it ran")."""
+model's offline closed-loop performance against the issue-7 goal (values, not "it ran").
+"""
 
 from __future__ import annotations
 
@@ -10,11 +11,10 @@ import pytest
 from numpy.testing import assert_allclose
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
-from rfl_inverse_controller.policy.mlp import MlpWeights
 from rfl_inverse_controller.policy.exported import OnnxPolicy, load_policy, models_dir
+from rfl_inverse_controller.policy.mlp import MlpWeights
 from rfl_inverse_controller.training.preview import (
     DEFAULT_SCENARIOS,
-    GOAL,
     PREVIEW_KIND,
     PreviewRecipe,
     closed_loop_metrics,
@@ -26,10 +26,11 @@ from rfl_inverse_controller.training.preview import (
     preview_voltage,
     train_preview,
 )
-from rfl_reference.tracking.metrics import compute_metrics
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
+from rfl_reference.tracking.criteria import GOAL
+from rfl_reference.tracking.metrics import compute_metrics
 
 MODEL = load_model_file(paper_model_path())
 SHIPPED = "P50"
@@ -101,7 +102,8 @@ def test_exact_samples_satisfy_the_h_step_inverse() -> None:
 
 def test_sidecar_recipe_regenerates_the_excitation(shipped_sidecar) -> None:
     """The recorded recipe + seed give the same voltage (the full data hash is checked by
-    regenerating the data set; that takes a 400 s simulation, so here only the excitation)."""
+    regenerating the data set; that takes a 400 s simulation, so here only the excitation).
+    """
     from rfl_inverse_controller.training.data import array_hash
 
     d = shipped_sidecar["training"]["data"]

@@ -1,5 +1,6 @@
 """Specialized (closed-loop) training: the torch closed loop against the plant simulator, the
-recipe file, a short training run, and the shipped S200 against the issue-7 goal (values)."""
+recipe file, a short training run, and the shipped S200 against the issue-7 goal (values).
+"""
 
 from __future__ import annotations
 
@@ -12,11 +13,12 @@ import pytest
 from numpy.testing import assert_allclose
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
-from rfl_inverse_controller.policy.mlp import init_weights
 from rfl_inverse_controller.policy.exported import OnnxPolicy, load_policy, models_dir
-from rfl_inverse_controller.training.preview import GOAL, closed_loop_metrics, goal_check
+from rfl_inverse_controller.policy.mlp import init_weights
+from rfl_inverse_controller.training.preview import closed_loop_metrics, goal_check
 from rfl_inverse_controller.training.specialized import (
     SPECIALIZED_KIND,
+    Episodes,
     SpecializedError,
     SpecializedRecipe,
     TorchMlp,
@@ -27,15 +29,15 @@ from rfl_inverse_controller.training.specialized import (
     load_specialized_recipe,
     rollout,
     specialized_spec,
-    Episodes,
     step_episodes,
     teacher_dataset,
     train_specialized,
 )
-from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.common.paths import package_data_dir
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario, seconds_to_ns
+from rfl_reference.tracking.criteria import GOAL
 
 MODEL = load_model_file(paper_model_path())
 SHIPPED = "S200"
@@ -69,7 +71,8 @@ def test_torch_closed_loop_is_the_plant_simulator(tmp_path: Path) -> None:
 
 def test_teacher_dataset_is_the_teachers_simulated_closed_loop() -> None:
     """The warm start's data: the student's regressors and the teacher's clamped voltages along
-    the teacher's own loop, which is what simulate_closed_loop (== lock-step graph) runs."""
+    the teacher's own loop, which is what simulate_closed_loop (== lock-step graph) runs.
+    """
     teacher = load_policy("P50")
     scenario = load_scenario("step")
     rec = simulate_closed_loop(PlantSimulator(MODEL, saturation_v=10.0), teacher,

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.exported import Sidecar, load_policy, write_sidecar
 from rfl_inverse_controller.policy.mlp import init_weights
 from rfl_inverse_controller.policy.onnx_export import export_onnx
-from rfl_inverse_controller.policy.exported import Sidecar, load_policy, write_sidecar
 from rfl_inverse_controller.policy.regressor import PAPER_SPEC, RegressorSpec
 from rfl_msgs_tools.analysis.certificate import (
     CertificateError,

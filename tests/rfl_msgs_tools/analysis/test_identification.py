@@ -305,7 +305,7 @@ def test_bad_arguments_raise() -> None:
 
 
 def test_fit_percent_values() -> None:
-    """fit = 100 (1 - ||y - yhat|| / ||y - mean y||) on hand-checkable cases."""
+    """Fit = 100 (1 - ||y - yhat|| / ||y - mean y||) on hand-checkable cases."""
     y = np.column_stack([np.sin(np.linspace(0, 10, 500)), np.cos(np.linspace(0, 10, 500))])
     assert np.allclose(fit_percent(y, y), [100.0, 100.0])
     assert np.allclose(fit_percent(y, np.tile(y.mean(axis=0), (500, 1))), [0.0, 0.0])

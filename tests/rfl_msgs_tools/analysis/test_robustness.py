@@ -14,7 +14,6 @@ from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_inverse_controller.policy.regressor import RegressorSpec
 from rfl_msgs_tools.analysis.certificate import certify
-from rfl_reference.tracking.metrics import compute_metrics
 from rfl_msgs_tools.analysis.robustness import (
     Perturbation,
     RobustnessError,
@@ -26,10 +25,11 @@ from rfl_msgs_tools.analysis.robustness import (
     run_robustness,
     scale_input_gain,
 )
+from rfl_plant_sim.common.records import RunRecord
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
-from rfl_plant_sim.common.records import RunRecord
 from rfl_reference.scenarios import load_scenario
+from rfl_reference.tracking.metrics import compute_metrics
 
 MODEL = load_model_file(paper_model_path())
 

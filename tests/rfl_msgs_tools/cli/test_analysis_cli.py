@@ -11,8 +11,8 @@ import pytest
 from scipy.signal import lfilter
 
 from rfl_msgs_tools.bag.io import read_run, record_to_bag
-from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.common.records import RunRecord
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 
 RFL = [sys.executable, "-m", "rfl_msgs_tools.cli.main"]
 MODEL = load_model_file(paper_model_path())

@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 from rfl_inverse_controller.policy.exported import models_dir
-from rfl_msgs_tools.cli import main as cli
 from rfl_msgs_tools.bag.io import record_to_bag, write_messages
+from rfl_msgs_tools.cli import main as cli
 from rfl_plant_sim.common.records import RunRecord
 
 RFL = [sys.executable, "-m", "rfl_msgs_tools.cli.main"]

@@ -20,12 +20,12 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
+from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
 from rfl_inverse_controller.policy.mlp import linear_law
 from rfl_inverse_controller.policy.onnx_export import export_onnx
-from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
 from rfl_inverse_controller.policy.regressor import RegressorSpec
-from rfl_plant_sim.plant.model import PlantModel, load_model_file, paper_model_path
 from rfl_plant_sim.common.yaml_file import read_yaml_mapping
+from rfl_plant_sim.plant.model import PlantModel, load_model_file, paper_model_path
 
 __all__ = ["LQR_SPEC", "LqrDesign", "LqrError", "design_lqr", "export_lqr", "load_lqr_config"]
 

@@ -32,13 +32,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
 from rfl_inverse_controller.policy.mlp import linear_law
 from rfl_inverse_controller.policy.onnx_export import export_onnx
-from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
 from rfl_inverse_controller.policy.regressor import RegressorSpec
+from rfl_plant_sim.common.yaml_file import read_yaml_mapping
 from rfl_plant_sim.plant.model import PlantModel, load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
-from rfl_plant_sim.common.yaml_file import read_yaml_mapping
 
 __all__ = [
     "PID_SPEC",

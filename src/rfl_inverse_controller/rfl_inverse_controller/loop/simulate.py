@@ -15,8 +15,8 @@ from numpy.typing import NDArray
 from rfl_inverse_controller.policy.controller_core import ControllerCore
 from rfl_inverse_controller.policy.numpy_eval import fast_policy
 from rfl_inverse_controller.policy.regressor import RegressorSpec
-from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_plant_sim.common.records import RunRecord
+from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import Scenario, seconds_to_ns
 
 __all__ = ["simulate_closed_loop"]

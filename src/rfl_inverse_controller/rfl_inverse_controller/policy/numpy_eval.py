@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rfl_inverse_controller.policy.onnx_export import INPUT_NAME, OUTPUT_NAME
 from rfl_inverse_controller.policy.exported import OnnxPolicy, PolicyError
+from rfl_inverse_controller.policy.onnx_export import INPUT_NAME, OUTPUT_NAME
 
 __all__ = ["BACKENDS", "NumpyOnnxPolicy", "fast_policy", "make_policy", "numpy_policy"]
 
@@ -201,7 +201,8 @@ def numpy_policy(policy: OnnxPolicy, check: bool = True) -> NumpyOnnxPolicy:
 
 def make_policy(policy: OnnxPolicy, backend: str) -> Callable[[FloatArray], float]:
     """``policy`` itself (``onnxruntime``), its checked numpy evaluator (``numpy``), or the
-    numpy evaluator where the graph allows and onnxruntime otherwise (``auto``)."""
+    numpy evaluator where the graph allows and onnxruntime otherwise (``auto``).
+    """
     if backend == "auto":
         return fast_policy(policy)
     if backend == "onnxruntime":

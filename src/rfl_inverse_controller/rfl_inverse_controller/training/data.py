@@ -20,9 +20,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rfl_inverse_controller.policy.regressor import RegressorSpec, build_regressor_matrix
+from rfl_plant_sim.common.records import RunRecord
 from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.plant.simulator import PlantSimulator
-from rfl_plant_sim.common.records import RunRecord
 
 __all__ = [
     "DataRecipe",

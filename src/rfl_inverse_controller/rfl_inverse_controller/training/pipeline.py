@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
 from rfl_inverse_controller.policy.mlp import ARCHITECTURES, MlpError
 from rfl_inverse_controller.policy.onnx_export import export_onnx
-from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
 from rfl_inverse_controller.policy.regressor import PAPER_SPEC, RegressorSpec
 from rfl_inverse_controller.training.data import (
     DataRecipe,

@@ -75,18 +75,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
 from rfl_inverse_controller.policy.mlp import MlpWeights
 from rfl_inverse_controller.policy.onnx_export import export_onnx
-from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
 from rfl_inverse_controller.policy.regressor import RegressorSpec, build_regressor_matrix
 from rfl_inverse_controller.training.data import array_hash, open_loop_record
 from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
+from rfl_reference.tracking.criteria import GOAL
 
 __all__ = [
     "DEFAULT_SCENARIOS",
-    "GOAL",
     "LQR_IAE_REFERENCE",
     "PREVIEW_KIND",
     "PreviewData",
@@ -111,14 +111,6 @@ PREVIEW_KIND = "mlp_preview"
 SATURATION_V = 10.0
 DEFAULT_SCENARIOS = ("step", "variable_periodic_step", "constant_periodic_step")
 
-#: Issue 7 point 3: the goal of the best neural controller on every scenario.
-GOAL: dict[str, float] = {
-    "settling_time_s": 2.0,
-    "overshoot_pct": 2.0,
-    "ess_deg": 0.2,
-    "alpha_peak_deg": 8.6,
-    "iae_ratio_to_lqr": 1.3,
-}
 
 #: IAE of the shipped LQR (load_policy('lqr')) on the default scenarios, deg*s (measured).
 LQR_IAE_REFERENCE: dict[str, float] = {
@@ -404,7 +396,8 @@ def goal_check(
 
 def goal_metrics_record(runs: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     """The sidecar's ``metrics``: the offline runs of :func:`closed_loop_metrics` and their goal
-    check."""
+    check.
+    """
     return {
         "source": "offline closed loop (simulate_closed_loop == lock-step graph), Euler, 10 V",
         "scenarios": dict(runs),

@@ -47,9 +47,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rfl_inverse_controller.policy.exported import Sidecar, load_policy, write_sidecar
 from rfl_inverse_controller.policy.mlp import MlpWeights, mapminmax_ranges
 from rfl_inverse_controller.policy.onnx_export import export_onnx
-from rfl_inverse_controller.policy.exported import Sidecar, load_policy, write_sidecar
 from rfl_inverse_controller.policy.regressor import RegressorSpec
 from rfl_inverse_controller.training.preview import (
     SATURATION_V,
@@ -58,8 +58,8 @@ from rfl_inverse_controller.training.preview import (
     goal_metrics_record,
     mlp_architecture,
 )
-from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.common.yaml_file import read_yaml_mapping
+from rfl_plant_sim.plant.model import PlantModel
 
 __all__ = [
     "SPECIALIZED_KIND",
@@ -155,7 +155,8 @@ class SpecializedRecipe:
     def stages(self) -> list[dict[str, Any]]:
         """The closed-loop training stages: ``lbfgs.stages`` (each ``rounds``, optional
         ``saturation_leak`` and ``loss`` overrides merged onto ``loss``), or one stage of
-        ``lbfgs.rounds`` rounds."""
+        ``lbfgs.rounds`` rounds.
+        """
         raw = self.lbfgs.get("stages") or [{"rounds": self.lbfgs.get("rounds", 0)}]
         out = []
         for j, st in enumerate(raw):
@@ -395,7 +396,7 @@ def closed_loop_loss(
 
 
 def _lbfgs(params: list[Any], max_iter: int, history: int, **tolerances: float):  # type: ignore[no-untyped-def]
-    """torch L-BFGS with the strong-Wolfe line search and room for every line search.
+    """Torch L-BFGS with the strong-Wolfe line search and room for every line search.
 
     torch caps a line search at ``max_eval - evaluations so far``; once that falls below a
     handful, its zoom phase can index past its bracket (IndexError, torch 2.x). With
@@ -493,7 +494,8 @@ def _initial_weights(spec: RegressorSpec, hidden: Sequence[int], X: FloatArray,
     """Uniform ``±1/sqrt(fan_in)`` weights and biases (torch's ``nn.Linear`` law), output
     normalised over ±10 V, inputs over ``±half_ranges[signal]`` or, without them, over the
     ranges of ``X``. (Nguyen-Widrow, the paper's initialisation, starts two 32-unit ``logsig``
-    layers deep in saturation: the warm start then stalls at 0.2 V² instead of 5e-4 V².)"""
+    layers deep in saturation: the warm start then stalls at 0.2 V² instead of 5e-4 V².)
+    """
     n_in = len(spec)
     if half_ranges is None:
         lo, hi = mapminmax_ranges(X)

@@ -846,7 +846,8 @@ def certificate_record(
     **kwargs: Any,
 ) -> dict[str, Any]:
     """JSON form of the certificate at ``theta_ref_deg``, with ``"origin"`` (theta_ref = 0)
-    nested when ``include_origin`` (the form ``campaign.json`` stores beside the BIBO fit)."""
+    nested when ``include_origin`` (the form ``campaign.json`` stores beside the BIBO fit).
+    """
     from rfl_inverse_controller.policy.exported import load_policy
 
     policy = load_policy(controller) if isinstance(controller, (str, Path)) else controller

@@ -757,7 +757,7 @@ class _Fit:
 
     @property
     def log_v(self) -> float:
-        """log det(E^T E / N), the criterion used to compare fits."""
+        """Log det(E^T E / N), the criterion used to compare fits."""
         sign, logdet = np.linalg.slogdet(self.E.T @ self.E / self.E.shape[0])
         return float(logdet) if sign > 0 else -math.inf
 

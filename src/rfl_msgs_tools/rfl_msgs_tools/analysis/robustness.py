@@ -61,8 +61,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.common.records import RunRecord
+from rfl_plant_sim.plant.model import PlantModel
 
 __all__ = [
     "DEFAULT_SWEEPS",
@@ -296,8 +296,8 @@ def evaluate_point(
 ) -> dict[str, Any]:
     """Simulate one (controller, perturbed plant) pair; metrics, flags and the certificate."""
     from rfl_inverse_controller.loop.simulate import simulate_closed_loop
-    from rfl_reference.tracking.metrics import MetricsError, compute_metrics
     from rfl_plant_sim.plant.simulator import PlantSimulator
+    from rfl_reference.tracking.metrics import MetricsError, compute_metrics
 
     plant_model = perturbation.apply(model)
     plant = PlantSimulator(plant_model, saturation_v=perturbation.saturation_v,

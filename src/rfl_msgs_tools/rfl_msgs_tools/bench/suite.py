@@ -165,11 +165,11 @@ def bench_platform(seconds: float, period_s: float = 0.002, busy_wait_s: float =
 
 # -- (d) inference ------------------------------------------------------------------------
 def bench_inference(controllers: list[str], calls: int, rounds: int) -> list[dict[str, Any]]:
-    """onnxruntime vs numpy per single-vector call, interleaved, per controller."""
+    """Onnxruntime vs numpy per single-vector call, interleaved, per controller."""
     import numpy as np
 
-    from rfl_inverse_controller.policy.numpy_eval import numpy_policy
     from rfl_inverse_controller.policy.exported import load_policy
+    from rfl_inverse_controller.policy.numpy_eval import numpy_policy
 
     out = []
     for name in controllers:
@@ -272,7 +272,8 @@ def _rt_row(name: str, r: dict[str, Any]) -> dict[str, Any]:
 
 def realtime_variants(rt_priority: int, all_fifo: bool = False) -> list[tuple[str, Any]]:
     """The loop variants ``--compare`` measures side by side (``all_fifo``: every variant with
-    SCHED_FIFO, which shields them all alike from a background load)."""
+    SCHED_FIFO, which shields them all alike from a background load).
+    """
     from dataclasses import replace
 
     from rfl_msgs_tools.hil.processes import LoopOptions

@@ -20,12 +20,12 @@ import numpy as np
 import yaml
 
 from rfl_inverse_controller.policy.exported import Sidecar, resolve_controller
-from rfl_msgs_tools.bag.io import read_run
 from rfl_msgs_tools.analysis.bibo import BiboError, fit_bibo
+from rfl_msgs_tools.bag.io import read_run
 from rfl_msgs_tools.hil.inprocess import run_hil
-from rfl_reference.tracking.metrics import compute_metrics
 from rfl_msgs_tools.present.plots import plot_poles, plot_runs
 from rfl_plant_sim.common.paths import package_data_dir
+from rfl_reference.tracking.metrics import compute_metrics
 
 __all__ = [
     "DEFAULT_SCENARIOS",
@@ -223,7 +223,8 @@ def _goal_checks(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     The IAE limit is 1.3x the IAE of this campaign's ``lqr`` run on the same scenario when
     there is one, else the shipped LQR's offline IAE.
     """
-    from rfl_inverse_controller.training.preview import GOAL, LQR_IAE_REFERENCE, goal_check
+    from rfl_inverse_controller.training.preview import LQR_IAE_REFERENCE, goal_check
+    from rfl_reference.tracking.criteria import GOAL
 
     lqr_iae = dict(LQR_IAE_REFERENCE)
     lqr_iae.update({r["scenario"]: float(r["metrics"]["iae"]) for r in runs

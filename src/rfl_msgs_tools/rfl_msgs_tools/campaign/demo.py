@@ -11,9 +11,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from rfl_inverse_controller.policy.exported import models_dir
+from rfl_msgs_tools.analysis.robustness import run_robustness
 from rfl_msgs_tools.campaign.campaign import DEFAULT_SCENARIOS, run_campaign
 from rfl_msgs_tools.present.report import render_report
-from rfl_msgs_tools.analysis.robustness import run_robustness
 
 __all__ = ["DEFAULT_CONTROLLERS", "run_demo"]
 

@@ -186,8 +186,8 @@ def _cmd_train_specialized(args: argparse.Namespace) -> int:
         load_specialized_recipe,
         train_specialized,
     )
-    from rfl_plant_sim.plant.model import load_model_file, paper_model_path
     from rfl_plant_sim.common.paths import package_data_dir
+    from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 
     config = args.config or package_data_dir("rfl_inverse_controller", "config") / \
         "specialized.yaml"
@@ -249,8 +249,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_bibo(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from rfl_msgs_tools.bag.io import read_run
     from rfl_msgs_tools.analysis.bibo import fit_bibo
+    from rfl_msgs_tools.bag.io import read_run
 
     record = read_run(args.bag, require_reference=True)
     ok = np.isfinite(record.ref_deg)
@@ -327,8 +327,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from rfl_msgs_tools.bag.io import read_run
     from rfl_msgs_tools.analysis.identification import identify
+    from rfl_msgs_tools.bag.io import read_run
     from rfl_plant_sim.plant.model import save_model_file
 
     record = read_run(args.bag)
@@ -459,7 +459,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="plant's |alpha| safety stop, rad (default 0.15, paper eq. 17; 0 disables)")
     p.add_argument("--out", required=True, help="bag directory to create")
     p.set_defaults(func=_cmd_hil)
-    from rfl_msgs_tools.hil.processes import add_loop_arguments  # issue 5: layout, executor, QoS, ...
+    from rfl_msgs_tools.hil.processes import (
+        add_loop_arguments,  # issue 5: layout, executor, QoS, ...
+    )
 
     add_loop_arguments(p)
     from rfl_msgs_tools.bench.suite import add_bench_parser  # issue 5: rfl bench
@@ -644,7 +646,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _rclpy_input_errors() -> tuple[type[BaseException], ...]:
-    """rclpy's parameter errors (a wrong type in a --params file), if rclpy is loaded."""
+    """Rclpy's parameter errors (a wrong type in a --params file), if rclpy is loaded."""
     module = sys.modules.get("rclpy.exceptions")
     return (module.ParameterException,) if module is not None else ()
 

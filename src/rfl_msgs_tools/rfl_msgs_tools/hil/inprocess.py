@@ -29,8 +29,8 @@ import numpy as np
 
 from rfl_inverse_controller.policy.exported import OnnxPolicy, resolve_controller
 from rfl_msgs_tools.bag.io import read_run
-from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.common.yaml_file import read_yaml_mapping
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_reference.scenarios import load_scenario
 
 __all__ = ["HilError", "HilSummary", "load_node_parameters", "run_hil"]
@@ -114,7 +114,8 @@ def _check_parameter_names(
     path: str | Path | None, files: dict[str, dict[str, Any]], nodes: list[Any]
 ) -> None:
     """A parameter file may only name the graph's nodes and parameters they declare (typos in a
-    file would otherwise be ignored silently, as ROS 2 does)."""
+    file would otherwise be ignored silently, as ROS 2 does).
+    """
     by_name = {node.get_name(): node for node in nodes}
     for name, params in files.items():
         targets = list(by_name.values()) if name == "**" else [by_name.get(name)]

@@ -166,12 +166,11 @@ def run_hil_processes(
     from std_msgs.msg import String
 
     from rfl_inverse_controller.policy.exported import OnnxPolicy, resolve_controller
-    from rfl_msgs_tools.hil import inprocess as hil
     from rfl_msgs_tools.bag.io import read_run
+    from rfl_msgs_tools.hil import inprocess as hil
     from rfl_msgs_tools.recorder_node import RecorderNode
-    from rfl_plant_sim.plant.model import load_model_file, paper_model_path
-    from rfl_plant_sim.common.realtime import make_executor
     from rfl_plant_sim.common.node_main import init_rclpy
+    from rfl_plant_sim.common.realtime import make_executor
     from rfl_plant_sim.common.wire import (
         CLOCK_TOPIC,
         CONTROLLER_STATS_TOPIC,
@@ -180,6 +179,7 @@ def run_hil_processes(
         PLANT_START_TOPIC,
         VOLTAGE_TOPIC,
     )
+    from rfl_plant_sim.plant.model import load_model_file, paper_model_path
     from rfl_reference.reference_node import ReferenceNode
     from rfl_reference.scenarios import load_scenario
 

@@ -8,8 +8,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from rfl_msgs_tools.campaign.campaign import Table, campaign_tables
 from rfl_msgs_tools.analysis.robustness import find_robustness_json, robustness_html
+from rfl_msgs_tools.campaign.campaign import Table, campaign_tables
 
 __all__ = ["ReportError", "render_report"]
 

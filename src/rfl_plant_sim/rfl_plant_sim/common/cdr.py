@@ -112,7 +112,8 @@ def parse_joint_state(data: bytes | memoryview, names: bool = False) -> JointSta
 
 def joint_state_callback(callback: Any, msg_type: Any) -> Any:
     """A ``raw=True`` subscription callback that hands ``callback`` a :class:`JointStateView`
-    (falling back to rclpy's deserialisation for bytes it cannot read)."""
+    (falling back to rclpy's deserialisation for bytes it cannot read).
+    """
     from rclpy.serialization import deserialize_message
 
     def on_raw(data: bytes) -> None:

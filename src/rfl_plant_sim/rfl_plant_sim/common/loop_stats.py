@@ -276,7 +276,8 @@ class LoopStats:
 
     def reanchor(self, offset_s: float) -> None:
         """The plant moved its deadlines ``offset_s`` later (it fell far behind): lateness is
-        measured against the new schedule from now on."""
+        measured against the new schedule from now on.
+        """
         self._t0 += offset_s
 
     def command(self, t: float) -> None:

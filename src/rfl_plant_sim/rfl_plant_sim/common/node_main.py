@@ -83,7 +83,8 @@ def call_when_ready(node: Node, ready: Callable[[], bool], then: Callable[[], No
 
 def init_rclpy(args: list[str] | None = None, context: object | None = None) -> None:
     """``rclpy.init`` as every RFL process does it: the discovery profile
-    (:func:`use_discovery_profile`) and no rclpy signal handlers (:class:`NodeLifecycle`)."""
+    (:func:`use_discovery_profile`) and no rclpy signal handlers (:class:`NodeLifecycle`).
+    """
     use_discovery_profile()
     rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
 

@@ -87,7 +87,8 @@ def try_realtime_priority(
 
 def restore_scheduling(saved: tuple[int, Any] | None) -> None:
     """Undo :func:`try_realtime_priority` for the calling thread (``saved``: its return of
-    :func:`current_scheduling` from before)."""
+    :func:`current_scheduling` from before).
+    """
     if saved is None:
         return
     try:
@@ -178,7 +179,8 @@ def catch_up(executor: Any, plant: Any, deadline: float, wait_s: float) -> None:
     """Behind schedule by more than a period (after a stall): let callbacks run for up to
     ``wait_s`` so that the controller can answer the previous sample before the next catch-up
     tick, instead of bursting every tick without a command (all late). On schedule it does
-    nothing: the plant never waits for a command then."""
+    nothing: the plant never waits for a command then.
+    """
     clock = time.perf_counter
     period = getattr(plant, "dt_ns", 0) / 1e9
     if period <= 0 or clock() - deadline <= period or getattr(plant, "command_fresh", True):

@@ -120,7 +120,8 @@ class PlantSimulator:
 
     def measure_values(self) -> tuple[float, float, float, float, float]:
         """:meth:`measure` without the dataclass (the offline loop's fast path, issue 5):
-        ``(theta, alpha, theta_rate, alpha_rate, u_prev)`` of the current sample."""
+        ``(theta, alpha, theta_rate, alpha_rate, u_prev)`` of the current sample.
+        """
         C = self.model.C
         x = self.x
         y = C @ x

@@ -61,11 +61,14 @@ raises :class:`MetricsError` with a message that starts with
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, NamedTuple, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from rfl_reference.tracking.criteria import ACCEPTANCE
 
 __all__ = [
     'ACCEPTANCE',
@@ -79,9 +82,6 @@ __all__ = [
     'find_steps',
 ]
 
-#: Acceptance thresholds of the paper, eq. (15)-(17): ``|e_ss| < 2 deg``,
-#: ``t_s(+-2 %) < 6 s``, ``|alpha|peak < 0.15 rad ~ 8.6 deg``.
-ACCEPTANCE: dict[str, float] = {'ess_deg': 2.0, 'settling_time_s': 6.0, 'alpha_peak_deg': 8.6}
 
 #: Settling band as a fraction of the step size (+-2 %).
 SETTLING_BAND: float = 0.02
