@@ -16,9 +16,11 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from rfl_reference.scenarios import PAPER_SCENARIOS as SCENARIOS
+
 pytestmark = pytest.mark.graph
 
-SCENARIOS = ("step", "variable_periodic_step", "constant_periodic_step")
+
 DT = 0.002
 
 

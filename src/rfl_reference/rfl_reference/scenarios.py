@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from rfl_plant_sim.common.yaml_file import read_yaml_mapping
 
 __all__ = [
+    "PAPER_SCENARIOS",
     "NS_PER_S",
     "Scenario",
     "ScenarioError",
@@ -45,6 +46,8 @@ __all__ = [
 ]
 
 NS_PER_S = 1_000_000_000
+#: The paper's three scenarios, shipped in config/scenarios.yaml, in the order reports use.
+PAPER_SCENARIOS = ("step", "variable_periodic_step", "constant_periodic_step")
 SEGMENT_KINDS = ("hold", "ramp", "sine", "square")
 
 

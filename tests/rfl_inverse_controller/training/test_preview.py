@@ -14,7 +14,6 @@ from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import OnnxPolicy, load_policy, models_dir
 from rfl_inverse_controller.policy.mlp import MlpWeights
 from rfl_inverse_controller.training.preview import (
-    DEFAULT_SCENARIOS,
     PREVIEW_KIND,
     PreviewRecipe,
     closed_loop_metrics,
@@ -28,7 +27,7 @@ from rfl_inverse_controller.training.preview import (
 )
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
-from rfl_reference.scenarios import load_scenario
+from rfl_reference.scenarios import PAPER_SCENARIOS, load_scenario
 from rfl_reference.tracking.criteria import GOAL
 from rfl_reference.tracking.metrics import compute_metrics
 
@@ -160,7 +159,7 @@ def test_shipped_sidecar_records_recipe_seed_hash_mse_and_metrics(shipped_sideca
         assert key in tr
     assert {"hash", "samples", "duration_s", "horizon", "seed"} <= set(tr["data"])
     assert tr["mse_v2"]["test"] < 0.05  # V^2
-    assert set(s["metrics"]["scenarios"]) == set(DEFAULT_SCENARIOS)
+    assert set(s["metrics"]["scenarios"]) == set(PAPER_SCENARIOS)
 
 
 def test_shipped_metrics_in_sidecar_are_reproduced(shipped_sidecar, shipped_runs) -> None:

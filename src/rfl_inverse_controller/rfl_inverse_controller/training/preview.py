@@ -82,11 +82,10 @@ from rfl_inverse_controller.policy.regressor import RegressorSpec, build_regress
 from rfl_inverse_controller.training.data import array_hash, open_loop_record
 from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.plant.simulator import PlantSimulator
-from rfl_reference.scenarios import load_scenario
+from rfl_reference.scenarios import PAPER_SCENARIOS, load_scenario
 from rfl_reference.tracking.criteria import GOAL
 
 __all__ = [
-    "DEFAULT_SCENARIOS",
     "LQR_IAE_REFERENCE",
     "PREVIEW_KIND",
     "PreviewData",
@@ -109,7 +108,6 @@ FloatArray = NDArray[np.float64]
 
 PREVIEW_KIND = "mlp_preview"
 SATURATION_V = 10.0
-DEFAULT_SCENARIOS = ("step", "variable_periodic_step", "constant_periodic_step")
 
 
 #: IAE of the shipped LQR (load_policy('lqr')) on the default scenarios, deg*s (measured).
@@ -338,7 +336,7 @@ def closed_loop_metrics(
     policy: Callable[[FloatArray], float],
     spec: RegressorSpec,
     model: PlantModel,
-    scenarios: Sequence[str] = DEFAULT_SCENARIOS,
+    scenarios: Sequence[str] = PAPER_SCENARIOS,
     saturation_v: float = SATURATION_V,
 ) -> dict[str, dict[str, Any]]:
     """SPEC §6 metrics of offline closed-loop runs (== the lock-step graph), per scenario.

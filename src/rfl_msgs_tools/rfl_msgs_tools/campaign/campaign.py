@@ -25,10 +25,10 @@ from rfl_msgs_tools.bag.io import read_run
 from rfl_msgs_tools.hil.inprocess import run_hil
 from rfl_msgs_tools.present.plots import plot_poles, plot_runs
 from rfl_plant_sim.common.paths import package_data_dir
+from rfl_reference.scenarios import PAPER_SCENARIOS
 from rfl_reference.tracking.metrics import compute_metrics
 
 __all__ = [
-    "DEFAULT_SCENARIOS",
     "NEURAL_KINDS",
     "Table",
     "campaign_tables",
@@ -36,7 +36,6 @@ __all__ = [
     "run_campaign",
 ]
 
-DEFAULT_SCENARIOS = ("step", "variable_periodic_step", "constant_periodic_step")
 #: Sidecar kinds that count as neural controllers when choosing ``best_neural``.
 NEURAL_KINDS = ("mlp_inverse", "mlp_preview", "mlp_specialized")
 DT_S = 0.002
@@ -256,7 +255,7 @@ def _best_neural(runs: Sequence[dict[str, Any]], goal: dict[str, Any]) -> tuple[
 def run_campaign(
     out: str | Path,
     controllers: Sequence[str],
-    scenarios: Sequence[str] = DEFAULT_SCENARIOS,
+    scenarios: Sequence[str] = PAPER_SCENARIOS,
     progress: Callable[[str], None] | None = print,
 ) -> dict[str, Any]:
     """Run the campaign into ``out`` and write its JSON, tables and figures."""

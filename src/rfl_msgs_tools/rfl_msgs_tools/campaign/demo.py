@@ -12,8 +12,9 @@ from pathlib import Path
 
 from rfl_inverse_controller.policy.exported import models_dir
 from rfl_msgs_tools.analysis.robustness import run_robustness
-from rfl_msgs_tools.campaign.campaign import DEFAULT_SCENARIOS, run_campaign
+from rfl_msgs_tools.campaign.campaign import run_campaign
 from rfl_msgs_tools.present.report import render_report
+from rfl_reference.scenarios import PAPER_SCENARIOS
 
 __all__ = ["DEFAULT_CONTROLLERS", "run_demo"]
 
@@ -32,7 +33,7 @@ def run_demo(
     chosen = [c for c in wanted if c in shipped or Path(c).suffix == ".json"]
     for missing in sorted(set(wanted) - set(chosen)):
         print(f"demo: controller {missing} is not shipped; skipped")
-    run_campaign(out, chosen, list(scenarios or DEFAULT_SCENARIOS))
+    run_campaign(out, chosen, list(scenarios or PAPER_SCENARIOS))
     print()
     print((out / "tables.md").read_text())
     print("robustness sweeps of the same controllers on the step (offline, same code):")

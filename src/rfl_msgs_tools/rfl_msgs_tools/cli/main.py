@@ -357,9 +357,10 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
-    from rfl_msgs_tools.campaign.campaign import DEFAULT_SCENARIOS, run_campaign
+    from rfl_msgs_tools.campaign.campaign import run_campaign
+    from rfl_reference.scenarios import PAPER_SCENARIOS
 
-    run_campaign(args.out, args.controllers, args.scenarios or DEFAULT_SCENARIOS)
+    run_campaign(args.out, args.controllers, args.scenarios or PAPER_SCENARIOS)
     print((Path(args.out) / "tables.md").read_text())
     return 0
 

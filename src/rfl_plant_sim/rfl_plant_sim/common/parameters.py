@@ -1,0 +1,240 @@
+"""One source per ROS parameter: name, default, unit, range and description.
+
+Each node module defines its parameters once, as a tuple of :class:`ParameterSpec`
+(``PARAMETERS``). From that table
+
+- the node declares them (:func:`declare_parameters`), each with a ``ParameterDescriptor``
+  that carries the description, the unit, the range and ``read_only``;
+- the example parameter files (``config/<node>_params.yaml``, ``hil_params.yaml``) are rendered
+  (:func:`render_parameter_file`) and a test holds the shipped files equal to the rendering;
+- a ROS 2 parameter file can be read and checked against the tables
+  (:func:`read_parameter_file`, :func:`check_parameter_file`).
+
+This module imports rclpy only inside :func:`declare_parameters`, so the tables can be read
+without ROS. docs/conventions.md lists how parameters are named and documented.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from rfl_plant_sim.common.errors import RflError
+from rfl_plant_sim.common.yaml_file import read_yaml_mapping
+
+__all__ = [
+    "ParameterError",
+    "ParameterSpec",
+    "check_parameter_file",
+    "declare_parameters",
+    "defaults",
+    "read_parameter_file",
+    "render_parameter_file",
+]
+
+
+class ParameterError(RflError):
+    """A parameter table, value or parameter file is not valid."""
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One ROS parameter of a node.
+
+    Attributes
+    ----------
+    name
+        The parameter name (snake_case, with its unit as suffix where it has one: ``_s``,
+        ``_v``, ``_hz``, ``_deg``, ``_rad``).
+    default
+        The default value; its Python type fixes the parameter type (bool, int, float, str or
+        a list of floats).
+    description
+        What the parameter does, in one or a few sentences, shown by ``ros2 param describe``
+        and written as the comment in the example parameter files.
+    unit
+        The unit ("s", "V", "Hz", "deg", ...), or "" for none.
+    minimum, maximum
+        The inclusive range of a number, or None for an open end.
+    choices
+        The allowed values of a string parameter, or empty for any.
+    read_only
+        True where a change after start-up cannot apply (``ros2 param set`` is refused).
+    """
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ""
+    minimum: float | None = None
+    maximum: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = True
+
+    def __post_init__(self) -> None:
+        if self.choices and self.default not in self.choices:
+            raise ParameterError(
+                f"parameter {self.name}: default {self.default!r} is not one of {self.choices}"
+            )
+        if isinstance(self.default, (int, float)) and not isinstance(self.default, bool):
+            if self.minimum is not None and self.default < self.minimum:
+                raise ParameterError(f"parameter {self.name}: default below {self.minimum}")
+            if self.maximum is not None and self.default > self.maximum:
+                raise ParameterError(f"parameter {self.name}: default above {self.maximum}")
+
+    @property
+    def full_description(self) -> str:
+        """The description with the unit, the range and the choices appended."""
+        parts = [self.description.rstrip(".") + "."]
+        if self.unit:
+            parts.append(f"Unit: {self.unit}.")
+        if self.choices:
+            parts.append(f"One of: {', '.join(repr(c) for c in self.choices)}.")
+        if self.minimum is not None or self.maximum is not None:
+            lo = "-inf" if self.minimum is None else f"{self.minimum:g}"
+            hi = "inf" if self.maximum is None else f"{self.maximum:g}"
+            parts.append(f"Range: [{lo}, {hi}].")
+        return " ".join(parts)
+
+
+def defaults(specs: Iterable[ParameterSpec]) -> dict[str, Any]:
+    """``{name: default}`` of a parameter table."""
+    return {spec.name: spec.default for spec in specs}
+
+
+def _descriptor(spec: ParameterSpec) -> Any:
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+    descriptor = ParameterDescriptor(
+        name=spec.name, description=spec.full_description, read_only=spec.read_only
+    )
+    if spec.choices:
+        descriptor.additional_constraints = "one of " + ", ".join(spec.choices)
+    numeric = isinstance(spec.default, (int, float)) and not isinstance(spec.default, bool)
+    if numeric and (spec.minimum is not None or spec.maximum is not None):
+        if isinstance(spec.default, int):
+            lo = int(spec.minimum) if spec.minimum is not None else -(2**63)
+            hi = int(spec.maximum) if spec.maximum is not None else 2**63 - 1
+            descriptor.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=0)]
+        else:
+            lo_f = float(spec.minimum) if spec.minimum is not None else -float("inf")
+            hi_f = float(spec.maximum) if spec.maximum is not None else float("inf")
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=lo_f, to_value=hi_f, step=0.0)
+            ]
+    return descriptor
+
+
+def declare_parameters(node: Any, specs: Sequence[ParameterSpec]) -> None:
+    """Declare every parameter of ``specs`` on an rclpy node, each with its descriptor.
+
+    A value given at start-up (``--ros-args -p`` or a parameter file) that is outside the
+    range is refused by rclpy with an error naming the parameter; a string outside
+    ``choices`` raises :class:`ParameterError` naming it.
+    """
+    for spec in specs:
+        node.declare_parameter(spec.name, spec.default, _descriptor(spec))
+        if spec.choices:
+            value = node.get_parameter(spec.name).value
+            if value not in spec.choices:
+                raise ParameterError(
+                    f"parameter {spec.name} must be one of {spec.choices}, got {value!r}"
+                )
+
+
+def _yaml_value(value: Any) -> str:
+    text = yaml.safe_dump(value, default_flow_style=True, width=1000).strip()
+    return text.removesuffix("\n...").removesuffix("...").strip()
+
+
+def _comment(text: str, indent: str, width: int = 96) -> list[str]:
+    words, lines, line = text.split(), [], ""
+    for word in words:
+        if line and len(indent) + 2 + len(line) + 1 + len(word) > width:
+            lines.append(line)
+            line = word
+        else:
+            line = f"{line} {word}" if line else word
+    if line:
+        lines.append(line)
+    return [f"{indent}# {ln}" for ln in lines]
+
+
+def render_parameter_file(nodes: Mapping[str, Sequence[ParameterSpec]], header: str) -> str:
+    """A ROS 2 parameter file holding every parameter's default, its description as comment.
+
+    Parameters
+    ----------
+    nodes
+        ``{node_name: parameter table}``, in the order to write them.
+    header
+        Comment text put at the top (without ``#``; lines are kept).
+    """
+    out = [f"# {line}".rstrip() for line in header.strip().splitlines()]
+    for node_name, specs in nodes.items():
+        out += ["", f"{node_name}:", "  ros__parameters:"]
+        for spec in specs:
+            out += _comment(spec.full_description, "    ")
+            out.append(f"    {spec.name}: {_yaml_value(spec.default)}")
+    return "\n".join(out) + "\n"
+
+
+def read_parameter_file(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Read a ROS 2 parameter file (``node: {ros__parameters: {...}}``, ``/**`` for all).
+
+    Returns ``{node_name: {parameter: value}}`` with leading slashes stripped (``**`` stays).
+
+    Raises
+    ------
+    ParameterError
+        The file is missing, not YAML, or an entry lacks its ``ros__parameters`` mapping.
+    """
+    path = Path(path)
+    data = read_yaml_mapping(path, "parameter file", ParameterError)
+    out: dict[str, dict[str, Any]] = {}
+    for node, body in data.items():
+        params = body.get("ros__parameters") if isinstance(body, dict) else None
+        if not isinstance(params, dict):
+            raise ParameterError(f"{path}: entry '{node}' lacks a ros__parameters mapping")
+        out[str(node).lstrip("/")] = params
+    return out
+
+
+def check_parameter_file(
+    path: str | Path,
+    files: Mapping[str, Mapping[str, Any]],
+    tables: Mapping[str, Iterable[str]],
+) -> None:
+    """A parameter file may only name the graph's nodes and the parameters they declare.
+
+    ROS 2 silently ignores a misspelt name in a parameter file; the bench refuses it.
+
+    Parameters
+    ----------
+    path
+        The file, for messages.
+    files
+        Its content, as :func:`read_parameter_file` returns it.
+    tables
+        ``{node_name: names of the parameters it declares}`` for the nodes of the graph.
+
+    Raises
+    ------
+    ParameterError
+        ``<path>: unknown node '<name>'`` or ``<path>: node '<name>' has no parameter '<key>'``.
+    """
+    known = {name: set(keys) for name, keys in tables.items()}
+    for name, params in files.items():
+        if name != "**" and name not in known:
+            raise ParameterError(
+                f"{path}: unknown node '{name}'; the graph has {', '.join(known)}"
+            )
+        targets = list(known.values()) if name == "**" else [known[name]]
+        for key in params:
+            if not any(key in declared for declared in targets):
+                where = "any node" if name == "**" else f"node '{name}'"
+                raise ParameterError(f"{path}: {where} has no parameter '{key}'")
