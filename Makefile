@@ -23,6 +23,7 @@ demo: $(STAMP)
 	$(BIN)/rfl demo --out results/demo
 
 test: $(STAMP)
+	$(BIN)/ruff check src tests bench
 	$(BIN)/python -m pytest
 
 clean:
