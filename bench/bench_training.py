@@ -1,4 +1,4 @@
-"""Benchmark of the training pipeline (issue 3): LM epoch time per architecture on the full
+"""Benchmark of the training pipeline: LM epoch time per architecture on the full
 500 000-sample paper set, the J^T J FLOP rate against a plain float64 matmul measured in the
 same run, and the offline closed-loop simulation speed.
 
@@ -22,16 +22,22 @@ import torch
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import load_policy, models_dir
-from rfl_inverse_controller.policy.mlp import ARCHITECTURES, init_weights
+from rfl_inverse_controller.policy.mlp import ARCHITECTURES
 from rfl_inverse_controller.training.data import DataRecipe
+from rfl_inverse_controller.training.initialisation import init_weights
 from rfl_inverse_controller.training.lm import jtj_flops, jtj_jte
 from rfl_inverse_controller.training.pipeline import make_paper_dataset
+from rfl_msgs_tools.bench.goals import GOALS
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 TRAIN_FRACTION = 0.85
+#: Rows of the dense float64 product the J^T J rate is compared with.
+MATMUL_ROWS = 25_000
+#: Wall time allowed to train all six architectures, s.
+TRAINING_GOAL_S = 1800.0
 
 
 def _matmul_rate(n_params: int, rows: int, repeats: int) -> float:
@@ -67,7 +73,7 @@ def main() -> None:
         epoch_s = statistics.median(times)
         flops = jtj_flops(n_train, w.n_params)
         rate = flops / epoch_s / 1e9
-        mm = _matmul_rate(w.n_params, 25_000, args.repeats)
+        mm = _matmul_rate(w.n_params, MATMUL_ROWS, args.repeats)
         sidecar = models_dir() / f"{arch}.json"
         trained = json.loads(sidecar.read_text())["training"] if sidecar.is_file() else {}
         rows.append({
@@ -105,7 +111,8 @@ def main() -> None:
         "",
         f"`bench/bench_training.py`, {result['machine']['cores']} cores, torch "
         f"{torch.__version__}, load average at start {result['machine']['load_average_at_start']}"
-        f"; {n_train} training rows (85 % of the 1000 s paper set); medians of {args.repeats}.",
+        f"; {n_train} training rows ({TRAIN_FRACTION * 100:g} % of the "
+        f"{X.shape[0] * model.dt:g} s paper set); medians of {args.repeats}.",
         "",
         "| arch | hidden | params | LM epoch [s] | J^T J [GFLOP/s] | matmul [GFLOP/s] | ratio "
         "| epochs trained | training wall [s] |",
@@ -118,11 +125,12 @@ def main() -> None:
             f"{r['trained_epochs']} | {r['trained_wall_s']} |"
         )
     lines += ["", f"Total wall time to train all six (from the shipped sidecars, measured while "
-              f"other jobs loaded the machine): {total:.0f} s (goal ≤ 1800 s). The J^T J passes "
+              f"other jobs loaded the machine): {total:.0f} s (goal ≤ {TRAINING_GOAL_S:g} s). "
+              "The J^T J passes "
               f"of the epochs they ran take {projected:.0f} s at this run's epoch times, a lower "
               "bound for an idle re-training.", "",
               f"Offline closed-loop simulation, LQR on the 20 s step: {sim_rt:.0f}× real time "
-              "(goal ≥ 100×).", ""]
+              f"(goal ≥ {GOALS['offline_x_real_time']:g}×).", ""]
     (ROOT / "docs" / "benchmarks_training.md").write_text("\n".join(lines))
     print("\n".join(lines))
 

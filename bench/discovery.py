@@ -30,11 +30,15 @@ import sys
 import time
 from pathlib import Path
 
+from rfl_msgs_tools.bench.ros_env import LOCAL_DISCOVERY, random_domain_id
+
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "bench" / "results" / "discovery.json"
 DOC = ROOT / "docs" / "discovery.md"
 #: A trial whose worst pair waited longer than this is "slow", s.
 SLOW_S = 1.0
+#: Each probe publishes at 100 Hz and spins in steps of the same period, s.
+PROBE_PERIOD_S = 0.01
 
 
 def probe(name: str, names: list[str], delay_s: float, duration_s: float) -> None:
@@ -44,7 +48,7 @@ def probe(name: str, names: list[str], delay_s: float, duration_s: float) -> Non
     from rclpy.node import Node
     from std_msgs.msg import Float64
 
-    from rfl_plant_sim.common.node_main import rfl_qos
+    from rfl_plant_sim.common.qos import rfl_qos
 
     rclpy.init()
     node = Node(f"probe_{name}")
@@ -61,9 +65,9 @@ def probe(name: str, names: list[str], delay_s: float, duration_s: float) -> Non
         if n != name
     ]
     ready = time.time()
-    node.create_timer(0.01, lambda: pub.publish(Float64(data=1.0)))
+    node.create_timer(PROBE_PERIOD_S, lambda: pub.publish(Float64(data=1.0)))
     while time.time() < ready + duration_s:
-        rclpy.spin_once(node, timeout_sec=0.01)
+        rclpy.spin_once(node, timeout_sec=PROBE_PERIOD_S)
     print(json.dumps({"name": name, "ready": ready, "first": first}))
     node.destroy_node()
     rclpy.shutdown()
@@ -72,8 +76,7 @@ def probe(name: str, names: list[str], delay_s: float, duration_s: float) -> Non
 def trial(n: int, stagger_s: float, duration_s: float, profile: str | None) -> float:
     """One trial: the worst pair's lag, s (``duration_s`` when a pair never connected)."""
     names = [chr(ord("a") + i) for i in range(n)]
-    env = {**os.environ, "ROS_DOMAIN_ID": str(random.randint(20, 200)),
-           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env = {**os.environ, "ROS_DOMAIN_ID": str(random_domain_id()), **LOCAL_DISCOVERY}
     env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
     if profile:
         env["FASTDDS_DEFAULT_PROFILES_FILE"] = profile

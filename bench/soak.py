@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Real-time soak of the node graph (issue 6): memory stays flat over a long run.
+"""Real-time soak of the node graph: memory stays flat over a long run.
 
 Starts plant, reference, controller and recorder as separate processes (the installed
 executables) in real time for ``--minutes`` (default 10), samples each process's resident set
@@ -21,9 +21,7 @@ import datetime as dt
 import json
 import os
 import platform
-import random
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -31,9 +29,24 @@ import threading
 import time
 from pathlib import Path
 
+from rfl_msgs_tools.bench.ros_env import LOCAL_DISCOVERY, random_domain_id
+from rfl_msgs_tools.hil.children import stop_child
+from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_OK
+
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
+#: How long a node gets to exit after SIGINT before it is killed, s.
 STOP_TIMEOUT_S = 20.0
+#: stderr lines kept per process.
+KEPT_LINES = 200
+#: Time allowed on top of the run for start-up and the plant's own end, s.
+END_SLACK_S = 60.0
+#: Longest sleep of the sampling loop, s.
+POLL_S = 0.5
+#: kB per MB.
+KB_PER_MB = 1024.0
+#: Seconds per minute.
+S_PER_MIN = 60.0
 
 
 def rss_kb(pid: int) -> int | None:
@@ -58,20 +71,13 @@ class Proc:
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self) -> None:
-        assert self.p.stderr is not None
-        for line in self.p.stderr:
+        for line in self.p.stderr or ():
             self.lines.append(line.rstrip())
-            del self.lines[:-200]
+            del self.lines[:-KEPT_LINES]
 
     def stop(self) -> int:
-        if self.p.poll() is None:
-            self.p.send_signal(signal.SIGINT)
-            try:
-                self.p.wait(STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self.p.terminate()
-                self.p.wait(STOP_TIMEOUT_S)
-        return int(self.p.returncode)
+        """SIGINT, then kill after :data:`STOP_TIMEOUT_S`; the exit code."""
+        return stop_child(self.p, STOP_TIMEOUT_S)
 
 
 def slope_mb_per_min(series: list[tuple[float, float]]) -> float:
@@ -85,7 +91,7 @@ def slope_mb_per_min(series: list[tuple[float, float]]) -> float:
     if var == 0:
         return 0.0
     cov = sum((t - mt) * (r - mr) for t, r in series)
-    return cov / var * 60.0 / 1024.0
+    return cov / var * S_PER_MIN / KB_PER_MB
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -102,16 +108,16 @@ def main(argv: list[str] | None = None) -> int:
     for exe in ("plant_node", "reference_node", "controller_node", "recorder_node"):
         if not (BIN / exe).exists():
             print(f"soak: {exe} is not installed in {BIN}", file=sys.stderr)
-            return 2
+            return EXIT_BAD_INPUT
 
-    duration_s = args.minutes * 60.0
+    duration_s = args.minutes * S_PER_MIN
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
     out = Path(args.out) if args.out else ROOT / "bench" / "results" / f"soak_{stamp}.json"
     workdir = Path(tempfile.mkdtemp(prefix="rfl_soak_"))
     bag = workdir / "bag"
     env = {**os.environ, "PYTHONUNBUFFERED": "1",
-           "ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID", str(random.randint(20, 200))),
-           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+           "ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID", str(random_domain_id())),
+           **LOCAL_DISCOVERY}
 
     def node(exe: str, *params: str) -> list[str]:
         return [str(BIN / exe), "--ros-args", *[a for p in params for a in ("-p", p)]]
@@ -131,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"soak: {args.minutes:g} min real time, RSS every {args.interval:g} s -> {out}",
           flush=True)
     try:
-        deadline = t0 + duration_s + 60.0  # start-up and the plant's own end
+        deadline = t0 + duration_s + END_SLACK_S
         next_sample = t0
         while time.monotonic() < deadline and procs["plant"].p.poll() is None:
             now = time.monotonic()
@@ -141,14 +147,14 @@ def main(argv: list[str] | None = None) -> int:
                     if value is not None:
                         series[name].append((round(now - t0, 2), value))
                 next_sample += args.interval
-                line = ", ".join(f"{n} {s[-1][1] / 1024:.1f}" for n, s in series.items() if s)
+                line = ", ".join(f"{n} {s[-1][1] / KB_PER_MB:.1f}" for n, s in series.items() if s)
                 print(f"  t={now - t0:6.0f} s  RSS MB: {line}", flush=True)
-            time.sleep(min(0.5, max(0.0, next_sample - time.monotonic())))
+            time.sleep(min(POLL_S, max(0.0, next_sample - time.monotonic())))
     finally:
         codes = {name: procs[name].stop()
                  for name in ("plant", "controller", "reference", "recorder")}
 
-    from rfl_msgs_tools.bag.io import bag_info
+    from rfl_msgs_tools.bag import bag_info
 
     try:
         counts = {t: m["count"] for t, m in bag_info(bag).topics.items()}
@@ -161,15 +167,15 @@ def main(argv: list[str] | None = None) -> int:
     for name, points in series.items():
         late = [(t, r) for t, r in points if t >= half]
         slope = slope_mb_per_min(late)
-        growth_fit = slope * (duration_s - half) / 60.0
-        growth_obs = (max(r for _, r in late) - late[0][1]) / 1024 if late else 0.0
+        growth_fit = slope * (duration_s - half) / S_PER_MIN
+        growth_obs = (max(r for _, r in late) - late[0][1]) / KB_PER_MB if late else 0.0
         ok = bool(late) and growth_fit < args.tolerance_mb and growth_obs < args.tolerance_mb
         flat &= ok
         report[name] = {
-            "rss_mb_first": points[0][1] / 1024 if points else None,
-            "rss_mb_at_half": late[0][1] / 1024 if late else None,
-            "rss_mb_last": points[-1][1] / 1024 if points else None,
-            "rss_mb_max": max(r for _, r in points) / 1024 if points else None,
+            "rss_mb_first": points[0][1] / KB_PER_MB if points else None,
+            "rss_mb_at_half": late[0][1] / KB_PER_MB if late else None,
+            "rss_mb_last": points[-1][1] / KB_PER_MB if points else None,
+            "rss_mb_max": max(r for _, r in points) / KB_PER_MB if points else None,
             "slope_mb_per_min_second_half": round(slope, 4),
             "growth_mb_second_half_fit": round(growth_fit, 3),
             "growth_mb_second_half_observed": round(growth_obs, 3),
@@ -205,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
               f"({'flat' if r['flat'] else 'GROWING'})")
     print(f"soak: bag {counts}; {plant_final}")
     print(f"soak: {'memory flat' if result['flat'] else 'NOT flat'} -> {out}")
-    return 0 if result["flat"] else 1
+    return EXIT_OK if result["flat"] else EXIT_FAULT
 
 
 if __name__ == "__main__":

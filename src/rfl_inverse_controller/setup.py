@@ -8,7 +8,10 @@ package_name = 'rfl_inverse_controller'
 
 
 def _tree_files(folder):
-    """data_files entries installing ``folder`` under share/rfl_inverse_controller/ (one per subfolder)."""
+    """data_files entries installing ``folder`` under share/rfl_inverse_controller/.
+
+    One entry per subfolder.
+    """
     entries = []
     for root, _dirs, files in os.walk(folder):
         paths = [os.path.join(root, f) for f in files if not f.endswith('.pyc')]
@@ -32,7 +35,8 @@ setup(
     zip_safe=False,
     maintainer='RFL-HIL developers',
     maintainer_email='rfl-hil@example.org',
-    description='ONNX neural inverse-model and baseline controllers for RFL-HIL, and their training.',
+    description=('ONNX neural inverse-model and baseline controllers for RFL-HIL, and their '
+                 'training.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

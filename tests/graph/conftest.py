@@ -8,13 +8,10 @@ when they start, so setting it per test isolates the tests.
 
 from __future__ import annotations
 
-import random
-
 import pytest
 
-#: Domain IDs usable with Fast DDS on one host (0-232), away from the common default 0.
-DOMAIN_RANGE = (20, 200)
-_rng = random.SystemRandom()
+from rfl_msgs_tools.bench.ros_env import random_domain_id
+
 _used: set[int] = set()
 
 
@@ -22,7 +19,7 @@ _used: set[int] = set()
 def own_ros_domain(monkeypatch: pytest.MonkeyPatch) -> int:
     """A fresh random ROS_DOMAIN_ID for this test (not used by an earlier test of the run)."""
     while True:
-        domain = _rng.randint(*DOMAIN_RANGE)
+        domain = random_domain_id()
         if domain not in _used:
             break
     _used.add(domain)

@@ -16,7 +16,9 @@ from pathlib import Path
 
 import pytest
 
-from rfl_plant_sim.common.node_main import EXIT_FAULT, TEARDOWN_DEADLINE_S
+from rfl_msgs_tools.hil.children import stop_child
+from rfl_plant_sim.common.exit_codes import EXIT_FAULT
+from rfl_plant_sim.common.node_main import TEARDOWN_DEADLINE_S
 
 #: Where the venv (or colcon) put the node executables.
 BIN = Path(sys.executable).parent
@@ -110,11 +112,4 @@ class Proc:
 
     def stop(self, sig: int = signal.SIGINT) -> int:
         """Send ``sig`` (if still running), kill after :data:`STOP_TIMEOUT_S`; the exit code."""
-        if self.p.poll() is None:
-            self.p.send_signal(sig)
-            try:
-                self.p.wait(STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait()
-        return self.p.returncode
+        return stop_child(self.p, STOP_TIMEOUT_S, sig)

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from node_processes import START_TIMEOUT_S, STOP_TIMEOUT_S, Proc, node
 
-from rfl_msgs_tools.bag.io import bag_info, read_run
+from rfl_msgs_tools.bag import bag_info, read_run
 
 pytestmark = pytest.mark.graph
 #: Environment of the process killed with SIGKILL: UDP transport only, so it holds no Fast DDS
@@ -49,7 +49,7 @@ class GraphNode:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64
 
-        from rfl_plant_sim.common.node_main import rfl_qos
+        from rfl_plant_sim.common.qos import rfl_qos
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context)

@@ -1,5 +1,5 @@
 """`rfl hil` (one process) when the plant ends a run: a lock-step controller that goes silent,
-and the alpha safety limit (issue 6). The multi-process versions are in test_faults.py.
+and the alpha safety limit. The multi-process versions are in test_faults.py.
 """
 
 from __future__ import annotations
@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from rfl_inverse_controller.controller_node import ControllerNode
-from rfl_msgs_tools.bag.io import bag_info, read_run
+from rfl_msgs_tools.bag import bag_info, read_run
 from rfl_msgs_tools.cli import main as cli
+from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_SAFETY_STOP
 
 pytestmark = pytest.mark.graph
 
@@ -26,7 +27,7 @@ def test_lockstep_controller_going_silent_fails_with_one_line(tmp_path, capfd, m
     code = cli.main(["hil", "--controller", "lqr", "--scenario", "step", "--mode", "lockstep",
                      "--duration", "4", "--out", str(bag)])
     err = capfd.readouterr().err
-    assert code == 2 and "Traceback" not in err
+    assert code == EXIT_BAD_INPUT and "Traceback" not in err
     last = err.strip().splitlines()[-1]
     assert last.startswith("rfl: error: lock-step watchdog: no command for sample 301 within 1 s")
     info = bag_info(bag)  # closed, standard readers open it
@@ -40,7 +41,7 @@ def test_alpha_limit_stops_the_run_safely(tmp_path, capfd):
     code = cli.main(["hil", "--controller", "lqr", "--scenario", "step", "--mode", "lockstep",
                      "--duration", "4", "--alpha-limit", "0.005", "--out", str(bag)])
     out = capfd.readouterr().out
-    assert code == cli.EXIT_SAFETY_STOP, out
+    assert code == EXIT_SAFETY_STOP, out
     assert "(stopped: alpha limit: |alpha| = " in out and "> 0.005 rad" in out
     run = read_run(bag)
     assert 500 < run.n_samples < 2000  # the step is at 1 s; the run stopped soon after

@@ -8,11 +8,14 @@ from numpy.testing import assert_allclose
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import load_policy
-from rfl_msgs_tools.bag.io import bag_info, read_run
-from rfl_msgs_tools.hil.inprocess import HilError, run_hil
+from rfl_msgs_tools.bag import bag_info, read_run
+from rfl_msgs_tools.hil.errors import HilError
+from rfl_msgs_tools.hil.request import HilRequest
+from rfl_msgs_tools.hil.runner import run_hil
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator, simulate_open_loop
 from rfl_reference.scenarios import load_scenario
+from rfl_reference.tracking.criteria import ACCEPTANCE
 from rfl_reference.tracking.metrics import compute_metrics
 
 pytestmark = pytest.mark.graph
@@ -22,7 +25,8 @@ MODEL = load_model_file(paper_model_path())
 @pytest.fixture(scope="module")
 def lqr_step_bags(tmp_path_factory):
     root = tmp_path_factory.mktemp("hil")
-    summaries = [run_hil("lqr", "step", "lockstep", root / f"run{i}") for i in range(2)]
+    summaries = [run_hil(HilRequest("lqr", "step", "lockstep", root / f"run{i}"))
+                 for i in range(2)]
     return root, summaries
 
 
@@ -60,24 +64,24 @@ def test_replaying_recorded_voltages_reproduces_outputs(lqr_step_bags) -> None:
     assert_allclose(y[:, 1], bag.alpha_deg, rtol=0, atol=1e-6)
 
 
-def test_lqr_step_meets_issue_targets(lqr_step_bags) -> None:
+def test_lqr_step_meets_its_targets(lqr_step_bags) -> None:
     root, _ = lqr_step_bags
     bag = read_run(root / "run0")
     m = compute_metrics(bag.t_s, bag.theta_deg, bag.alpha_deg, bag.ref_deg, MODEL.dt)
-    assert m.settling_time_s is not None and m.settling_time_s < 6.0
+    assert m.settling_time_s is not None and m.settling_time_s < ACCEPTANCE["settling_time_s"]
     assert abs(m.ess_deg) < 0.5
 
 
 def test_bad_mode_and_existing_output(tmp_path) -> None:
     with pytest.raises(HilError, match="mode must be"):
-        run_hil("lqr", "step", "fast", tmp_path / "x")
+        run_hil(HilRequest("lqr", "step", "fast", tmp_path / "x"))
     with pytest.raises(HilError, match="already exists"):
-        run_hil("lqr", "step", "lockstep", tmp_path)
+        run_hil(HilRequest("lqr", "step", "lockstep", tmp_path))
 
 
 def test_realtime_run_records_at_500_hz(tmp_path) -> None:
-    summary = run_hil("lqr", "step", "realtime", tmp_path / "rt", duration_s=2.0)
+    summary = run_hil(HilRequest("lqr", "step", "realtime", tmp_path / "rt", duration_s=2.0))
     bag = read_run(tmp_path / "rt")
     assert bag.n_samples == 1000 and summary.samples == 1000
-    assert_allclose(np.diff(bag.t_s), 0.002, atol=1e-12)  # header stamps are sample times
+    assert_allclose(np.diff(bag.t_s), MODEL.dt, atol=1e-12)  # header stamps are sample times
     assert 1.0 < summary.wall_s < 4.0

@@ -7,8 +7,9 @@ from numpy.testing import assert_allclose
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import load_policy, models_dir
-from rfl_msgs_tools.bag.io import read_run
-from rfl_msgs_tools.hil.inprocess import run_hil
+from rfl_msgs_tools.bag import read_run
+from rfl_msgs_tools.hil.request import HilRequest
+from rfl_msgs_tools.hil.runner import run_hil
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
@@ -24,7 +25,7 @@ NEURAL = sorted(
 
 @pytest.mark.parametrize("controller", NEURAL)
 def test_lockstep_equals_offline(tmp_path, controller: str) -> None:
-    run_hil(controller, "step", "lockstep", tmp_path / "bag", duration_s=DURATION_S)
+    run_hil(HilRequest(controller, "step", "lockstep", tmp_path / "bag", duration_s=DURATION_S))
     bag = read_run(tmp_path / "bag")
     policy = load_policy(controller)
     offline = simulate_closed_loop(

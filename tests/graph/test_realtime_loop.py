@@ -12,11 +12,12 @@ import os
 import numpy as np
 import pytest
 
-from rfl_msgs_tools.bag.io import bag_info, read_run
-from rfl_msgs_tools.bench.suite import bag_loop_timing
+from rfl_msgs_tools.bag import bag_info, read_run
+from rfl_msgs_tools.bench.graph import bag_loop_timing
 from rfl_msgs_tools.cli.main import main as rfl
-from rfl_msgs_tools.hil.inprocess import run_hil
-from rfl_msgs_tools.hil.processes import LoopOptions
+from rfl_msgs_tools.hil.options import LoopOptions
+from rfl_msgs_tools.hil.request import HilRequest
+from rfl_msgs_tools.hil.runner import run_hil
 
 pytestmark = pytest.mark.graph
 N = 1000  # 2 s at 500 Hz
@@ -68,11 +69,13 @@ def test_realtime_single_process_via_cli(tmp_path) -> None:
     LoopOptions(reliability="best_effort", backend="onnxruntime"),
 ])
 def test_realtime_loop_variants_record_the_same_structure(tmp_path, opts) -> None:
-    summary = run_hil("lqr", "step", "realtime", tmp_path / "rt", duration_s=2.0, loop=opts)
+    summary = run_hil(HilRequest("lqr", "step", "realtime", tmp_path / "rt", duration_s=2.0,
+                                 loop=opts))
     check_realtime_bag(tmp_path / "rt")
     check_stats(summary.stats)
 
 
 def test_bad_loop_option(tmp_path) -> None:
     with pytest.raises(ValueError, match="layout"):
-        run_hil("lqr", "step", "realtime", tmp_path / "x", loop=LoopOptions(layout="cluster"))
+        run_hil(HilRequest("lqr", "step", "realtime", tmp_path / "x",
+                           loop=LoopOptions(layout="cluster")))

@@ -12,7 +12,7 @@ from numpy.testing import assert_allclose
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import load_policy
-from rfl_msgs_tools.bag.io import bag_info, read_run
+from rfl_msgs_tools.bag import bag_info, read_run
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
@@ -57,10 +57,11 @@ def test_lockstep_graph_of_separate_processes(tmp_path) -> None:
 
 
 def test_player_republishes_a_bag(tmp_path) -> None:
-    from rfl_msgs_tools.hil.inprocess import run_hil
+    from rfl_msgs_tools.hil.request import HilRequest
+    from rfl_msgs_tools.hil.runner import run_hil
 
     source = tmp_path / "source"
-    run_hil("lqr", "step", "lockstep", source, duration_s=0.4)
+    run_hil(HilRequest("lqr", "step", "lockstep", source, duration_s=0.4))
     copy = tmp_path / "copy"
     recorder = Proc(node("recorder_node", f"output:={copy}", "topics:=['/rfl/joint_states']"))
     player = Proc(node("player_node", f"bag:={source}", "rate:=0.0",
@@ -79,12 +80,14 @@ def test_player_republishes_a_bag(tmp_path) -> None:
 
 def test_rfl_hil_multi_process_layout_realtime(tmp_path) -> None:
     """``rfl hil --layout multi``: plant and controller as processes, real time (issue 5)."""
-    from rfl_msgs_tools.hil.inprocess import run_hil
-    from rfl_msgs_tools.hil.processes import LoopOptions
+    from rfl_msgs_tools.hil.options import LoopOptions
+    from rfl_msgs_tools.hil.request import HilRequest
+    from rfl_msgs_tools.hil.runner import run_hil
 
     bag = tmp_path / "rt"
-    summary = run_hil("lqr", "step", "realtime", bag, duration_s=2.0,
-                      loop=LoopOptions(layout="multi"), stats_json=tmp_path / "stats.json")
+    summary = run_hil(HilRequest("lqr", "step", "realtime", bag, duration_s=2.0,
+                                 loop=LoopOptions(layout="multi"),
+                                 stats_json=tmp_path / "stats.json"))
     info = bag_info(bag)
     assert info.topics["/rfl/joint_states"]["count"] == 1000 == summary.samples
     assert 900 <= info.topics["/rfl/voltage"]["count"] <= 1000
@@ -97,12 +100,13 @@ def test_rfl_hil_multi_process_layout_realtime(tmp_path) -> None:
 
 
 def test_rfl_hil_multi_process_layout_lockstep_equals_offline(tmp_path) -> None:
-    from rfl_msgs_tools.hil.inprocess import run_hil
-    from rfl_msgs_tools.hil.processes import LoopOptions
+    from rfl_msgs_tools.hil.options import LoopOptions
+    from rfl_msgs_tools.hil.request import HilRequest
+    from rfl_msgs_tools.hil.runner import run_hil
 
     bag = tmp_path / "ls"
-    summary = run_hil("lqr", "step", "lockstep", bag, duration_s=0.6,
-                      loop=LoopOptions(layout="multi"))
+    summary = run_hil(HilRequest("lqr", "step", "lockstep", bag, duration_s=0.6,
+                                 loop=LoopOptions(layout="multi")))
     assert summary.samples == 300 and summary.late_commands == 0
     info = bag_info(bag)
     assert info.topics["/rfl/voltage"]["count"] == 300

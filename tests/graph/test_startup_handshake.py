@@ -30,7 +30,7 @@ def test_recorder_waits_for_the_commands_publisher(context, tmp_path, lockstep) 
     from std_msgs.msg import Float64
 
     from rfl_msgs_tools.recorder_node import RecorderNode
-    from rfl_plant_sim.common.node_main import rfl_qos
+    from rfl_plant_sim.common.qos import rfl_qos
 
     recorder = RecorderNode(context=context, parameter_overrides=[
         Parameter("output", value=str(tmp_path / "bag")),
@@ -81,7 +81,7 @@ def test_controller_waits_for_its_command_subscribers(context) -> None:
     from std_msgs.msg import Float64
 
     from rfl_inverse_controller.controller_node import ControllerNode
-    from rfl_plant_sim.common.node_main import rfl_qos
+    from rfl_plant_sim.common.qos import rfl_qos
 
     controller = ControllerNode(context=context, parameter_overrides=[
         Parameter("controller", value="lqr"),

@@ -1,4 +1,4 @@
-"""The controller node's fault handling (issue 6), driven by hand without spinning.
+"""The controller node's fault handling, driven by hand without spinning.
 
 Before the first reference, non-finite and malformed inputs, and a sidecar/ONNX mismatch at
 start-up of the executable (one line, exit code 2, no traceback).

@@ -11,7 +11,7 @@ import pytest
 
 from rfl_inverse_controller.policy.exported import OnnxPolicy, models_dir
 from rfl_inverse_controller.policy.mlp import ARCHITECTURES
-from rfl_inverse_controller.policy.regressor import PAPER_SPEC
+from rfl_inverse_controller.policy.regressor import PAPER_REGRESSOR
 from rfl_inverse_controller.training.data import DataRecipe
 from rfl_inverse_controller.training.pipeline import make_paper_dataset
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
@@ -24,7 +24,7 @@ SHIPPED = [a for a in ARCHITECTURES if (models_dir() / f"{a}.json").is_file()]
 def test_shipped_paper_model_is_consistent(arch: str) -> None:
     policy = OnnxPolicy(models_dir() / f"{arch}.json")
     side = policy.sidecar
-    assert side.kind == "mlp_inverse" and side.regressor == PAPER_SPEC
+    assert side.kind == "mlp_inverse" and side.regressor == PAPER_REGRESSOR
     assert side.architecture["hidden"] == list(ARCHITECTURES[arch])
     data = side.training["data"]
     assert (data["duration_s"], data["hold_s"], data["low_v"], data["high_v"]) == (
@@ -32,7 +32,8 @@ def test_shipped_paper_model_is_consistent(arch: str) -> None:
     sizes = side.training["split_sizes"]
     assert sum(sizes.values()) == data["samples"] == 499_997
     assert sizes["train"] == pytest.approx(0.85 * data["samples"], abs=1)
-    log = [json.loads(line) for line in (models_dir() / f"{arch}.log.jsonl").read_text().splitlines()]
+    log_text = (models_dir() / f"{arch}.log.jsonl").read_text()
+    log = [json.loads(line) for line in log_text.splitlines()]
     assert len(log) == side.training["epochs_run"] + 1  # epoch 0 is the initial weights
 
 
@@ -42,7 +43,7 @@ def test_all_six_paper_models_are_shipped() -> None:
 
 @pytest.mark.skipif("C5" not in SHIPPED, reason="C5 not trained yet")
 def test_c5_reproduces_u_on_independent_data() -> None:
-    """Issue 3: RMSE <= 0.2 V on data made by the paper's recipe with another seed."""
+    """RMSE <= 0.2 V on data made by the paper's recipe with another seed."""
     X, u = make_paper_dataset(MODEL, DataRecipe(duration_s=200.0, seed=4242))
     u_hat = OnnxPolicy(models_dir() / "C5.json").batch(X)
     rmse = float(np.sqrt(np.mean((u_hat - u) ** 2)))

@@ -1,7 +1,9 @@
-"""The plant node's fault handling (issue 6), driven by hand: no spinning, a fake wall clock.
+"""The plant node wires its supervisor up: driven by hand, no spinning, a fake wall clock.
 
-Watchdog (real time and lock-step), non-finite commands, the alpha safety limit. The graph-level
-versions with real processes are in tests/graph/test_faults.py.
+The fault logic itself (every case, on plain numbers) is tested in
+tests/rfl_plant_sim/plant/test_supervisor.py; here the node's callbacks (commands, ticks, the
+lock-step watchdog's timer, the deadline loop) must reach it and act on its decisions. The
+graph-level versions with real processes are in tests/graph/test_faults.py.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ pytestmark = pytest.mark.graph  # builds rclpy nodes (no DDS traffic is needed)
 
 
 class FakeClock:
-    """Stands in for time.monotonic inside the plant node."""
+    """Stands in for time.monotonic (or time.perf_counter) inside the plant node."""
 
     def __init__(self) -> None:
         self.t = 1000.0
@@ -59,52 +61,32 @@ def command(plant, value: float) -> None:
 def test_realtime_watchdog_applies_safe_voltage_and_resumes(context, clock) -> None:
     plant = make_plant(context, mode="realtime", safe_voltage_v=-0.5)
     try:
-        assert plant.watchdog_s == 0.05  # the real-time default
+        assert plant.supervisor.watchdog_s == 0.05  # the real-time default
         plant.start()
         for _ in range(10):  # a healthy controller: a command per 2 ms tick
             command(plant, 1.0)
             clock.t += 0.002
-            plant._on_tick()
-        assert plant.published[-1][2] == 1.0 and plant.watchdog_trips == 0
+            plant.on_deadline()
+        assert plant.published[-1][2] == 1.0 and plant.supervisor.watchdog_trips == 0
         # the controller goes silent: the held 1 V stays until 50 ms have passed
         efforts = []
         for _ in range(40):
             clock.t += 0.002
-            plant._on_tick()
+            plant.on_deadline()
             efforts.append(plant.published[-1][2])
         held = efforts.index(-0.5)
         assert all(e == 1.0 for e in efforts[:held]) and all(e == -0.5 for e in efforts[held:])
         assert 0.05 <= (held + 1) * 0.002 <= 0.054  # trips on the first tick past 50 ms
-        assert plant.watchdog_trips == 1 and plant.watchdog_active
-        assert plant.watchdog_samples == 40 - held
+        assert plant.supervisor.watchdog_trips == 1 and plant.supervisor.watchdog_active
+        assert plant.supervisor.watchdog_samples == 40 - held
         # commands return: the next tick applies them again
         command(plant, 2.0)
         clock.t += 0.002
-        plant._on_tick()
-        assert plant.published[-1][2] == 2.0 and not plant.watchdog_active
-        assert plant.watchdog_trips == 1 and not plant.finished and plant.fault is None
-    finally:
-        plant.destroy_node()
-
-
-def test_a_stall_of_the_plants_own_process_is_not_a_silent_controller(context, clock) -> None:
-    plant = make_plant(context, mode="realtime")
-    try:
-        plant.start()
-        command(plant, 1.0)
-        clock.t += 0.002
-        plant._on_tick()
-        clock.t += 0.08  # the whole process stalled: no tick, no command for 80 ms
-        for _ in range(10):  # the plant catches up (a burst of ticks) before commands arrive
-            plant._on_tick()
-        command(plant, 1.0)
-        clock.t += 0.002
-        plant._on_tick()
-        assert plant.watchdog_trips == 0 and plant.published[-1][2] == 1.0
-        for _ in range(30):  # but a controller silent for 50 ms of ticking plant trips it
-            clock.t += 0.002
-            plant._on_tick()
-        assert plant.watchdog_trips == 1
+        plant.on_deadline()
+        assert plant.published[-1][2] == 2.0 and not plant.supervisor.watchdog_active
+        assert plant.supervisor.watchdog_trips == 1 and not plant.finished
+        assert plant.fault is None
+        assert plant.fault_counts()["watchdog_trips"] == 1
     finally:
         plant.destroy_node()
 
@@ -115,20 +97,14 @@ def test_realtime_non_finite_commands_are_ignored(context, clock) -> None:
         plant.start()
         command(plant, 1.5)
         clock.t += 0.002
-        plant._on_tick()
+        plant.on_deadline()
         for bad in (math.nan, math.inf, -math.inf):
             command(plant, bad)
             clock.t += 0.002
-            plant._on_tick()
+            plant.on_deadline()
         assert [p[2] for p in plant.published[1:]] == [1.5] * 4  # the last good one is held
-        assert plant.non_finite_commands == 3
+        assert plant.supervisor.non_finite_commands == 3
         assert plant.sim.non_finite_commands == 0  # nothing non-finite reached the model
-        # ignored commands do not feed the watchdog: NaN only for 50 ms trips it
-        for _ in range(30):
-            command(plant, math.nan)
-            clock.t += 0.002
-            plant._on_tick()
-        assert plant.watchdog_trips == 1 and plant.published[-1][2] == 0.0
     finally:
         plant.destroy_node()
 
@@ -136,14 +112,14 @@ def test_realtime_non_finite_commands_are_ignored(context, clock) -> None:
 def test_lockstep_non_finite_command_steps_with_last_good(context, clock) -> None:
     plant = make_plant(context, mode="lockstep")
     try:
-        assert plant.watchdog_s == 1.0  # the lock-step default
+        assert plant.supervisor.watchdog_s == 1.0  # the lock-step default
         plant.start()
         command(plant, math.nan)  # before any good command: 0 V
         command(plant, 0.7)
         command(plant, math.nan)
         command(plant, 0.9)
         assert [p[2] for p in plant.published] == [0.0, 0.0, 0.7, 0.7, 0.9]
-        assert plant.sim.k == 4 and plant.non_finite_commands == 2
+        assert plant.sim.k == 4 and plant.supervisor.non_finite_commands == 2
     finally:
         plant.destroy_node()
 
@@ -166,26 +142,12 @@ def test_lockstep_watchdog_ends_the_run(context, clock) -> None:
         plant.destroy_node()
 
 
-def test_lockstep_watchdog_waits_for_a_slow_first_command(context, clock) -> None:
-    """A cold controller process may answer sample 0 late: that is no silent controller."""
-    plant = make_plant(context, mode="lockstep")
-    try:
-        plant.start()
-        clock.t += 5.0
-        plant._check_lockstep_watchdog()
-        assert not plant.finished and plant.fault is None
-        command(plant, 0.5)
-        assert plant.sim.k == 1
-    finally:
-        plant.destroy_node()
-
-
 def test_watchdog_parameter(context, clock) -> None:
     plant = make_plant(context, mode="realtime", watchdog_s=0.2)
-    assert plant.watchdog_s == 0.2
+    assert plant.supervisor.watchdog_s == 0.2
     plant.destroy_node()
     plant = make_plant(context, mode="lockstep", watchdog_s=-1.0)  # disabled
-    assert plant.watchdog_s == math.inf and plant._watchdog_timer is None
+    assert plant.supervisor.watchdog_s == math.inf and plant._watchdog_timer is None
     plant.destroy_node()
 
 
@@ -198,7 +160,7 @@ def test_alpha_limit_applies_safe_voltage_and_stops(context, clock, mode: str) -
             command(plant, 10.0)
             if mode == "realtime":
                 clock.t += 0.002
-                plant._on_tick()
+                plant.on_deadline()
             if plant.finished:
                 break
         assert plant.finished and plant.fault_kind == "alpha_limit"
@@ -213,7 +175,7 @@ def test_alpha_limit_applies_safe_voltage_and_stops(context, clock, mode: str) -
 
 def test_alpha_limit_default_and_disabled(context, clock) -> None:
     plant = make_plant(context, mode="lockstep")
-    assert plant.alpha_limit_rad == 0.15
+    assert plant.supervisor.alpha_limit_rad == 0.15
     plant.destroy_node()
     plant = make_plant(context, mode="lockstep", alpha_limit_rad=0.0)
     try:
@@ -269,8 +231,9 @@ def test_realtime_catch_up_after_a_stall_is_slewed(context, monkeypatch, fractio
         # the stall leaves 14 periods of backlog: made up 10 % of a period per tick, 140 ticks
         # (back to back: 14)
         assert len(ticks) == (140 if fraction else 14)
-        assert plant.deadline_resyncs == 0
+        assert plant.schedule.resyncs == 0
         fake.t += 1.5  # a stall of more than 500 periods: re-anchored, no catch-up
-        assert plant.next_deadline() == fake.t and plant.deadline_resyncs == 1
+        assert plant.next_deadline() == fake.t and plant.schedule.resyncs == 1
+        assert plant.loop_summary()["deadline_resyncs"] == 1
     finally:
         plant.destroy_node()

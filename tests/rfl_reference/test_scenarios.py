@@ -1,4 +1,4 @@
-"""Reference scenarios (SPEC §4) and scenario files."""
+"""Reference scenarios (the paper's three, section 3.5) and scenario files."""
 
 from __future__ import annotations
 

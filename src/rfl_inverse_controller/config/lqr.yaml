@@ -1,4 +1,4 @@
-# Discrete LQR with reference feed-forward on (theta, alpha, theta_dot, alpha_dot), SPEC section 5.
+# Discrete LQR with reference feed-forward on (theta, alpha, theta_dot, alpha_dot).
 # The state is reconstructed from the outputs and their rates: x = [C; C A]^-1 [y; ydot - C B u(k-1)].
 # Weights act on the physical outputs: Q = M^T diag(q) M with M = [C; C A]; R = r.
 name: lqr

@@ -1,4 +1,4 @@
-# PID baseline with anti-windup (SPEC section 5, issue 7 point 2), exported by `rfl design-pid`.
+# PID baseline with anti-windup, exported by `rfl design-pid`.
 # Velocity (incremental) form, e = theta_ref - theta (deg), u(k-1) = the APPLIED (saturated)
 # voltage from the window, so the integral cannot wind up:
 #   u(k) = u(k-1) + kp [b (r(k) - r(k-1)) - (theta(k) - theta(k-1))] + ki Ts e(k)

@@ -1,5 +1,5 @@
-# Specialized (closed-loop) training of a preview MLP through the differentiable plant model,
-# issue 7 / SPEC section 5. `rfl train-specialized --config THIS --out DIR`.
+# Specialized (closed-loop) training of a preview MLP through the differentiable plant model.
+# `rfl train-specialized --config THIS --out DIR`.
 # Angles in deg, voltages in V, times in s, lengths of windows in samples (Ts = 2 ms).
 name: S200
 model_file: null                    # null: the shipped paper model

@@ -25,7 +25,7 @@ Before the first reference
     until their reference preview arrived, so a missing reference node stalls the run and the
     plant's lock-step watchdog ends it with a clear error.
 
-Faults (issue 6)
+Faults
     - A sidecar that does not match its ONNX file (or a missing model) fails at start-up: the
       process logs one line and exits 2 (:class:`rfl_plant_sim.common.node_main.NodeLifecycle`).
     - A non-finite measurement, reference or policy output (and a malformed message: fewer than
@@ -49,24 +49,81 @@ from std_msgs.msg import Float64, String
 
 from rfl_inverse_controller.policy.controller_core import ControllerCore
 from rfl_inverse_controller.policy.exported import load_policy
+from rfl_inverse_controller.policy.numpy_eval import BACKENDS, make_policy
 from rfl_plant_sim.common.cdr import joint_state_callback
 from rfl_plant_sim.common.loop_stats import Histogram
-from rfl_plant_sim.common.node_main import call_when_ready, stamp_to_ns
-from rfl_plant_sim.common.realtime import loop_qos, run_realtime_node
+from rfl_plant_sim.common.node_main import (
+    EXECUTOR_PARAMETER,
+    RT_PRIORITY_PARAMETER,
+    call_when_ready,
+    run_node,
+    stamp_to_ns,
+)
+from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
+from rfl_plant_sim.common.qos import RELIABILITIES, loop_qos, stats_qos
 from rfl_plant_sim.common.wire import (
     CONTROLLER_STATS_TOPIC,
     JOINT_STATES_TOPIC,
+    NS_PER_S,
     REFERENCE_TOPIC,
     VOLTAGE_TOPIC,
     rad_to_deg,
 )
+from rfl_plant_sim.plant.limits import NOMINAL_DT_S
+from rfl_plant_sim.plant.supervisor import LOCKSTEP, MODES, REALTIME
 
-__all__ = ["ControllerNode", "main"]
+__all__ = ["PARAMETERS", "ControllerNode", "main"]
 
 #: Reference samples kept behind the current sample (older ones are dropped).
 REFERENCE_KEEP_BEHIND = 4
 #: Compute-time samples kept for statistics.
 COMPUTE_HISTORY = 100_000
+
+#: The controller node's ROS parameters (docs/conventions.md, Parameters).
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        "controller", "lqr",
+        "A shipped controller name (a NAME.json in share/rfl_inverse_controller/models, e.g. "
+        "lqr) or a path to a sidecar .json, its .onnx, or their common stem",
+    ),
+    ParameterSpec(
+        "mode", REALTIME,
+        "realtime: never wait, hold the newest earlier reference sample when one is missing; "
+        "lockstep: wait for theta_ref(k .. k + preview) before answering sample k. Must match "
+        "the plant's mode",
+        choices=MODES,
+    ),
+    ParameterSpec(
+        "dt_s", NOMINAL_DT_S,
+        "Sample period; must equal the plant model's dt (0.002 s for the paper model)",
+        unit="s",
+    ),
+    ParameterSpec(
+        "min_command_subscribers", 1,
+        "Subscribe to /rfl/joint_states only once /rfl/voltage has this many subscribers (1: "
+        "the plant; 2 with a recorder, so a real-time run cannot start before the recorder gets "
+        "the commands). The plant waits for its min_subscribers, so it waits for this too",
+        minimum=0,
+    ),
+    ParameterSpec(
+        "backend", BACKENDS[0],
+        "Inference: auto (numpy evaluation of the ONNX weights where the graph allows, checked "
+        "against onnxruntime at start; else onnxruntime) | onnxruntime | numpy",
+        choices=BACKENDS,
+    ),
+    EXECUTOR_PARAMETER,
+    ParameterSpec(
+        "reliability", RELIABILITIES[0],
+        "Reliability of /rfl/joint_states and /rfl/voltage in real time",
+        choices=RELIABILITIES,
+    ),
+    RT_PRIORITY_PARAMETER,
+    ParameterSpec(
+        "stats_period_s", 1.0,
+        "Period of the JSON compute-time statistics on /rfl/controller_stats (0 = none)",
+        unit="s", minimum=0.0,
+    ),
+)
 
 
 class ControllerNode(Node):
@@ -74,14 +131,11 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("rfl_controller", **kwargs)
-        self.declare_parameter("controller", "lqr")
-        self.declare_parameter("mode", "realtime")
-        self.declare_parameter("dt_s", 0.002)
-        self.declare_parameter("min_command_subscribers", 1)
+        declare_parameters(self, PARAMETERS)
         p = self.get_parameter
         self.policy = load_policy(str(p("controller").value))
-        self.dt_ns = int(round(float(p("dt_s").value) * 1e9))
-        self.lockstep = str(p("mode").value) == "lockstep"
+        self.dt_ns = int(round(float(p("dt_s").value) * NS_PER_S))
+        self.lockstep = str(p("mode").value) == LOCKSTEP
         qos = self._init_realtime()
         self.core = ControllerCore(self.evaluate, self.policy.regressor, self.dt_ns / 1e9)
         self.lead = self.core.preview_samples
@@ -113,7 +167,8 @@ class ControllerNode(Node):
         among its ``min_subscribers``, so with ``min_command_subscribers`` 2 (plant and
         recorder) a real-time run cannot start before the recorder receives the commands.
         """
-        # raw=True + rfl_plant_sim.common.cdr: the same fields without rclpy's message objects (issue 5).
+        # raw=True + rfl_plant_sim.common.cdr: the same fields without rclpy's message objects
+        # (docs/realtime.md).
         self._state_sub = self.create_subscription(
             JointState, JOINT_STATES_TOPIC, joint_state_callback(self._on_state, JointState),
             self._qos, raw=True,
@@ -191,20 +246,11 @@ class ControllerNode(Node):
             self.publish_stats()
 
 
-    # -- real time and statistics (issue 5; docs/realtime.md) ------------------------------
+    # -- real time and statistics (docs/realtime.md) ----------------------------------------
     def _init_realtime(self) -> object:
-        """Declare backend/executor/QoS/statistics parameters; returns the loop topics' QoS."""
-        from rfl_inverse_controller.policy.numpy_eval import BACKENDS, make_policy
-
-        self.declare_parameter("backend", "auto")
-        self.declare_parameter("executor", "events")
-        self.declare_parameter("reliability", "reliable")
-        self.declare_parameter("rt_priority", 0)
-        self.declare_parameter("stats_period_s", 1.0)
+        """Read the backend/statistics parameters; returns the loop topics' QoS."""
         p = self.get_parameter
         self.backend = str(p("backend").value)
-        if self.backend not in BACKENDS:
-            raise ValueError(f"parameter backend must be one of {BACKENDS}, got {self.backend!r}")
         self.evaluate = make_policy(self.policy, self.backend)
         self.compute_hist = Histogram()
         self.policy_hist = Histogram()
@@ -213,12 +259,7 @@ class ControllerNode(Node):
             time.perf_counter() + self.stats_period_s if self.stats_period_s > 0 else float("inf")
         )
         self._oldest_reference = 0
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-        self.pub_stats = self.create_publisher(String, CONTROLLER_STATS_TOPIC, QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        ))
+        self.pub_stats = self.create_publisher(String, CONTROLLER_STATS_TOPIC, stats_qos())
         return loop_qos(str(p("reliability").value), self.lockstep)
 
     def _drop_old_references(self, k: int) -> None:
@@ -254,7 +295,7 @@ class ControllerNode(Node):
         self.pub_stats.publish(out)
 
 
-    # -- faults (issue 6) --------------------------------------------------------------------
+    # -- faults ------------------------------------------------------------------------------
     _non_finite_logged = False
 
     @staticmethod
@@ -289,7 +330,7 @@ class ControllerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """``ros2 run rfl_inverse_controller controller_node``."""
-    run_realtime_node(ControllerNode, args)
+    run_node(ControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -11,143 +11,180 @@
 # rfl hil's loop options (--executor, --tick, --qos, --backend, --rt-priority) set the
 # parameters they name when given; in lockstep it sets the recorder's clock_source to clock_topic
 # (use_sim_time false).
+# Generated from the nodes' PARAMETERS tables (docs/conventions.md, Parameters): edit the
+# tables, then run `python tests/test_param_files.py --write` in the source tree.
 
 rfl_plant:
   ros__parameters:
-    # Plant model YAML (path). "" = the shipped paper model,
+    # Plant model YAML (A, B, C, D, dt, discretization; path). "" = the shipped paper model,
     # share/rfl_plant_sim/config/paper_model.yaml (dt = 0.002 s).
-    model_file: ""
-    # realtime (wall-clock timer, zero-order hold) | lockstep (one sample per command, /clock).
+    model_file: ''
+    # realtime: the plant steps on wall-clock time and holds the latest command (late commands
+    # are counted, never waited for). lockstep: one sample per received command, /clock
+    # published before each sample (deterministic; the recorder then needs use_sim_time and
+    # lockstep: true). One of: 'realtime', 'lockstep'.
     mode: realtime
-    # Step rate, Hz. 0.0 = 1 / model dt (500 Hz for the paper model).
+    # Step rate. 0.0 = 1 / model dt (500 Hz for the paper model). Unit: Hz. Range: [0, inf].
     rate_hz: 0.0
-    # x(0) in the model's state basis (not physical units); used only when its length equals
-    # the model order (4). The default [0.0] means x(0) = 0.
+    # x(0), the model's state vector (the model basis, not physical units; C maps it to deg).
+    # Used only when its length equals the model order (4); the default [0.0] means x(0) = 0.
     initial_state: [0.0]
-    # Symmetric input limit, V (> 0).
+    # Symmetric input limit (> 0): every command is clipped to [-saturation_v, saturation_v].
+    # Unit: V. Range: [0, inf].
     saturation_v: 10.0
-    # Standard deviation of white Gaussian noise on the published theta and alpha, deg (0 = none).
+    # Standard deviation of white Gaussian noise added to the published theta and alpha. 0.0 =
+    # no noise. Unit: deg. Range: [0, inf].
     noise_std_deg: 0.0
-    # Noise seed (integer, no unit); negative = a fresh random seed each run.
+    # Seed of the noise generator (integer); negative = a fresh random seed each run.
     noise_seed: -1
-    # Encoder resolution on theta and alpha, deg (0 = no quantisation).
+    # Encoder resolution applied to theta and alpha. 0.0 = no quantisation. Unit: deg. Range:
+    # [0, inf].
     quantization_deg: 0.0
-    # euler | zoh; "" = the model file's discretization.
-    integrator: ""
-    # Run length, s (0.0 = unlimited).
+    # Discretisation of the continuous model. "" = the model file's discretization. One of: '',
+    # 'euler', 'zoh'.
+    integrator: ''
+    # Run length; the plant stops stepping after round(duration_s * rate_hz) samples. 0.0 =
+    # unlimited (until the node is stopped). Unit: s. Range: [0, inf].
     duration_s: 0.0
-    # Start by itself once min_subscribers listen and a controller publishes.
+    # Start by itself as soon as min_subscribers subscribe to /rfl/joint_states and a controller
+    # publishes /rfl/voltage (both modes). false = wait for a message on /rfl/plant_start.
     autostart: true
-    # autostart: subscribers of /rfl/joint_states to wait for (count).
-    # hil.launch.py sets 2 in lockstep (controller, recorder), 3 in realtime (+ reference).
+    # autostart: subscribers of /rfl/joint_states to wait for (count). hil.launch.py sets 2 in
+    # lockstep (controller, recorder), 3 in realtime (+ reference). Range: [0, inf].
     min_subscribers: 1
     # End the node after duration_s (a launch file's shutdown-on-exit then ends the run).
     shutdown_when_done: false
-    # Controller-silence watchdog, s: 0.0 = 0.05 s realtime (apply safe_voltage_v), 1 s lockstep
-    # (end the run with an error); negative = off.
+    # Controller-silence watchdog. 0.0 = the mode's default: 0.05 s in realtime (then the plant
+    # applies safe_voltage_v until commands return), 1 s in lockstep (then the plant ends the
+    # run with an error: it cannot step without commands). Negative = off. Unit: s.
     watchdog_s: 0.0
-    # Voltage of the watchdog, before the first command and after the alpha limit, V.
+    # Voltage applied by the watchdog, before the first command and after the alpha limit;
+    # within +-saturation_v. Unit: V.
     safe_voltage_v: 0.0
-    # Safety stop on |alpha|, rad (paper eq. 17: 0.15 rad = 8.6 deg); 0.0 = off.
+    # Stop the run safely when |alpha| exceeds this (0.15 rad = 8.6 deg, paper eq. 17). 0.0 =
+    # off. Unit: rad. Range: [0, inf].
     alpha_limit_rad: 0.15
-    # -- real-time loop (issue 5; docs/realtime.md) --
     # Real-time tick: loop (absolute time.perf_counter deadlines, driven by the node's main or
-    # rfl hil) | timer (an rclpy wall timer, drifts and jitters more: measured).
+    # rfl hil) | timer (an rclpy wall timer, drifts and jitters more: measured;
+    # docs/realtime.md). One of: 'loop', 'timer'.
     tick_source: loop
-    # Executor of the node's process: events (rclpy EventsExecutor, faster) | single.
+    # Executor of the node's process: events (rclpy EventsExecutor, faster) | single. One of:
+    # 'events', 'single'.
     executor: events
-    # Reliability of /rfl/joint_states and /rfl/voltage in real time: reliable | best_effort
-    # (every subscriber must then be best_effort or reliable-compatible). Lock-step: reliable.
+    # Reliability of /rfl/joint_states and /rfl/voltage in real time (every subscriber must then
+    # be best_effort or reliable-compatible). Lock-step: reliable. One of: 'reliable',
+    # 'best_effort'.
     reliability: reliable
-    # SCHED_FIFO priority for the process (1..99); 0 = off. Falls back with one log line.
+    # SCHED_FIFO priority for the process (1..99); 0 = off. Falls back with one log line. Range:
+    # [0, 99].
     rt_priority: 0
-    # Busy wait before each deadline, us (covers the executor's wake-up latency).
+    # Busy wait before each deadline (covers the executor's wake-up latency). Unit: us. Range:
+    # [0, inf].
     busy_wait_us: 300.0
-    # Catching up after a stall, ticks come at least this fraction of a period apart
-    # (0 = back to back; 0.9 spreads a 30 ms stall over 140 periods 10 % short).
+    # Catching up after a stall, ticks come at least this fraction of a period apart (0 = back
+    # to back; 0.9 spreads a 30 ms stall over 140 periods 10 % short). Range: [0, 1].
     catch_up_period_fraction: 0.9
-    # Period of the JSON loop statistics on /rfl/loop_stats, s (0 = only the final one).
+    # Period of the JSON loop statistics on /rfl/loop_stats (0 = only the final one). Unit: s.
+    # Range: [0, inf].
     stats_period_s: 1.0
 
 rfl_reference:
   ros__parameters:
-    # Scenario name: step | variable_periodic_step | constant_periodic_step, or one of your file.
+    # Scenario name in scenarios_file: step | variable_periodic_step | constant_periodic_step
+    # (the shipped ones) or any name defined in your own file.
     scenario: step
     # Scenario YAML (path). "" = the shipped share/rfl_reference/config/scenarios.yaml.
-    scenarios_file: ""
-    # Reference preview ahead of the plant's sample, s; >= the controller's preview
-    # (sidecar max_lead samples * dt_s). lqr needs 0.0.
+    scenarios_file: ''
+    # Reference preview sent ahead of the plant's current sample (rounded to whole samples of
+    # dt_s). It must be >= the controller's preview (its sidecar's max_lead samples * dt_s); the
+    # shipped lqr controller needs 0.0. Unit: s. Range: [0, inf].
     preview_s: 0.0
-    # Sample period, s (= the plant model's dt).
+    # Sample period; must equal the plant model's dt (0.002 s for the paper model). Unit: s.
     dt_s: 0.002
-    # realtime (follow /rfl/joint_states stamps) | lockstep (follow /clock).
+    # realtime: follow the stamps of /rfl/joint_states; lockstep: follow /clock (transient-local
+    # QoS). Must match the plant's mode. One of: 'realtime', 'lockstep'.
     mode: realtime
-    # Reliability of the /rfl/joint_states subscription in real time: reliable | best_effort
-    # (must accept the plant's publisher: best_effort accepts both).
+    # Reliability of the /rfl/joint_states subscription in real time (must accept the plant's
+    # publisher: best_effort accepts both). One of: 'reliable', 'best_effort'.
     reliability: reliable
 
 rfl_controller:
   ros__parameters:
-    # Shipped controller name (share/rfl_inverse_controller/models/NAME.json) or a sidecar path.
+    # A shipped controller name (a NAME.json in share/rfl_inverse_controller/models, e.g. lqr)
+    # or a path to a sidecar .json, its .onnx, or their common stem.
     controller: lqr
-    # realtime (never wait for the reference) | lockstep (wait for theta_ref(k .. k + preview)).
+    # realtime: never wait, hold the newest earlier reference sample when one is missing;
+    # lockstep: wait for theta_ref(k .. k + preview) before answering sample k. Must match the
+    # plant's mode. One of: 'realtime', 'lockstep'.
     mode: realtime
-    # Sample period, s (= the plant model's dt).
+    # Sample period; must equal the plant model's dt (0.002 s for the paper model). Unit: s.
     dt_s: 0.002
     # Subscribe to /rfl/joint_states only once /rfl/voltage has this many subscribers (1: the
     # plant; 2 with a recorder, so a real-time run cannot start before the recorder gets the
-    # commands). The plant waits for its min_subscribers, so it waits for this too.
+    # commands). The plant waits for its min_subscribers, so it waits for this too. Range: [0,
+    # inf].
     min_command_subscribers: 1
     # Inference: auto (numpy evaluation of the ONNX weights where the graph allows, checked
-    # against onnxruntime at start; else onnxruntime) | onnxruntime | numpy.
+    # against onnxruntime at start; else onnxruntime) | onnxruntime | numpy. One of: 'auto',
+    # 'onnxruntime', 'numpy'.
     backend: auto
-    # Executor of the node's process: events (rclpy EventsExecutor) | single.
+    # Executor of the node's process: events (rclpy EventsExecutor, faster) | single. One of:
+    # 'events', 'single'.
     executor: events
-    # Reliability of /rfl/joint_states and /rfl/voltage in real time: reliable | best_effort.
+    # Reliability of /rfl/joint_states and /rfl/voltage in real time. One of: 'reliable',
+    # 'best_effort'.
     reliability: reliable
-    # SCHED_FIFO priority for the process (1..99); 0 = off. Falls back with one log line.
+    # SCHED_FIFO priority for the process (1..99); 0 = off. Falls back with one log line. Range:
+    # [0, 99].
     rt_priority: 0
-    # Period of the JSON compute-time statistics on /rfl/controller_stats, s.
+    # Period of the JSON compute-time statistics on /rfl/controller_stats (0 = none). Unit: s.
+    # Range: [0, inf].
     stats_period_s: 1.0
 
 rfl_recorder:
   ros__parameters:
-    # Bag folder to create (path, relative to the working directory); must not exist yet.
+    # Bag folder to create (path, relative to the working directory); it must not exist yet.
     output: rfl_bag
-    # Topics to record (names); only the RFL topics are accepted.
+    # Topics to record (names); only the RFL topics, whose types are known, are accepted. /clock
+    # is published by the plant in lockstep mode only.
     topics: [/rfl/joint_states, /rfl/voltage, /rfl/reference, /clock]
-    # MCAP chunk compression: none | zstd.
+    # MCAP chunk compression. One of: 'none', 'zstd'.
     compression: none
-    # true = transient-local QoS of the lock-step graph.
+    # true = transient-local QoS as the lock-step graph uses; set it (and use_sim_time) when the
+    # plant runs in lockstep mode.
     lockstep: false
-    # The open MCAP chunk reaches the disk at least this often, s (what a SIGKILL can lose).
+    # Crash safety (> 0): the open MCAP chunk reaches the disk at least this often (wall clock),
+    # so a killed recorder loses at most that much; `rfl bag repair BAG` recovers the rest.
+    # Unit: s. Range: [0, inf].
     chunk_interval_s: 0.5
     # Subscribe to /rfl/joint_states only once /rfl/voltage has a publisher, so a plant waiting
-    # for its min_subscribers does not start before the commands reach the bag (the launch
-    # file and rfl hil --layout multi set true).
+    # for its min_subscribers does not start before the commands reach the bag (the launch file
+    # and rfl hil --layout multi set true).
     wait_for_commands: false
-    # ROS 2 built-in: log times from /clock (simulated time, ns) instead of the wall clock.
+    # ROS 2 built-in: stamp each message's log time with /clock (simulated time, ns) instead of
+    # the wall clock. Set true in lockstep mode.
     use_sim_time: false
-    # Reliability of the subscriptions in real time: reliable | best_effort (accepts both kinds
-    # of publisher). Lock-step: reliable.
+    # Reliability of the subscriptions in real time (best_effort accepts both kinds of
+    # publisher). Lock-step: reliable. One of: 'reliable', 'best_effort'.
     reliability: reliable
     # Log time source: node (the node's clock; sim time with use_sim_time) | clock_topic (the
     # newest recorded /clock value: the same simulated time without rclpy's time source, which
-    # costs lock-step a third of its throughput; rfl hil uses it in lockstep).
+    # costs lock-step a third of its throughput; rfl hil uses it in lockstep). One of: 'node',
+    # 'clock_topic'.
     clock_source: node
 
 rfl_player:
   ros__parameters:
-    # Bag folder to replay (path). Required: the default "" names no bag and the node exits
-    # with an error, so set it, e.g. -p bag:=bags/run1.
-    bag: ""
-    # Playback speed factor (no unit): 1.0 = recorded timing, 2.0 = twice as fast,
-    # 0.0 = as fast as possible.
+    # Bag folder to replay (path). Required: the default "" names no bag and the node exits with
+    # an error, so set it, e.g. -p bag:=bags/run1.
+    bag: ''
+    # Playback speed factor (no unit): 1.0 = recorded timing, 2.0 = twice as fast, 0.0 = as fast
+    # as possible. Range: [0, inf].
     rate: 1.0
     # Topics to replay (names) when the bag holds them.
     topics: [/rfl/joint_states, /rfl/voltage, /rfl/reference, /clock]
-    # Wait at most this long for a subscriber on each topic before playing anyway, s.
+    # Wait at most this long for a subscriber on each topic before playing anyway. Unit: s.
     wait_for_subscribers_s: 2.0
     # After the last message, wait at most this long for every subscriber to acknowledge every
-    # message (reliable QoS) before the node exits, s.
+    # message (reliable QoS) before the node exits. Unit: s.
     wait_for_acked_s: 5.0

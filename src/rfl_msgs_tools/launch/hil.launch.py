@@ -45,32 +45,43 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-MODES = ('realtime', 'lockstep')
-#: The graph's nodes (names as in the parameter files), started in this order.
+from rfl_msgs_tools.hil.node_parameters import (
+    CONTROLLER,
+    PLANT,
+    RECORDER,
+    REFERENCE,
+    node_settings,
+)
+from rfl_msgs_tools.hil.options import MODE_LOCKSTEP, MODE_REALTIME, MODES
+from rfl_msgs_tools.hil.settings import COMMAND_SUBSCRIBERS, state_subscribers
+from rfl_plant_sim.common.parameters import read_parameter_file
+from rfl_reference.scenarios import PAPER_SCENARIOS
+
+#: The graph's nodes (names as in the parameter files) and their executables, started in this
+#: order.
 NODES = {
-    'rfl_recorder': ('rfl_msgs_tools', 'recorder_node'),
-    'rfl_reference': ('rfl_reference', 'reference_node'),
-    'rfl_controller': ('rfl_inverse_controller', 'controller_node'),
-    'rfl_plant': ('rfl_plant_sim', 'plant_node'),
+    RECORDER: ('rfl_msgs_tools', 'recorder_node'),
+    REFERENCE: ('rfl_reference', 'reference_node'),
+    CONTROLLER: ('rfl_inverse_controller', 'controller_node'),
+    PLANT: ('rfl_plant_sim', 'plant_node'),
 }
-#: Sample period used when the parameter file does not set the reference's dt_s, s.
-DEFAULT_DT_S = 0.002
-
-
-def _file_parameters(params_file, node):
-    """Read the ``ros__parameters`` of ``node`` from a parameter file (``/**`` ones first)."""
-    if not params_file:
-        return {}
-    with open(params_file, encoding='utf-8') as stream:
-        data = yaml.safe_load(stream) or {}
-    if not isinstance(data, dict):
-        raise ValueError(f"{params_file}: expected 'node_name: {{ros__parameters: ...}}' entries")
-    merged = {}
-    for key in ('/**', node, '/' + node):
-        body = data.get(key)
-        if isinstance(body, dict) and isinstance(body.get('ros__parameters'), dict):
-            merged.update(body['ros__parameters'])
-    return merged
+#: The launch arguments besides params_file: name, default value, description.
+ARGUMENTS = (
+    ('mode', MODE_REALTIME,
+     'realtime (wall-clock plant) or lockstep (deterministic, /clock)'),
+    ('controller', 'lqr',
+     'shipped controller name (lqr, ...) or path to its sidecar .json'),
+    ('scenario', PAPER_SCENARIOS[0],
+     'reference scenario: ' + ', '.join(PAPER_SCENARIOS)),
+    ('preview_s', '',
+     "reference preview, s ('' = what the controller's sidecar needs)"),
+    ('duration_s', '',
+     "plant run length, s ('' = the scenario's length, 0 = unlimited)"),
+    ('bag', '',
+     "bag folder to create ('' = rfl_hil_CONTROLLER_SCENARIO_MODE_STAMP)"),
+)
+#: Choices of the launch arguments that have them.
+CHOICES = {'mode': MODES}
 
 
 def _parameters_file(folder, node, params):
@@ -102,6 +113,33 @@ def _scenario_duration_s(scenario, scenarios_file):
     return float(load_scenario(scenario, scenarios_file or None).duration_s)
 
 
+def _reference_dt_s(reference):
+    """The reference's sample period, s: its parameter, else the reference node's default."""
+    from rfl_plant_sim.common.parameters import defaults
+    from rfl_reference.reference_node import PARAMETERS
+
+    return float(reference.get('dt_s', defaults(PARAMETERS)['dt_s']))
+
+
+def _node_actions(folder, node, params):
+    """The process of ``node`` with its parameter file, and the shutdown when it exits."""
+    package, executable = NODES[node]
+    process = Node(
+        package=package,
+        executable=executable,
+        name=node,
+        parameters=[_parameters_file(folder, node, params)],
+        output='screen',
+    )
+    on_exit = RegisterEventHandler(
+        OnProcessExit(
+            target_action=process,
+            on_exit=[EmitEvent(event=Shutdown(reason=f'{node} exited'))],
+        )
+    )
+    return [process, on_exit]
+
+
 def _graph(context):
     """Build the four nodes from the launch arguments' values."""
     def arg(name):
@@ -110,14 +148,15 @@ def _graph(context):
     mode = arg('mode')
     if mode not in MODES:
         raise ValueError(f"launch argument mode must be one of {MODES}, got {mode!r}")
-    lockstep = mode == 'lockstep'
+    lockstep = mode == MODE_LOCKSTEP
     controller = arg('controller')
     scenario = arg('scenario')
     params_file = arg('params_file')
-    params = {node: _file_parameters(params_file, node) for node in NODES}
+    files = read_parameter_file(params_file) if params_file else {}
+    params = {node: node_settings(node, {}, files) for node in NODES}  # /** entries first
 
-    reference = params['rfl_reference']
-    dt_s = float(reference.get('dt_s', DEFAULT_DT_S))
+    reference = params[REFERENCE]
+    dt_s = _reference_dt_s(reference)
     preview = arg('preview_s')
     preview_s = float(preview) if preview else _preview_s(controller, dt_s)
     duration = arg('duration_s')
@@ -132,33 +171,25 @@ def _graph(context):
     # The plant ends after duration_s, which ends the launch (and closes the bag). The first
     # sample waits for every subscriber of /rfl/joint_states (controller and recorder, and in
     # realtime the reference), so the bag holds the run from sample 0.
-    params['rfl_plant'].update(mode=mode, duration_s=duration_s, shutdown_when_done=True,
-                               min_subscribers=2 if lockstep else 3)
-    params['rfl_reference'].update(scenario=scenario, mode=mode, preview_s=preview_s)
+    params[PLANT].update(mode=mode, duration_s=duration_s, shutdown_when_done=True,
+                         min_subscribers=state_subscribers(lockstep))
+    params[REFERENCE].update(scenario=scenario, mode=mode, preview_s=preview_s)
     # The controller takes joint_states only once plant and recorder subscribe to its
     # commands, so the plant cannot start before the recorder would get them.
-    params['rfl_controller'].update(controller=controller, mode=mode, min_command_subscribers=2)
-    params['rfl_recorder'].update(output=bag, lockstep=lockstep, use_sim_time=lockstep,
-                                  wait_for_commands=True)
+    params[CONTROLLER].update(controller=controller, mode=mode,
+                              min_command_subscribers=COMMAND_SUBSCRIBERS)
+    params[RECORDER].update(output=bag, lockstep=lockstep, use_sim_time=lockstep,
+                            wait_for_commands=True)
 
     folder = tempfile.mkdtemp(prefix='rfl_hil_launch_')
-    actions = []
-    for node, (package, executable) in NODES.items():
-        process = Node(
-            package=package,
-            executable=executable,
-            name=node,
-            parameters=[_parameters_file(folder, node, params[node])],
-            output='screen',
-        )
-        actions.append(process)
-        actions.append(RegisterEventHandler(
-            OnProcessExit(
-                target_action=process,
-                on_exit=[EmitEvent(event=Shutdown(reason=f'{node} exited'))],
-            )
-        ))
-    return actions
+    return [action for node in NODES for action in _node_actions(folder, node, params[node])]
+
+
+def _argument(name, default, description):
+    """One launch argument, with its choices where it has them."""
+    choices = CHOICES.get(name)
+    extra = {'choices': list(choices)} if choices else {}
+    return DeclareLaunchArgument(name, default_value=default, description=description, **extra)
 
 
 def generate_launch_description():
@@ -167,33 +198,8 @@ def generate_launch_description():
         get_package_share_directory('rfl_msgs_tools'), 'config', 'hil_params.yaml'
     )
     return LaunchDescription([
-        DeclareLaunchArgument(
-            'mode', default_value='realtime', choices=list(MODES),
-            description='realtime (wall-clock plant) or lockstep (deterministic, /clock)',
-        ),
-        DeclareLaunchArgument(
-            'controller', default_value='lqr',
-            description='shipped controller name (lqr, ...) or path to its sidecar .json',
-        ),
-        DeclareLaunchArgument(
-            'scenario', default_value='step',
-            description='reference scenario: step, variable_periodic_step, constant_periodic_step',
-        ),
-        DeclareLaunchArgument(
-            'preview_s', default_value='',
-            description="reference preview, s ('' = what the controller's sidecar needs)",
-        ),
-        DeclareLaunchArgument(
-            'duration_s', default_value='',
-            description="plant run length, s ('' = the scenario's length, 0 = unlimited)",
-        ),
-        DeclareLaunchArgument(
-            'bag', default_value='',
-            description="bag folder to create ('' = rfl_hil_CONTROLLER_SCENARIO_MODE_STAMP)",
-        ),
-        DeclareLaunchArgument(
-            'params_file', default_value=default_params,
-            description='ROS 2 parameter YAML for all nodes (default: the nodes\' defaults)',
-        ),
+        *(_argument(name, default, description) for name, default, description in ARGUMENTS),
+        _argument('params_file', default_params,
+                  'ROS 2 parameter YAML for all nodes (default: the nodes\' defaults)'),
         OpaqueFunction(function=_graph),
     ])

@@ -14,11 +14,13 @@ import time
 from rclpy.duration import Duration
 from rclpy.node import Node
 
-from rfl_msgs_tools.bag.io import RFL_TOPIC_TYPES, BagError, open_reader
+from rfl_msgs_tools.bag import RFL_TOPIC_TYPES, BagError, open_reader
 from rfl_msgs_tools.recorder_node import _message_class
-from rfl_plant_sim.common.node_main import rfl_qos, run_node
+from rfl_plant_sim.common.node_main import run_node
+from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
+from rfl_plant_sim.common.qos import rfl_qos
 
-__all__ = ["PlayerNode", "main"]
+__all__ = ["PARAMETERS", "PlayerNode", "main"]
 
 #: Default of ``wait_for_subscribers_s``: how long the player waits for a subscriber on each
 #: topic before it starts anyway, s.
@@ -27,17 +29,42 @@ WAIT_FOR_SUBSCRIBERS_S = 2.0
 #: subscribers to acknowledge every message, s.
 WAIT_FOR_ACKED_S = 5.0
 
+#: The player's ROS parameters (docs/conventions.md, Parameters).
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        "bag", "",
+        "Bag folder to replay (path). Required: the default \"\" names no bag and the node "
+        "exits with an error, so set it, e.g. -p bag:=bags/run1",
+    ),
+    ParameterSpec(
+        "rate", 1.0,
+        "Playback speed factor (no unit): 1.0 = recorded timing, 2.0 = twice as fast, 0.0 = as "
+        "fast as possible",
+        minimum=0.0,
+    ),
+    ParameterSpec(
+        "topics", list(RFL_TOPIC_TYPES), "Topics to replay (names) when the bag holds them",
+    ),
+    ParameterSpec(
+        "wait_for_subscribers_s", WAIT_FOR_SUBSCRIBERS_S,
+        "Wait at most this long for a subscriber on each topic before playing anyway",
+        unit="s",
+    ),
+    ParameterSpec(
+        "wait_for_acked_s", WAIT_FOR_ACKED_S,
+        "After the last message, wait at most this long for every subscriber to acknowledge "
+        "every message (reliable QoS) before the node exits",
+        unit="s",
+    ),
+)
+
 
 class PlayerNode(Node):
     """Replays ``bag``; :attr:`done` turns True after the last message."""
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("rfl_player", **kwargs)
-        self.declare_parameter("bag", "")
-        self.declare_parameter("rate", 1.0)
-        self.declare_parameter("topics", list(RFL_TOPIC_TYPES))
-        self.declare_parameter("wait_for_subscribers_s", WAIT_FOR_SUBSCRIBERS_S)
-        self.declare_parameter("wait_for_acked_s", WAIT_FOR_ACKED_S)
+        declare_parameters(self, PARAMETERS)
         p = self.get_parameter
         from pathlib import Path
 

@@ -13,8 +13,8 @@ the commands (real-time commands are volatile: those sent before the match are l
 with the controller's ``min_command_subscribers`` (the writer's side of the same match) the
 launch file and ``rfl hil --layout multi`` set both.
 
-Crash safety (issue 6)
-----------------------
+Crash safety
+------------
 - SIGINT or SIGTERM (:func:`run_node`): the node first takes the messages already delivered
   to it (:meth:`drain`, until none arrived for ``DRAIN_QUIET_S``, at most ``DRAIN_LIMIT_S``),
   then :meth:`close` writes the bag's footer and ``metadata.yaml``: standard readers open it
@@ -33,15 +33,71 @@ from collections.abc import Callable
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from rfl_msgs_tools.bag.io import RFL_TOPIC_TYPES, BagWriter
+from rfl_msgs_tools.bag import COMPRESSIONS, RFL_TOPIC_TYPES, BagWriter
 from rfl_plant_sim.common.node_main import call_when_ready, run_node
-from rfl_plant_sim.common.realtime import loop_qos
+from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
+from rfl_plant_sim.common.qos import RELIABILITIES, loop_qos
 from rfl_plant_sim.common.wire import CLOCK_TOPIC, JOINT_STATES_TOPIC, VOLTAGE_TOPIC
 
-__all__ = ["RecorderNode", "main"]
+__all__ = ["PARAMETERS", "RecorderNode", "main"]
 
 #: Default ``chunk_interval_s``: the most a SIGKILL'd recorder loses, s.
 CHUNK_INTERVAL_S = 0.5
+#: The choices of ``clock_source``: the node's clock, or the newest recorded ``/clock``.
+CLOCK_SOURCES = ("node", "clock_topic")
+
+#: The recorder's ROS parameters (docs/conventions.md, Parameters).
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        "output", "rfl_bag",
+        "Bag folder to create (path, relative to the working directory); it must not exist yet",
+    ),
+    ParameterSpec(
+        "topics", list(RFL_TOPIC_TYPES),
+        "Topics to record (names); only the RFL topics, whose types are known, are accepted. "
+        "/clock is published by the plant in lockstep mode only",
+    ),
+    ParameterSpec(
+        "compression", COMPRESSIONS[0], "MCAP chunk compression", choices=COMPRESSIONS,
+    ),
+    ParameterSpec(
+        "lockstep", False,
+        "true = transient-local QoS as the lock-step graph uses; set it (and use_sim_time) when "
+        "the plant runs in lockstep mode",
+    ),
+    ParameterSpec(
+        "chunk_interval_s", CHUNK_INTERVAL_S,
+        "Crash safety (> 0): the open MCAP chunk reaches the disk at least this often (wall "
+        "clock), so a killed recorder loses at most that much; `rfl bag repair BAG` recovers "
+        "the rest",
+        unit="s", minimum=0.0,
+    ),
+    ParameterSpec(
+        "wait_for_commands", False,
+        "Subscribe to /rfl/joint_states only once /rfl/voltage has a publisher, so a plant "
+        "waiting for its min_subscribers does not start before the commands reach the bag (the "
+        "launch file and rfl hil --layout multi set true)",
+    ),
+    ParameterSpec(
+        "use_sim_time", False,
+        "ROS 2 built-in: stamp each message's log time with /clock (simulated time, ns) instead "
+        "of the wall clock. Set true in lockstep mode",
+        built_in=True,
+    ),
+    ParameterSpec(
+        "reliability", RELIABILITIES[0],
+        "Reliability of the subscriptions in real time (best_effort accepts both kinds of "
+        "publisher). Lock-step: reliable",
+        choices=RELIABILITIES,
+    ),
+    ParameterSpec(
+        "clock_source", CLOCK_SOURCES[0],
+        "Log time source: node (the node's clock; sim time with use_sim_time) | clock_topic "
+        "(the newest recorded /clock value: the same simulated time without rclpy's time "
+        "source, which costs lock-step a third of its throughput; rfl hil uses it in lockstep)",
+        choices=CLOCK_SOURCES,
+    ),
+)
 #: :meth:`RecorderNode.drain` stops when no message arrived for this long, s ...
 DRAIN_QUIET_S = 0.2
 #: ... or after this long in any case, s.
@@ -59,14 +115,7 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__("rfl_recorder", **kwargs)
-        self.declare_parameter("output", "rfl_bag")
-        self.declare_parameter("topics", list(RFL_TOPIC_TYPES))
-        self.declare_parameter("compression", "none")
-        self.declare_parameter("lockstep", False)
-        self.declare_parameter("reliability", "reliable")
-        self.declare_parameter("clock_source", "node")
-        self.declare_parameter("chunk_interval_s", CHUNK_INTERVAL_S)
-        self.declare_parameter("wait_for_commands", False)
+        declare_parameters(self, PARAMETERS)
         p = self.get_parameter
         chunk_interval = float(p("chunk_interval_s").value)
         if not chunk_interval > 0:
@@ -88,7 +137,7 @@ class RecorderNode(Node):
         self._flush_timer = self.create_timer(
             chunk_interval, self._flush_chunk, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
-        # best_effort subscriptions (issue 5) match best-effort and reliable publishers alike.
+        # best_effort subscriptions match best-effort and reliable publishers alike.
         self._qos = loop_qos(str(p("reliability").value), bool(p("lockstep").value))
         # wait_for_commands: joint_states last, once /rfl/voltage has a publisher (below).
         self._deferred = [JOINT_STATES_TOPIC] if (
@@ -132,7 +181,7 @@ class RecorderNode(Node):
         if self.writer.is_open:
             self.writer.write(topic, self._log_time_ns(topic, data), data)
 
-    # -- log times (issue 5) -------------------------------------------------------------
+    # -- log times -----------------------------------------------------------------------
     def _init_log_clock(self) -> None:
         """``clock_source``: ``node`` (the node's clock, ROS time or sim time with
         ``use_sim_time``) or ``clock_topic`` (the newest recorded ``/clock`` value: the same
@@ -140,9 +189,7 @@ class RecorderNode(Node):
         throughput; docs/realtime.md).
         """
         source = str(self.get_parameter("clock_source").value)
-        if source not in ("node", "clock_topic"):
-            raise ValueError(f"parameter clock_source must be node or clock_topic, got {source!r}")
-        self._clock_topic = CLOCK_TOPIC if source == "clock_topic" else None
+        self._clock_topic = CLOCK_TOPIC if source == CLOCK_SOURCES[1] else None
         self._sim_now_ns = 0
         if self._clock_topic is not None and self._clock_topic not in self.writer.topics:
             raise ValueError("parameter clock_source clock_topic needs /clock among the topics")

@@ -1,6 +1,6 @@
 # Quanser rotary flexible link, identified fourth-order model (paper eq. 6-9).
 # Input: motor voltage (V). Outputs: theta (base angle) and alpha (tip deflection), degrees.
-# The state basis is not physical: C is not the identity (SPEC section 1).
+# The state basis is not physical: C is not the identity (docs/conventions.md, Units).
 name: paper_rfl
 A:
   - [0.2629, -0.6923, 2.0550, 1.0130]

@@ -1,4 +1,4 @@
-# theta reference scenarios (paper section 3.5; amplitudes and periods per SPEC section 4).
+# theta reference scenarios: the paper's three (section 3.5).
 # Segments: hold, ramp [from, to], sine {offset_deg, amplitude_deg, frequency_hz, phase_deg},
 # square {low_deg, high_deg, period_s, start_high}; each with duration_s. Values in degrees.
 scenarios:

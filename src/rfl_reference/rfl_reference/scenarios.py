@@ -1,4 +1,4 @@
-"""Reference scenarios for theta (paper §3.5, SPEC §4).
+"""Reference scenarios for theta (paper §3.5; the shipped file holds the paper's three).
 
 A scenario is a sequence of segments, each lasting ``duration_s`` seconds:
 
@@ -30,11 +30,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rfl_plant_sim.common.yaml_file import read_yaml_mapping
+from rfl_plant_sim.common.errors import RflError
+from rfl_plant_sim.common.files import package_data_dir, read_yaml_mapping
+from rfl_plant_sim.common.wire import NS_PER_S
 
 __all__ = [
     "PAPER_SCENARIOS",
-    "NS_PER_S",
     "Scenario",
     "ScenarioError",
     "Segment",
@@ -45,13 +46,12 @@ __all__ = [
     "seconds_to_ns",
 ]
 
-NS_PER_S = 1_000_000_000
 #: The paper's three scenarios, shipped in config/scenarios.yaml, in the order reports use.
 PAPER_SCENARIOS = ("step", "variable_periodic_step", "constant_periodic_step")
 SEGMENT_KINDS = ("hold", "ramp", "sine", "square")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(RflError):
     """A scenario file is malformed or names an unknown scenario."""
 
 
@@ -206,7 +206,5 @@ def load_scenario(name: str, path: str | Path | None = None) -> Scenario:
 
 
 def default_scenarios_path() -> Path:
-    """The shipped scenario file (SPEC §4 defaults)."""
-    from rfl_plant_sim.common.paths import package_data_dir
-
+    """The shipped scenario file (the paper's three scenarios, :data:`PAPER_SCENARIOS`)."""
     return package_data_dir("rfl_reference", "config") / "scenarios.yaml"

@@ -9,7 +9,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from rfl_inverse_controller.design.pid import (
-    PID_SPEC,
+    PID_REGRESSOR,
     PidError,
     PidGains,
     closed_loop_matrix,
@@ -21,8 +21,8 @@ from rfl_inverse_controller.design.pid import (
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import OnnxPolicy, load_policy, models_dir
 from rfl_inverse_controller.policy.regressor import RegressorSpec
-from rfl_inverse_controller.training.preview import closed_loop_metrics
-from rfl_plant_sim.common.paths import package_data_dir
+from rfl_inverse_controller.training.goal import closed_loop_metrics
+from rfl_plant_sim.common.files import package_data_dir
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import parse_scenario
@@ -60,7 +60,7 @@ def test_no_windup_in_a_saturated_closed_loop() -> None:
     sc = parse_scenario("big", {"segments": [{"hold": 0.0, "duration_s": 0.2},
                                              {"hold": 60.0, "duration_s": 9.8}]})
     w_pid = pid_weights(GAINS, 0.002)
-    rec = simulate_closed_loop(PlantSimulator(MODEL), lambda p: float(w_pid @ p), PID_SPEC, sc)
+    rec = simulate_closed_loop(PlantSimulator(MODEL), lambda p: float(w_pid @ p), PID_REGRESSOR, sc)
     saturated = np.mean(np.abs(rec.applied_v[:-1]) >= 10.0)
     assert saturated > 0.2
     assert rec.theta_deg.max() < 60.0 * 1.02
@@ -77,8 +77,8 @@ def test_closed_loop_matrix_matches_simulation() -> None:
     sc = parse_scenario("zero", {"segments": [{"hold": 0.0, "duration_s": 0.4}]})
     policy = lambda p: float(pid_weights(GAINS, MODEL.dt) @ p)  # noqa: E731
     for delay in (0, 2):
-        rec = simulate_closed_loop(PlantSimulator(MODEL, initial_state=x0), policy, PID_SPEC, sc,
-                                   delay_samples=delay)
+        rec = simulate_closed_loop(PlantSimulator(MODEL, initial_state=x0), policy,
+                                   PID_REGRESSOR, sc, delay_samples=delay)
         Z = closed_loop_matrix(MODEL, GAINS, delay_samples=delay)
         thd0 = MODEL.C[0] @ MODEL.A @ x0
         z = np.concatenate([x0, [0.0, MODEL.C[0] @ x0, thd0], np.zeros(delay)])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from rfl_inverse_controller.design.lqr import LQR_SPEC, design_lqr, export_lqr
+from rfl_inverse_controller.design.lqr import LQR_REGRESSOR, design_lqr, export_lqr
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import (
     OnnxPolicy,
@@ -20,10 +20,10 @@ from rfl_inverse_controller.policy.exported import (
     resolve_controller,
     write_sidecar,
 )
-from rfl_inverse_controller.policy.mlp import init_weights
 from rfl_inverse_controller.policy.onnx_export import export_onnx
-from rfl_inverse_controller.policy.regressor import PAPER_SPEC
-from rfl_plant_sim.common.paths import package_data_dir
+from rfl_inverse_controller.policy.regressor import PAPER_REGRESSOR
+from rfl_inverse_controller.training.initialisation import init_weights
+from rfl_plant_sim.common.files import package_data_dir
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
@@ -34,9 +34,10 @@ MODEL = load_model_file(paper_model_path())
 
 def test_mlp_onnx_equals_numpy_forward(tmp_path) -> None:
     rng = np.random.default_rng(0)
-    weights = init_weights(11, (12, 2), rng, input_min=-np.arange(1, 12), input_max=np.arange(1, 12))
+    weights = init_weights(11, (12, 2), rng, input_min=-np.arange(1, 12),
+                           input_max=np.arange(1, 12))
     export_onnx(weights, tmp_path / "m.onnx")
-    write_sidecar(Sidecar("m", "mlp_inverse", "m.onnx", PAPER_SPEC), tmp_path / "m.json")
+    write_sidecar(Sidecar("m", "mlp_inverse", "m.onnx", PAPER_REGRESSOR), tmp_path / "m.json")
     policy = OnnxPolicy(tmp_path / "m.json")
     X = rng.normal(scale=5, size=(50, 11))
     assert_allclose(policy.batch(X), weights.forward(X), rtol=1e-12, atol=1e-12)
@@ -46,13 +47,13 @@ def test_mlp_onnx_equals_numpy_forward(tmp_path) -> None:
 def test_sidecar_onnx_mismatch_fails_at_load(tmp_path) -> None:
     weights = init_weights(6, (3,), np.random.default_rng(1))
     export_onnx(weights, tmp_path / "m.onnx")
-    write_sidecar(Sidecar("m", "mlp_inverse", "m.onnx", PAPER_SPEC), tmp_path / "m.json")
+    write_sidecar(Sidecar("m", "mlp_inverse", "m.onnx", PAPER_REGRESSOR), tmp_path / "m.json")
     with pytest.raises(PolicyError, match="11 terms but m.onnx takes 6 inputs"):
         OnnxPolicy(tmp_path / "m.json")
 
 
 def test_missing_onnx_and_sidecar_errors(tmp_path) -> None:
-    write_sidecar(Sidecar("x", "lqr", "x.onnx", LQR_SPEC), tmp_path / "x.json")
+    write_sidecar(Sidecar("x", "lqr", "x.onnx", LQR_REGRESSOR), tmp_path / "x.json")
     with pytest.raises(PolicyError, match="x.onnx: ONNX model not found"):
         OnnxPolicy(tmp_path / "x.json")
     with pytest.raises(PolicyError, match="unknown controller 'nope'.*lqr"):

@@ -7,7 +7,7 @@ import pytest
 from numpy.testing import assert_array_equal
 
 from rfl_inverse_controller.policy.regressor import (
-    PAPER_SPEC,
+    PAPER_REGRESSOR,
     RegressorError,
     RegressorSpec,
     RegressorWindow,
@@ -18,11 +18,11 @@ DT = 0.002
 
 
 def test_paper_spec_is_eq13_in_order() -> None:
-    assert PAPER_SPEC.labels == [
+    assert PAPER_REGRESSOR.labels == [
         "theta_ref(k)", "theta(k-1)", "theta(k-2)", "alpha(k-1)", "alpha(k-2)",
         "theta_dot(k-1)", "theta_dot(k-2)", "alpha_dot(k-1)", "u(k-1)", "u(k-2)", "u(k-3)",
     ]
-    assert PAPER_SPEC.max_lag == 3 and PAPER_SPEC.max_lead == 0
+    assert PAPER_REGRESSOR.max_lag == 3 and PAPER_REGRESSOR.max_lead == 0
 
 
 def _signals(n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -51,7 +51,7 @@ def _stream(spec: RegressorSpec, sig: dict[str, np.ndarray]) -> list[np.ndarray]
     ],
 )
 def test_streaming_window_equals_batch_builder(terms) -> None:
-    spec = PAPER_SPEC if terms is None else RegressorSpec.parse(terms)
+    spec = PAPER_REGRESSOR if terms is None else RegressorSpec.parse(terms)
     sig = _signals(60, np.random.default_rng(3))
     X, target, k = build_regressor_matrix(spec, sig, DT)
     rows = _stream(spec, sig)
@@ -69,7 +69,7 @@ def test_window_values_by_hand() -> None:
 
 
 def test_history_is_padded_with_the_first_sample() -> None:
-    w = RegressorWindow(PAPER_SPEC, DT)
+    w = RegressorWindow(PAPER_REGRESSOR, DT)
     w.push(4.0, 1.0, 2.0, 3.0, 0.0, [5.0])
     assert_array_equal(w.vector(), [5.0, 4.0, 4.0, 1.0, 1.0, 2.0, 2.0, 3.0, 0.0, 0.0, 0.0])
 
@@ -91,19 +91,19 @@ def test_invalid_terms(terms, message) -> None:
 
 
 def test_sidecar_round_trip_checks_units_and_length() -> None:
-    d = PAPER_SPEC.to_dict()
-    assert RegressorSpec.from_dict(d) == PAPER_SPEC
+    d = PAPER_REGRESSOR.to_dict()
+    assert RegressorSpec.from_dict(d) == PAPER_REGRESSOR
     d["terms"][0]["unit"] = "rad"
     with pytest.raises(RegressorError, match="must be in deg"):
         RegressorSpec.from_dict(d)
     with pytest.raises(RegressorError, match="declares length 3"):
-        RegressorSpec.from_dict({**PAPER_SPEC.to_dict(), "length": 3})
+        RegressorSpec.from_dict({**PAPER_REGRESSOR.to_dict(), "length": 3})
 
 
 def test_batch_builder_rejects_non_finite_and_short_data() -> None:
     sig = _signals(10, np.random.default_rng(0))
     sig["alpha"][4] = np.nan
     with pytest.raises(RegressorError, match="alpha holds non-finite"):
-        build_regressor_matrix(PAPER_SPEC, sig, DT)
+        build_regressor_matrix(PAPER_REGRESSOR, sig, DT)
     with pytest.raises(RegressorError, match="too few"):
-        build_regressor_matrix(PAPER_SPEC, _signals(3, np.random.default_rng(0)), DT)
+        build_regressor_matrix(PAPER_REGRESSOR, _signals(3, np.random.default_rng(0)), DT)

@@ -10,7 +10,8 @@ import pytest
 import torch
 from numpy.testing import assert_allclose, assert_array_equal
 
-from rfl_inverse_controller.policy.mlp import ARCHITECTURES, MlpWeights, init_weights, mapminmax
+from rfl_inverse_controller.policy.mlp import ARCHITECTURES, MlpWeights, mapminmax
+from rfl_inverse_controller.training.initialisation import init_weights
 from rfl_inverse_controller.training.lm import (
     STOP_EPOCHS,
     STOP_GOAL,

@@ -1,5 +1,5 @@
 """The preview inverse model P<h>: its data recipe, its training/export path, and the shipped
-model's offline closed-loop performance against the issue-7 goal (values, not "it ran").
+model's offline closed-loop performance against the goal (values, not "it ran").
 """
 
 from __future__ import annotations
@@ -13,17 +13,15 @@ from numpy.testing import assert_allclose
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import OnnxPolicy, load_policy, models_dir
 from rfl_inverse_controller.policy.mlp import MlpWeights
-from rfl_inverse_controller.training.preview import (
-    PREVIEW_KIND,
+from rfl_inverse_controller.training.goal import closed_loop_metrics, goal_check
+from rfl_inverse_controller.training.preview import PREVIEW_KIND, train_preview
+from rfl_inverse_controller.training.preview_data import (
     PreviewRecipe,
-    closed_loop_metrics,
     constant_ahead,
-    goal_check,
     predictive_inverse_weights,
     preview_dataset,
     preview_spec,
     preview_voltage,
-    train_preview,
 )
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
@@ -170,7 +168,9 @@ def test_shipped_metrics_in_sidecar_are_reproduced(shipped_sidecar, shipped_runs
 
 
 def test_shipped_p50_meets_the_goal(shipped_runs, lqr_iae) -> None:
-    """Issue 7 point 3 on the offline closed loop (== the lock-step graph)."""
+    """The goal (rfl_reference.tracking.criteria.GOAL) on the offline closed loop (== the
+    lock-step graph).
+    """
     for name, m in shipped_runs.items():
         assert m["overshoot_pct"] <= GOAL["overshoot_pct"], name
         assert abs(m["ess_deg"]) <= GOAL["ess_deg"], name

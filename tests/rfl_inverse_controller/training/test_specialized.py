@@ -1,5 +1,5 @@
 """Specialized (closed-loop) training: the torch closed loop against the plant simulator, the
-recipe file, a short training run, and the shipped S200 against the issue-7 goal (values).
+recipe file, a short training run, and the shipped S200 against the goal (values).
 """
 
 from __future__ import annotations
@@ -14,26 +14,30 @@ from numpy.testing import assert_allclose
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import OnnxPolicy, load_policy, models_dir
-from rfl_inverse_controller.policy.mlp import init_weights
-from rfl_inverse_controller.training.preview import closed_loop_metrics, goal_check
-from rfl_inverse_controller.training.specialized import (
-    SPECIALIZED_KIND,
+from rfl_inverse_controller.training.goal import closed_loop_metrics, goal_check
+from rfl_inverse_controller.training.initialisation import init_weights
+from rfl_inverse_controller.training.rollout import (
     Episodes,
-    SpecializedError,
-    SpecializedRecipe,
     TorchMlp,
-    _as_policy,
     closed_loop_loss,
     grid_pairs,
     initial_state,
-    load_specialized_recipe,
     rollout,
     specialized_spec,
     step_episodes,
-    teacher_dataset,
+)
+from rfl_inverse_controller.training.specialized import (
+    CLOSED_LOOP_KIND,
+    _as_policy,
     train_specialized,
 )
-from rfl_plant_sim.common.paths import package_data_dir
+from rfl_inverse_controller.training.specialized_recipe import (
+    SpecializedError,
+    SpecializedRecipe,
+    load_specialized_recipe,
+)
+from rfl_inverse_controller.training.warm_start import teacher_dataset
+from rfl_plant_sim.common.files import package_data_dir
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario, seconds_to_ns
@@ -167,7 +171,7 @@ def test_short_training_run_lowers_the_loss_and_exports_what_it_trained(tmp_path
                "stages": [{"rounds": 1, "saturation_leak": 0.05}, {"rounds": 2}]})
     path = train_specialized(MODEL, tmp_path, recipe, evaluate=False)
     side = json.loads(path.read_text())
-    assert side["kind"] == SPECIALIZED_KIND
+    assert side["kind"] == CLOSED_LOOP_KIND
     assert side["training"]["preview_samples"] == 50
     assert side["training"]["episodes"] == [[0.0, -20.0], [0.0, 20.0]]
     log = [json.loads(line) for line in (tmp_path / "Stiny.log.jsonl").read_text().splitlines()]
@@ -196,7 +200,7 @@ P50_SLOWEST_S = 2.054
 LP_BOUND_200_S = 1.944
 
 
-def test_shipped_s200_meets_the_issue7_goal_offline(shipped_runs: dict) -> None:
+def test_shipped_s200_meets_the_goal_offline(shipped_runs: dict) -> None:
     lqr = load_policy("lqr")
     lqr_iae = {k: v["iae"] for k, v in closed_loop_metrics(lqr, lqr.regressor, MODEL).items()}
     checks = goal_check(shipped_runs, lqr_iae)
@@ -210,7 +214,7 @@ def test_shipped_s200_meets_the_issue7_goal_offline(shipped_runs: dict) -> None:
 
 def test_shipped_s200_sidecar_matches_its_onnx(shipped_runs: dict) -> None:
     side = json.loads((models_dir() / f"{SHIPPED}.json").read_text())
-    assert side["kind"] == SPECIALIZED_KIND
+    assert side["kind"] == CLOSED_LOOP_KIND
     for name, m in shipped_runs.items():
         recorded = side["metrics"]["scenarios"][name]
         assert recorded["settling_time_s"] == pytest.approx(m["settling_time_s"], abs=1e-9)

@@ -11,18 +11,14 @@ import warnings
 import numpy as np
 import pytest
 
+from rfl_inverse_controller.loop.linearise import build_linear_loop
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import Sidecar, load_policy, write_sidecar
-from rfl_inverse_controller.policy.mlp import init_weights
+from rfl_inverse_controller.policy.jacobian import controller_jacobian
 from rfl_inverse_controller.policy.onnx_export import export_onnx
-from rfl_inverse_controller.policy.regressor import PAPER_SPEC, RegressorSpec
-from rfl_msgs_tools.analysis.certificate import (
-    CertificateError,
-    build_linear_loop,
-    certify,
-    controller_jacobian,
-    find_operating_point,
-)
+from rfl_inverse_controller.policy.regressor import PAPER_REGRESSOR, RegressorSpec
+from rfl_inverse_controller.training.initialisation import init_weights
+from rfl_msgs_tools.analysis.certificate import CertificateError, certify, find_operating_point
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
@@ -137,7 +133,7 @@ def mlp_policy(tmp_path_factory):
     weights = init_weights(11, (12, 2), rng, input_min=lo, input_max=-lo,
                            output_min=-2.0, output_max=2.0)
     export_onnx(weights, folder / "mlp.onnx")
-    write_sidecar(Sidecar("mlp", "mlp_inverse", "mlp.onnx", PAPER_SPEC), folder / "mlp.json")
+    write_sidecar(Sidecar("mlp", "mlp_inverse", "mlp.onnx", PAPER_REGRESSOR), folder / "mlp.json")
     return load_policy(folder / "mlp.json"), weights
 
 

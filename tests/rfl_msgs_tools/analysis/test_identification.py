@@ -1,4 +1,4 @@
-"""Tests of the identification core (SPEC §7): subspace + output-error, order selection."""
+"""The identification core: subspace + output-error, order selection."""
 
 from __future__ import annotations
 

@@ -21,10 +21,10 @@ from rfl_msgs_tools.analysis.robustness import (
     flexible_mode,
     perturb_flexible_mode,
     response_flags,
-    robustness_html,
     run_robustness,
     scale_input_gain,
 )
+from rfl_msgs_tools.present.robustness_report import robustness_html, write_robustness
 from rfl_plant_sim.common.records import RunRecord
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
@@ -138,7 +138,7 @@ def test_result_files_and_report(small_result, tmp_path) -> None:
     text = json.dumps(data, allow_nan=False)
     again = RobustnessResult.from_dict(json.loads(text))
     assert again.points == small_result.points
-    paths = small_result.write(tmp_path / "robustness")
+    paths = write_robustness(small_result, tmp_path / "robustness")
     assert paths["json"].is_file() and len(paths["figures"]) == 4
     assert all(p.stat().st_size > 10_000 for p in paths["figures"])
     md = paths["markdown"].read_text()

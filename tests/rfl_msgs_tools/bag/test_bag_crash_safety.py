@@ -1,4 +1,4 @@
-"""Crash-safe bags without ROS (issue 6): bounded chunks, repair, damaged data.
+"""Crash-safe bags without ROS: bounded chunks, repair, damaged data.
 
 A copy of the MCAP file taken while the writer is still open is exactly what a SIGKILL leaves
 on disk (no footer, no metadata.yaml). The real-process version is in tests/graph/test_faults.py.
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from rfl_msgs_tools.bag.io import BagError, BagWriter, read_run, repair_bag, write_messages
+from rfl_msgs_tools.bag import BagError, BagWriter, read_run, repair_bag, write_messages
 
 STORE = get_typestore(Stores.ROS2_KILTED)
 JointState = STORE.types["sensor_msgs/msg/JointState"]

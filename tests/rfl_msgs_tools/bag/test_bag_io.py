@@ -10,7 +10,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.typesys import Stores, get_typestore
 
-from rfl_msgs_tools.bag.io import BagError, BagWriter, bag_info, read_run, write_messages
+from rfl_msgs_tools.bag import BagError, BagWriter, bag_info, read_run, write_messages
 
 STORE = get_typestore(Stores.ROS2_KILTED)
 JointState = STORE.types["sensor_msgs/msg/JointState"]

@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from rfl_msgs_tools.bench.suite import render_markdown, run_bench
+from rfl_msgs_tools.bench.render import render_markdown
+from rfl_msgs_tools.bench.suite import run_bench
 
 pytestmark = pytest.mark.graph
 

@@ -1,4 +1,4 @@
-"""campaign.json's ``best_neural``: the issue-7 goal on every scenario first, from bag metrics."""
+"""campaign.json's ``best_neural``: the nominal goal on every scenario first, from bag metrics."""
 
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ def test_goal_is_checked_per_scenario_against_this_campaigns_lqr() -> None:
 def test_a_controller_meeting_the_goal_wins_over_a_lower_step_iae() -> None:
     runs = _campaign(2.05)
     best, rule = _best_neural(runs, _goal_checks(runs))
-    assert best == "good" and "issue-7 goal" in rule
+    assert best == "good" and "nominal goal" in rule
 
 
 def test_when_none_meets_the_goal_the_step_rule_decides() -> None:

@@ -1,4 +1,4 @@
-"""Issue 4's acceptance checks, through the `rfl` command on bags."""
+"""The analysis commands through `rfl` on bags: identify, bibo, metrics, campaign, report."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from rfl_msgs_tools.bag.io import read_run, record_to_bag
+from rfl_msgs_tools.bag import read_run, record_to_bag
 from rfl_plant_sim.common.records import RunRecord
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 
@@ -75,7 +75,7 @@ def test_bibo_recovers_the_papers_eq20(tmp_path) -> None:
 
 
 def _independent_metrics(t, theta, alpha, ref, dt):
-    """A from-scratch implementation of SPEC §6 for one step (no project code)."""
+    """The metrics of docs/metrics.md for one step, from scratch (no project code)."""
     e = ref - theta
     k0 = int(np.argmax(np.abs(np.diff(ref)) > 0)) + 1
     r_final, step = ref[-1], ref[-1] - ref[k0 - 1]
@@ -86,7 +86,8 @@ def _independent_metrics(t, theta, alpha, ref, dt):
         "rmse_deg": float(np.sqrt(np.mean(e**2))),
         "iae": float(np.sum(np.abs(e)) * dt),
         "itae": float(np.sum(t * np.abs(e)) * dt),
-        "overshoot_pct": float(max(0.0, 100 * np.max(np.sign(step) * (after - r_final)) / abs(step))),
+        "overshoot_pct": float(
+            max(0.0, 100 * np.max(np.sign(step) * (after - r_final)) / abs(step))),
         "settling_time_s": float(settling),
         "ess_deg": float(np.mean(e[-int(round(1.0 / dt)):])),
         "alpha_peak_deg": float(np.max(np.abs(alpha))),

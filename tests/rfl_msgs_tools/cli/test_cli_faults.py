@@ -1,7 +1,7 @@
-"""Issue 6: every `rfl` command turns bad input into one line naming the file or field,
+"""Every `rfl` command turns bad input into one line naming the file or field,
 exit code 2, no traceback (``--debug`` shows it).
 
-The Done-when cases (``identify``/``bibo`` on a missing path and on a truncated bag, ``hil``
+The main cases (``identify``/``bibo`` on a missing path and on a truncated bag, ``hil``
 with an unknown scenario or a missing model) run `rfl` as a process; the rest call
 :func:`rfl_msgs_tools.cli.main.main` in-process, which is the same code minus the interpreter start.
 """
@@ -18,8 +18,10 @@ import numpy as np
 import pytest
 
 from rfl_inverse_controller.policy.exported import models_dir
-from rfl_msgs_tools.bag.io import record_to_bag, write_messages
+from rfl_msgs_tools.bag import record_to_bag, write_messages
+from rfl_msgs_tools.cli import bag as cli_bag
 from rfl_msgs_tools.cli import main as cli
+from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT
 from rfl_plant_sim.common.records import RunRecord
 
 RFL = [sys.executable, "-m", "rfl_msgs_tools.cli.main"]
@@ -30,7 +32,7 @@ def rfl(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def assert_clean_error(result: subprocess.CompletedProcess[str], *needles: str) -> str:
-    assert result.returncode == 2, (result.returncode, result.stderr)
+    assert result.returncode == EXIT_BAD_INPUT, (result.returncode, result.stderr)
     assert "Traceback" not in result.stderr
     lines = [line for line in result.stderr.strip().splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("rfl: error: "), result.stderr
@@ -43,7 +45,7 @@ def main_error(capsys, *argv: str) -> str:
     """Run cli.main in-process; assert exit 2 with exactly one ``rfl: error:`` line."""
     code = cli.main(list(argv))
     err = capsys.readouterr().err
-    assert code == 2, err
+    assert code == EXIT_BAD_INPUT, err
     lines = [line for line in err.strip().splitlines() if line.strip()]
     assert "Traceback" not in err
     assert lines and lines[-1].startswith("rfl: error: "), err
@@ -87,7 +89,7 @@ def bags(tmp_path_factory) -> dict[str, Path]:
             "volts_only": volts_only, "wrong_type": wrong_type}
 
 
-# -- Done-when cases, as processes ----------------------------------------------------------
+# -- the main cases, as processes -----------------------------------------------------------
 @pytest.mark.parametrize("command", ["identify", "bibo"])
 def test_analysis_on_a_missing_path(tmp_path, command: str) -> None:
     missing = tmp_path / "no_such_bag"
@@ -131,7 +133,7 @@ def test_repair_recovers_the_truncated_bag(capsys, bags, tmp_path) -> None:
     out = tmp_path / "repaired"
     assert cli.main(["bag", "repair", str(bags["killed"]), "--out", str(out)]) == 0
     assert "recovered" in capsys.readouterr().out
-    from rfl_msgs_tools.bag.io import bag_info
+    from rfl_msgs_tools.bag import bag_info
 
     count = bag_info(out).topics["/rfl/joint_states"]["count"]
     assert 5_000 <= count < 10_000  # the finished chunks before the cut
@@ -212,9 +214,9 @@ def test_unexpected_errors_are_one_line_too(capsys, monkeypatch) -> None:
     def boom(_args) -> int:
         raise TypeError("something nobody validated")
 
-    monkeypatch.setattr(cli, "_cmd_bag_info", boom)
+    monkeypatch.setattr(cli_bag, "_cmd_info", boom)
     code = cli.main(["bag", "info", "x"])
     err = capsys.readouterr().err
-    assert code == 1 and "Traceback" not in err
+    assert code == EXIT_FAULT and "Traceback" not in err
     assert err.strip() == ("rfl: error: unexpected TypeError: something nobody validated "
                            "(rerun with --debug for the traceback)")

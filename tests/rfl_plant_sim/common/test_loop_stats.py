@@ -1,4 +1,4 @@
-"""Loop statistics (issue 5): pure math on synthetic event sequences, no ROS, no timing."""
+"""Loop statistics (docs/realtime.md): pure math on synthetic event sequences, no ROS, no timing."""
 
 from __future__ import annotations
 

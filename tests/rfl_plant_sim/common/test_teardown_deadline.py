@@ -13,9 +13,9 @@ import sys
 
 SCRIPT = """
 import ctypes
-import rfl_plant_sim.common.node_main as ros_common
+import rfl_plant_sim.common.node_main as node_main
 
-ros_common.TEARDOWN_DEADLINE_S = 1.0
+node_main.TEARDOWN_DEADLINE_S = 1.0
 
 
 class Node:
@@ -28,7 +28,7 @@ class Node:
             ctypes.PyDLL(None).sleep(60)  # blocks in C and keeps the GIL, as rcl_node_fini did
 
 
-ros_common.NodeLifecycle().release(Node())
+node_main.NodeLifecycle().release(Node())
 print("released", flush=True)
 """
 

@@ -23,7 +23,7 @@ def paper() -> PlantModel:
 
 
 def test_paper_model_facts(paper: PlantModel) -> None:
-    """SPEC §1: poles, DC gain and the sign of C B."""
+    """The paper model (eq. 6-9): poles, DC gain and the sign of C B."""
     poles = sorted(paper.poles(), key=lambda p: (p.real, p.imag))
     expected = sorted([-7.86 + 22.5j, -7.86 - 22.5j, -0.074, -34.1], key=lambda p: (p.real, p.imag))
     assert_allclose(poles, expected, atol=0.05)  # the brief rounds to 3 significant digits
@@ -79,3 +79,10 @@ def test_bad_model_files_name_file_and_field(tmp_path, text: str, message: str) 
 def test_missing_model_file(tmp_path) -> None:
     with pytest.raises(ModelFileError, match="not found"):
         load_model_file(tmp_path / "nope.yaml")
+
+
+def test_nominal_sample_period_is_the_paper_models(paper: PlantModel) -> None:
+    """The nodes that do not load the model default their dt_s to NOMINAL_DT_S."""
+    from rfl_plant_sim.plant.limits import NOMINAL_DT_S
+
+    assert paper.dt == NOMINAL_DT_S

@@ -82,7 +82,7 @@ def test_open_loop_dc_gain() -> None:
 
 
 def test_theta_first_moves_against_a_voltage_step() -> None:
-    """Non-minimum phase: C B < 0, so theta dips before it rises (SPEC §1)."""
+    """Non-minimum phase: C B < 0, so theta dips before it rises (paper eq. 6-9)."""
     y, _, _ = simulate_open_loop(MODEL, np.full(2000, 1.0))
     assert y[2, 0] < 0 and y[-1, 0] > 0
 
@@ -90,12 +90,15 @@ def test_theta_first_moves_against_a_voltage_step() -> None:
 def test_cores_import_no_rclpy() -> None:
     code = (
         "import sys\n"
-        "import rfl_plant_sim.plant.model, rfl_plant_sim.plant.simulator, rfl_plant_sim.common.records\n"
+        "import rfl_plant_sim.plant.model, rfl_plant_sim.plant.simulator\n"
+        "import rfl_plant_sim.plant.supervisor, rfl_plant_sim.common.records\n"
         "import rfl_reference.scenarios\n"
         "import rfl_inverse_controller.policy.regressor, rfl_inverse_controller.policy.exported\n"
-        "import rfl_inverse_controller.policy.controller_core, rfl_inverse_controller.loop.simulate\n"
+        "import rfl_inverse_controller.policy.controller_core\n"
+        "import rfl_inverse_controller.loop.simulate\n"
         "import rfl_inverse_controller.policy.mlp, rfl_inverse_controller.design.lqr\n"
-        "import rfl_msgs_tools.bag.io, rfl_reference.tracking.metrics, rfl_msgs_tools.analysis.bibo\n"
+        "import rfl_msgs_tools.bag, rfl_reference.tracking.metrics\n"
+        "import rfl_msgs_tools.analysis.bibo\n"
         "import rfl_msgs_tools.analysis.identification, rfl_inverse_controller.training.data\n"
         "print('rclpy' in sys.modules)\n"
     )

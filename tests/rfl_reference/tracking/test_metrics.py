@@ -1,4 +1,4 @@
-"""Tests of rfl_reference.tracking.metrics against analytic responses and python-control's step_info."""
+"""rfl_reference.tracking.metrics against analytic responses and python-control's step_info."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import control
 import numpy as np
 import pytest
 
+from rfl_reference.tracking.criteria import ACCEPTANCE
 from rfl_reference.tracking.metrics import (
-    ACCEPTANCE,
     MetricsError,
     RunMetrics,
     Step,
@@ -41,7 +41,8 @@ def second_order(t: np.ndarray, zeta: float, wn: float) -> np.ndarray:
     """Unit step response of wn^2 / (s^2 + 2 zeta wn s + wn^2), 0 for t < 0."""
     tc = np.clip(t, 0.0, None)
     wd = wn * math.sqrt(1.0 - zeta ** 2)
-    y = 1.0 - np.exp(-zeta * wn * tc) * (np.cos(wd * tc) + zeta / math.sqrt(1.0 - zeta ** 2) * np.sin(wd * tc))
+    y = 1.0 - np.exp(-zeta * wn * tc) * (
+        np.cos(wd * tc) + zeta / math.sqrt(1.0 - zeta ** 2) * np.sin(wd * tc))
     return np.where(t >= 0.0, y, 0.0)
 
 
@@ -54,7 +55,9 @@ def response(t: np.ndarray, ref: np.ndarray, unit_step) -> np.ndarray:
 
 
 def variable_periodic_step() -> tuple[np.ndarray, np.ndarray]:
-    """SPEC section 4 scenario 2: 0 before 1 s, then 10, -10, 20, -5, 15, -15 deg, 5 s each, 31 s."""
+    """Scenario 2 (variable periodic step): 0 before 1 s, then 10, -10, 20, -5, 15, -15 deg,
+    5 s each, 31 s.
+    """
     t = time_axis(31.0)
     ref = np.zeros_like(t)
     for i, level in enumerate((10.0, -10.0, 20.0, -5.0, 15.0, -15.0)):
@@ -113,7 +116,8 @@ def test_first_order_settling_time_is_tau_ln50(tau):
     assert abs(m.ess_deg) < 1e-4          # 20 exp(-18/tau) at most
     assert len(m.steps) == 1
     seg = m.steps[0]
-    assert seg.index == 500 and seg.t_start_s == pytest.approx(1.0) and seg.t_end_s == pytest.approx(t[-1])
+    assert seg.index == 500 and seg.t_start_s == pytest.approx(1.0)
+    assert seg.t_end_s == pytest.approx(t[-1])
     assert seg.step_deg == 20.0
 
 
@@ -147,7 +151,8 @@ def test_undershoot_against_the_step_is_not_overshoot():
     t = time_axis(20.0)
     ref = np.where(t >= 1.0 - 1e-9, 20.0, 0.0)
     tt = t[500:] - 1.0
-    _, y = control.forced_response(control.tf([-1.0, 1.0], [0.09, 0.6, 1.0]), T=tt, U=np.ones_like(tt))
+    _, y = control.forced_response(control.tf([-1.0, 1.0], [0.09, 0.6, 1.0]), T=tt,
+                                   U=np.ones_like(tt))
     theta = np.concatenate((np.zeros(500), 20.0 * y))
     assert theta.min() < -5.0 and theta.max() <= 20.0
     m = compute_metrics(t, theta, np.zeros_like(t), ref, DT)
@@ -241,7 +246,7 @@ def test_already_within_band_settles_at_zero():
     assert m.steps[0].settling_time_s == 0.0
 
 
-# --------------------------------------------------------------------------- multi-plateau + step_info
+# ------------------------------------------------------------------ multi-plateau + step_info
 
 def test_variable_periodic_step_per_plateau_and_worst_case():
     zeta, wn = 0.5, 5.0
@@ -269,7 +274,7 @@ def test_worst_ess_is_signed_and_one_unsettled_plateau_makes_run_unsettled():
     plateau = [s.index for s in find_steps(t, ref)]
     theta[plateau[2]:plateau[3]] -= 0.5                # e = +0.5 on the 20 deg plateau (band 0.6)
     theta[plateau[4]:plateau[5]] += 1.1                # e = -1.1 on the 15 deg plateau
-    theta[plateau[2] - 1] += 5.0                       # last sample of the -10 deg plateau out of band
+    theta[plateau[2] - 1] += 5.0                       # last sample of -10 deg plateau: out of band
     m = compute_metrics(t, theta, np.zeros_like(t), ref, DT)
     assert m.ess_deg == pytest.approx(-1.1, abs=1e-9)
     assert m.steps[1].ess_deg == pytest.approx(-5.0 / 500, abs=1e-12)
@@ -313,8 +318,8 @@ def test_to_dict_has_exactly_the_documented_keys():
     assert set(d) == RUN_KEYS
     assert set(d['meets_criteria']) == {'ess', 'settling', 'alpha', 'all'}
     assert len(d['steps']) == 6
-    assert set(d['steps'][0]) == {'index', 't_start_s', 't_end_s', 'r_from_deg', 'r_to_deg', 'step_deg',
-                                  'overshoot_pct', 'settling_time_s', 'ess_deg'}
+    assert set(d['steps'][0]) == {'index', 't_start_s', 't_end_s', 'r_from_deg', 'r_to_deg',
+                                  'step_deg', 'overshoot_pct', 'settling_time_s', 'ess_deg'}
     text = json.dumps(d, allow_nan=False)
     assert json.loads(text)['n_samples'] == t.size
     with pytest.raises(AttributeError):
@@ -329,8 +334,10 @@ def test_flat_reference_raises():
 
 @pytest.mark.parametrize('kwargs, pattern', [
     ({'theta_deg': np.zeros(9)}, r'equal lengths.*theta_deg=9'),
-    ({'t_s': np.array([0.0]), 'theta_deg': [0.0], 'alpha_deg': [0.0], 'ref_deg': [1.0]}, 'at least 2 samples, got 1'),
-    ({'alpha_deg': np.r_[np.zeros(5), np.nan, np.zeros(4)]}, r'alpha_deg holds 1 non-finite.*index 5'),
+    ({'t_s': np.array([0.0]), 'theta_deg': [0.0], 'alpha_deg': [0.0], 'ref_deg': [1.0]},
+     'at least 2 samples, got 1'),
+    ({'alpha_deg': np.r_[np.zeros(5), np.nan, np.zeros(4)]},
+     r'alpha_deg holds 1 non-finite.*index 5'),
     ({'ref_deg': np.r_[np.zeros(5), np.full(5, np.inf)]}, r'ref_deg holds 5 non-finite'),
     ({'t_s': np.r_[0.0, 0.002, 0.002, np.arange(3, 10) * 0.002]}, r'strictly increasing.*t_s\[2\]'),
     ({'theta_deg': np.zeros((10, 2))}, r'theta_deg must be 1-D'),

@@ -7,7 +7,8 @@ u(k-1), theta_ref(k)]`` (deg, deg/s, V):
     u(k)     = -K x_hat(k) + N theta_ref(k)
 
 with K the discrete LQR gain of the model's integrator and N the feed-forward that gives unit
-DC gain from theta_ref to theta. ``[C; C A]`` has full rank for the RFL model (SPEC §1).
+DC gain from theta_ref to theta. ``[C; C A]`` has full rank for the RFL model
+(docs/conventions.md, Sample timing: the rates are from the left).
 """
 
 from __future__ import annotations
@@ -24,19 +25,20 @@ from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
 from rfl_inverse_controller.policy.mlp import linear_law
 from rfl_inverse_controller.policy.onnx_export import export_onnx
 from rfl_inverse_controller.policy.regressor import RegressorSpec
-from rfl_plant_sim.common.yaml_file import read_yaml_mapping
+from rfl_plant_sim.common.errors import RflError
+from rfl_plant_sim.common.files import read_yaml_mapping
 from rfl_plant_sim.plant.model import PlantModel, load_model_file, paper_model_path
 
-__all__ = ["LQR_SPEC", "LqrDesign", "LqrError", "design_lqr", "export_lqr", "load_lqr_config"]
+__all__ = ["LQR_REGRESSOR", "LqrDesign", "LqrError", "design_lqr", "export_lqr", "load_lqr_config"]
 
 FloatArray = NDArray[np.float64]
 
-LQR_SPEC = RegressorSpec.parse(
+LQR_REGRESSOR = RegressorSpec.parse(
     ["theta@0", "alpha@0", "theta_dot@0", "alpha_dot@0", "u@1", "theta_ref@0"]
 )
 
 
-class LqrError(ValueError):
+class LqrError(RflError):
     """The LQR configuration is invalid or the design fails."""
 
 
@@ -113,7 +115,7 @@ def export_lqr(config_path: str | Path, out_dir: str | Path) -> Path:
         name=name,
         kind="lqr",
         onnx_file=f"{name}.onnx",
-        regressor=LQR_SPEC,
+        regressor=LQR_REGRESSOR,
         architecture={"type": "linear", "layers": [{"size": 1, "activation": "linear"}]},
         training={
             "method": "discrete LQR (python-control dlqr) with reference feed-forward",

@@ -32,35 +32,67 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rfl_inverse_controller.loop.linearise import LinearLoop, build_linear_loop
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
 from rfl_inverse_controller.policy.mlp import linear_law
 from rfl_inverse_controller.policy.onnx_export import export_onnx
 from rfl_inverse_controller.policy.regressor import RegressorSpec
-from rfl_plant_sim.common.yaml_file import read_yaml_mapping
+from rfl_plant_sim.common.errors import RflError
+from rfl_plant_sim.common.files import read_yaml_mapping
+from rfl_plant_sim.plant.limits import SATURATION_V
 from rfl_plant_sim.plant.model import PlantModel, load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
+from rfl_reference.scenarios import Scenario, parse_scenario
+from rfl_reference.tracking.metrics import compute_metrics
 
 __all__ = [
-    "PID_SPEC",
+    "PID_REGRESSOR",
     "PidError",
     "PidGains",
     "closed_loop_matrix",
-    "spectral_radius",
     "export_pid",
     "load_pid_config",
+    "pid_linear_loop",
     "pid_weights",
+    "spectral_radius",
     "step_cost",
+    "step_scenario",
     "tune_pid",
 ]
 
 FloatArray = NDArray[np.float64]
 
-PID_SPEC = RegressorSpec.parse(
+PID_REGRESSOR = RegressorSpec.parse(
     ["theta_ref@0", "theta_ref@1", "theta@0", "theta@1", "theta_dot@0", "theta_dot@1", "u@1"]
 )
 
+#: The step instant of a tuning run, s (the plant rests at 0 deg before it).
+STEP_TIME_S = 0.2
+#: Length of a tuning run, s.
+STEP_RUN_S = 8.0
+#: A run whose |theta| reaches this has diverged, deg.
+DIVERGED_THETA_DEG = 1e4
+#: Cost of a diverged run, and of a candidate outside the bounds or with invalid gains.
+REJECTED_COST = 1e6
+#: Weights of the tuning cost: ITAE (1/s), overshoot beyond the free part (s per %).
+ITAE_WEIGHT = 0.02
+OVERSHOOT_WEIGHT = 0.5
+#: Overshoot that costs nothing, %.
+OVERSHOOT_FREE_PCT = 1.0
+#: |alpha| peak that costs nothing, deg.
+ALPHA_SOFT_DEG = 4.0
+#: Cost of a candidate whose linear loop breaks a spectral-radius constraint, and its slope.
+CONSTRAINT_COST = 1e3
+#: Convergence tolerance of the differential evolution, and the Nelder-Mead evaluation budget.
+EVOLUTION_TOL = 1e-6
+NELDER_MEAD_EVALUATIONS = 200
+#: Input gains and computation delays (samples) at which the sidecar records the spectral radius.
+SIDECAR_INPUT_GAINS = (0.8, 1.0, 1.2)
+SIDECAR_DELAYS = (0, 1, 2, 3)
 
-class PidError(ValueError):
+
+class PidError(RflError):
     """The PID configuration is invalid."""
 
 
@@ -95,128 +127,127 @@ class PidGains:
 
 
 def pid_weights(gains: PidGains, dt_s: float) -> FloatArray:
-    """The linear law's weights on :data:`PID_SPEC`, shape (7,)."""
+    """The linear law's weights on :data:`PID_REGRESSOR`, shape (7,).
+
+    Parameters
+    ----------
+    gains
+        The PID gains.
+    dt_s
+        Sample period Ts, s (the integral increment is ``Ki Ts e(k)``).
+    """
     kp, ki, kd, b = gains.kp, gains.ki, gains.kd, gains.setpoint_weight
     kit = ki * dt_s
     return np.array([b * kp + kit, -b * kp, -kp - kit, kp, -kd, kd, 1.0])
 
 
+def pid_linear_loop(
+    model: PlantModel, gains: PidGains, input_gain: float = 1.0, delay_samples: int = 0
+) -> LinearLoop:
+    """The linear (unsaturated) closed loop of the PID law with the plant.
+
+    Parameters
+    ----------
+    model
+        The plant.
+    gains
+        The PID gains.
+    input_gain
+        Scale of the plant's B (:meth:`PlantModel.with_input_gain`; the rates the window sees
+        use the scaled B too).
+    delay_samples
+        Computation delay d: the command computed at k is applied over k + d, as in
+        :func:`~rfl_inverse_controller.loop.simulate.simulate_closed_loop`.
+
+    Returns
+    -------
+    LinearLoop
+        :func:`~rfl_inverse_controller.loop.linearise.build_linear_loop` of the law's weights.
+    """
+    return build_linear_loop(model.with_input_gain(input_gain), PID_REGRESSOR,
+                             pid_weights(gains, model.dt), delay_samples)
+
+
 def closed_loop_matrix(
     model: PlantModel, gains: PidGains, input_gain: float = 1.0, delay_samples: int = 0
 ) -> FloatArray:
-    """Linear (unsaturated) closed-loop transition matrix, reference set to 0.
+    """Transition matrix of :func:`pid_linear_loop`, reference set to 0.
 
-    State ``[x(k), u_a(k-1), theta(k-1), theta_dot(k-1), c(k-d) .. c(k-1)]`` with ``u_a`` the
-    applied voltage and ``c`` the commands still queued by a computation delay of
-    ``delay_samples`` = d (the command computed at k is applied over k + d, as in
-    :func:`~rfl_inverse_controller.loop.simulate.simulate_closed_loop`). ``input_gain`` scales
-    the plant's B (the rates the window sees use the scaled B too).
+    The state is ``[x(k), u_a(k-1), theta(k-1), theta_dot(k-1), c(k-1) .. c(k-d)]`` with
+    ``u_a`` the applied voltage and ``c`` the commands still queued by the computation delay
+    (:attr:`LinearLoop.state_labels`).
     """
-    Ad, Bd = model.discrete()
-    b = model.B[:, 0] * input_gain
-    bd = Bd[:, 0] * input_gain
-    c0 = model.C[0]
-    w = pid_weights(gains, model.dt)
-    thd_x = c0 @ model.A
-    thd_u = float(c0 @ b)
-    n = model.order
-    d = int(delay_samples)
-    size = n + 3 + d
-    # command c(k) = a_x x + a_u u_a(k-1) + a_t theta(k-1) + a_d theta_dot(k-1)
-    row_c = np.zeros(size)
-    row_c[:n] = w[2] * c0 + w[4] * thd_x
-    row_c[n] = w[6] + w[4] * thd_u
-    row_c[n + 1] = w[3]
-    row_c[n + 2] = w[5]
-    row_a = row_c.copy() if d == 0 else np.eye(size)[n + 3]  # applied over sample k
-    Z = np.zeros((size, size))
-    Z[:n, :n] = Ad
-    Z[:n, :] += np.outer(bd, row_a)
-    Z[n, :] = row_a
-    Z[n + 1, :n] = c0
-    Z[n + 2, :n] = thd_x
-    Z[n + 2, n] = thd_u
-    for j in range(d - 1):
-        Z[n + 3 + j, n + 4 + j] = 1.0
-    if d:
-        Z[size - 1, :] = row_c
-    return Z
+    return pid_linear_loop(model, gains, input_gain, delay_samples).A_cl
 
 
 def spectral_radius(
     model: PlantModel, gains: PidGains, input_gain: float = 1.0, delay_samples: int = 0
 ) -> float:
     """Largest |eigenvalue| of :func:`closed_loop_matrix` (< 1: the linear loop is stable)."""
-    Z = closed_loop_matrix(model, gains, input_gain, delay_samples)
-    return float(np.max(np.abs(np.linalg.eigvals(Z))))
+    return pid_linear_loop(model, gains, input_gain, delay_samples).spectral_radius()
 
 
-def _simulate_step(
-    model: PlantModel, gains: PidGains, step_deg: float, duration_s: float, t_step_s: float,
-    input_gain: float = 1.0, saturation_v: float = 10.0, delay_samples: int = 0,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """theta, alpha, reference of a step run with the PID law (plant: :class:`PlantSimulator`)."""
-    if input_gain != 1.0:
-        model = PlantModel(A=model.A, B=model.B * input_gain, C=model.C, D=model.D,
-                           dt=model.dt, discretization=model.discretization, name=model.name)
-    plant = PlantSimulator(model, saturation_v=saturation_v)
-    w = pid_weights(gains, model.dt)
-    n = int(round(duration_s / model.dt))
-    k_step = int(round(t_step_s / model.dt))
-    theta = np.empty(n)
-    alpha = np.empty(n)
-    ref = np.where(np.arange(n) >= k_step, step_deg, 0.0)
-    prev: tuple[float, float, float] | None = None
-    queue = [0.0] * delay_samples
-    for k in range(n):
-        s = plant.measure()
-        cur = (ref[k], s.theta_deg, s.theta_rate_deg_s)
-        if prev is None:
-            prev = cur
-        phi = (cur[0], prev[0], cur[1], prev[1], cur[2], prev[2], s.u_prev_v)
-        u = float(np.dot(w, phi))
-        theta[k] = s.theta_deg
-        alpha[k] = s.alpha_deg
-        u = u if math.isfinite(u) else 0.0
-        if delay_samples:
-            queue.append(u)
-            u = queue.pop(0)
-        plant.step(u)
-        prev = cur
-        if not abs(s.theta_deg) < 1e4:
-            theta[k:] = np.nan
-            alpha[k:] = np.nan
-            break
-    return theta, alpha, ref
+def step_scenario(
+    step_deg: float, duration_s: float = STEP_RUN_S, t_step_s: float = STEP_TIME_S
+) -> Scenario:
+    """A tuning run's reference: 0 deg until ``t_step_s``, then ``step_deg`` to ``duration_s``."""
+    return parse_scenario(f"step_{step_deg:g}", {"segments": [
+        {"hold": 0.0, "duration_s": t_step_s},
+        {"hold": float(step_deg), "duration_s": duration_s - t_step_s},
+    ]})
 
 
 def step_cost(
-    model: PlantModel, gains: PidGains, step_deg: float = 20.0, duration_s: float = 8.0,
-    input_gain: float = 1.0, alpha_soft_deg: float = 4.0, delay_samples: int = 0,
+    model: PlantModel, gains: PidGains, step_deg: float = 20.0, duration_s: float = STEP_RUN_S,
+    input_gain: float = 1.0, alpha_soft_deg: float = ALPHA_SOFT_DEG, delay_samples: int = 0,
 ) -> dict[str, float]:
     """Tuning cost of one step run: settling (±2 %) + 0.02 ITAE + overshoot and |alpha| penalties.
 
-    Returns the cost and its parts (settling s, overshoot %, |alpha|peak deg, ITAE).
+    The run is :func:`~rfl_inverse_controller.loop.simulate.simulate_closed_loop` of the PID law
+    on :func:`step_scenario` (amplifier limit :data:`SATURATION_V`); settling time, overshoot
+    and |alpha| peak are :func:`~rfl_reference.tracking.metrics.compute_metrics`' (a run that
+    never settles counts ``duration_s``), and the ITAE is weighted by the time since the step.
+
+    Parameters
+    ----------
+    model
+        The plant.
+    gains
+        The PID gains.
+    step_deg
+        Step size, deg.
+    duration_s
+        Run length, s.
+    input_gain
+        Scale of the plant's B.
+    alpha_soft_deg
+        |alpha| peak below which alpha costs nothing, deg.
+    delay_samples
+        Computation delay, samples.
+
+    Returns
+    -------
+    dict
+        ``cost`` and its parts: ``settling_s`` (s), ``overshoot_pct`` (%), ``alpha_peak_deg``
+        (deg), ``itae`` (deg s^2).
     """
-    t_step = 0.2
-    theta, alpha, ref = _simulate_step(model, gains, step_deg, duration_s, t_step, input_gain,
-                                       delay_samples=delay_samples)
-    if not np.all(np.isfinite(theta)):
-        return {"cost": 1e6, "settling_s": math.inf, "overshoot_pct": math.inf,
+    plant = PlantSimulator(model.with_input_gain(input_gain), saturation_v=SATURATION_V)
+    w = pid_weights(gains, model.dt)
+    record = simulate_closed_loop(plant, lambda phi: float(np.dot(w, phi)), PID_REGRESSOR,
+                                  step_scenario(step_deg, duration_s), delay_samples=delay_samples)
+    theta = record.theta_deg
+    if not np.all(np.abs(theta) < DIVERGED_THETA_DEG):
+        return {"cost": REJECTED_COST, "settling_s": math.inf, "overshoot_pct": math.inf,
                 "alpha_peak_deg": math.inf, "itae": math.inf}
-    dt = model.dt
-    t = np.arange(theta.size) * dt
-    after = t >= t_step - 1e-12
-    e = ref - theta
-    itae = float(np.sum((t[after] - t_step) * np.abs(e[after])) * dt)
-    peak_excess = float(np.max(np.sign(step_deg) * (theta[after] - step_deg)))
-    overshoot = max(0.0, peak_excess) / abs(step_deg) * 100
-    outside = np.flatnonzero(np.abs(e[after]) > 0.02 * abs(step_deg))
-    settling = 0.0 if outside.size == 0 else (outside[-1] + 1) * dt
-    if outside.size and outside[-1] == int(np.count_nonzero(after)) - 1:
-        settling = duration_s  # never settled within the run
-    peak = float(np.max(np.abs(alpha)))
-    cost = (settling + 0.02 * itae + 0.5 * max(0.0, overshoot - 1.0)
+    metrics = compute_metrics(record.t_s, theta, record.alpha_deg, record.ref_deg, model.dt)
+    k = metrics.steps[0].index
+    t = record.t_s
+    itae = float(np.sum((t[k:] - t[k]) * np.abs(record.ref_deg[k:] - theta[k:])) * model.dt)
+    settling = duration_s if metrics.settling_time_s is None else metrics.settling_time_s
+    overshoot = metrics.overshoot_pct
+    peak = metrics.alpha_peak_deg
+    cost = (settling + ITAE_WEIGHT * itae
+            + OVERSHOOT_WEIGHT * max(0.0, overshoot - OVERSHOOT_FREE_PCT)
             + max(0.0, peak - alpha_soft_deg))
     return {"cost": float(cost), "settling_s": float(settling), "overshoot_pct": overshoot,
             "alpha_peak_deg": peak, "itae": itae}
@@ -255,17 +286,17 @@ def tune_pid(
 
     def cost(v: FloatArray) -> float:
         if np.any(v < lo) or np.any(v > hi):
-            return 1e6
+            return REJECTED_COST
         try:
             gains = PidGains.from_vector(v)
         except PidError:
-            return 1e6
+            return REJECTED_COST
         for ig in (1.0, *robust_gains):
             for delay in (0, *robust_delays):
                 rho = spectral_radius(model, gains, ig, delay)
                 limit = rho_max if delay == 0 else rho_delay_max
                 if rho > limit:
-                    return 1e3 + 1e3 * (rho - limit)
+                    return CONSTRAINT_COST + CONSTRAINT_COST * (rho - limit)
         total = sum(w * step_cost(model, gains, s)["cost"] for s, w in zip(steps_deg, step_weights))
         if delayed_step_weight and worst_delay:
             total += delayed_step_weight * step_cost(
@@ -273,8 +304,8 @@ def tune_pid(
         return float(total)
 
     de = differential_evolution(cost, list(bounds), seed=seed, popsize=popsize,
-                                maxiter=maxiter, tol=1e-6, polish=False)
-    nm = minimize(cost, de.x, method="Nelder-Mead", options={"maxfev": 200})
+                                maxiter=maxiter, tol=EVOLUTION_TOL, polish=False)
+    nm = minimize(cost, de.x, method="Nelder-Mead", options={"maxfev": NELDER_MEAD_EVALUATIONS})
     best = nm.x if nm.fun <= de.fun else de.x
     gains = PidGains.from_vector(best)
     info = {
@@ -336,8 +367,8 @@ def export_pid(
     export_onnx(linear_law(w), out_dir / f"{name}.onnx", name=name)
     rho = {
         f"input_gain={ig},delay={d}": spectral_radius(model, gains, ig, d)
-        for ig in (0.8, 1.0, 1.2)
-        for d in (0, 1, 2, 3)
+        for ig in SIDECAR_INPUT_GAINS
+        for d in SIDECAR_DELAYS
     }
     training = {
         "method": "velocity-form PID, u(k-1) = applied voltage (inherent anti-windup)",
@@ -351,7 +382,7 @@ def export_pid(
         "tuning": cfg.get("tuning", {}),
     }
     sidecar = Sidecar(
-        name=name, kind="pid", onnx_file=f"{name}.onnx", regressor=PID_SPEC,
+        name=name, kind="pid", onnx_file=f"{name}.onnx", regressor=PID_REGRESSOR,
         architecture={"type": "linear", "layers": [{"size": 1, "activation": "linear"}]},
         training=training,
         description="Velocity-form PID on theta with set-point weight; baseline.",
@@ -359,12 +390,12 @@ def export_pid(
     path = write_sidecar(sidecar, out_dir / f"{name}.json")
     if evaluate:
         from rfl_inverse_controller.policy.exported import OnnxPolicy
-        from rfl_inverse_controller.training.preview import closed_loop_metrics
+        from rfl_inverse_controller.training.goal import OFFLINE_SOURCE, closed_loop_metrics
 
         policy = OnnxPolicy(path)
         metrics = {
-            "source": "offline closed loop (simulate_closed_loop == lock-step graph), Euler, 10 V",
-            "scenarios": closed_loop_metrics(policy, PID_SPEC, model),
+            "source": OFFLINE_SOURCE,
+            "scenarios": closed_loop_metrics(policy, PID_REGRESSOR, model),
         }
         sidecar = Sidecar(**{**sidecar.__dict__, "metrics": metrics})
         path = write_sidecar(sidecar, path)

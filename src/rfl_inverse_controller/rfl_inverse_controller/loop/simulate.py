@@ -50,8 +50,8 @@ def simulate_closed_loop(
     n = int(round(seconds_to_ns(duration) / dt_ns))
     lead = spec.max_lead
     ref_all = np.array([scenario.value_at_ns(k * dt_ns) for k in range(n + lead)])
-    # Issue 5: the policy's numpy evaluator where its ONNX graph allows (the controller node's
-    # default backend ``auto`` does the same), and a loop without per-sample dataclasses.
+    # the policy's numpy evaluator where its ONNX graph allows (the controller node's default
+    # backend ``auto`` does the same), and a loop without per-sample dataclasses
     core = ControllerCore(fast_policy(policy) if fast else policy, spec, plant.dt)
     plant.reset()
     rows: list[tuple[float, float, float, float, float]] = []

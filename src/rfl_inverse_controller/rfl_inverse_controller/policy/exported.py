@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from rfl_inverse_controller.policy.onnx_export import INPUT_NAME, OUTPUT_NAME
 from rfl_inverse_controller.policy.regressor import RegressorError, RegressorSpec
+from rfl_plant_sim.common.errors import RflError
 
 __all__ = [
     "SIDECAR_FORMAT",
@@ -46,7 +47,7 @@ SIDECAR_VERSION = 1
 FloatArray = NDArray[np.float64]
 
 
-class PolicyError(ValueError):
+class PolicyError(RflError):
     """A controller cannot be found or its ONNX file and sidecar do not agree."""
 
 
@@ -180,7 +181,7 @@ class OnnxPolicy:
 
 def models_dir() -> Path:
     """The shipped models folder of rfl_inverse_controller."""
-    from rfl_plant_sim.common.paths import package_data_dir
+    from rfl_plant_sim.common.files import package_data_dir
 
     return package_data_dir("rfl_inverse_controller", "models")
 

@@ -19,31 +19,35 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-from rfl_inverse_controller.policy.mlp import MlpWeights
+from rfl_inverse_controller.policy.mlp import MlpError, MlpWeights, mapminmax_affine
 
-__all__ = ["INPUT_NAME", "OPSET", "OUTPUT_NAME", "export_onnx", "mapminmax_affine"]
+__all__ = ["INPUT_NAME", "IR_VERSION", "OPSET", "OUTPUT_NAME", "export_onnx"]
 
 INPUT_NAME = "regressor"
 OUTPUT_NAME = "voltage"
 OPSET = 17
-
-
-def mapminmax_affine(x_min: np.ndarray, x_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(scale, offset)`` with ``x * scale + offset`` mapping [x_min, x_max] to [-1, 1].
-
-    A constant training input (``x_max == x_min``) uses a range of 1, as MATLAB's mapminmax
-    and :func:`rfl_inverse_controller.policy.mlp.mapminmax` do.
-    """
-    x_min = np.asarray(x_min, dtype=np.float64)
-    x_max = np.asarray(x_max, dtype=np.float64)
-    span = x_max - x_min
-    scale = 2.0 / np.where(span == 0.0, 1.0, span)
-    offset = -1.0 - x_min * scale
-    return scale, offset
+#: ONNX IR version written into the model file.
+IR_VERSION = 8
 
 
 def export_onnx(weights: MlpWeights, path: str | Path, name: str = "rfl_controller") -> Path:
-    """Write ``weights`` as an ONNX model at ``path`` and check it with the ONNX checker."""
+    """Write ``weights`` as an ONNX model at ``path`` and check it with the ONNX checker.
+
+    Parameters
+    ----------
+    weights
+        The network, its normalisation ranges included (inputs in the regressor's units, the
+        output in V).
+    path
+        The ``.onnx`` file to write.
+    name
+        The graph's name.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     scale, offset = mapminmax_affine(weights.input_min, weights.input_max)
     inits = [
@@ -70,7 +74,7 @@ def export_onnx(weights: MlpWeights, path: str | Path, name: str = "rfl_controll
         elif act == "linear":
             h = z
         else:
-            raise ValueError(f"layer {i}: unsupported activation {act!r}")
+            raise MlpError(f"layer {i}: unsupported activation {act!r}")
     half_span = (float(weights.output_max) - float(weights.output_min)) / 2.0
     inits += [
         numpy_helper.from_array(np.array([1.0]), "one"),
@@ -93,7 +97,7 @@ def export_onnx(weights: MlpWeights, path: str | Path, name: str = "rfl_controll
     model = helper.make_model(
         graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="rfl-hil"
     )
-    model.ir_version = 8
+    model.ir_version = IR_VERSION
     onnx.checker.check_model(model)
     path.parent.mkdir(parents=True, exist_ok=True)
     onnx.save_model(model, str(path))

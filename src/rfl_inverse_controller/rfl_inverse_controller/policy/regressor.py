@@ -2,19 +2,19 @@
 
 One implementation serves the controller node, the offline closed-loop simulator and training.
 
-Signals and units (the paper's, SPEC §5): ``theta``, ``alpha`` (deg), ``theta_dot``,
-``alpha_dot`` (deg/s), ``u`` (V), ``theta_ref`` (deg), and ``e_int`` (deg·s, the running sum
-``Σ (theta_ref - theta) · dt`` up to and including sample k, for controllers with integral
-action). A term ``(signal, delay)`` is the signal's value at sample ``k - delay``; a negative delay
-is a preview and is allowed for ``theta_ref`` only. The voltage ``u(k)`` is what the controller
-computes, so ``u`` terms need ``delay >= 1``.
+Signals and units (the paper's; docs/conventions.md, Regressor and Units): ``theta``,
+``alpha`` (deg), ``theta_dot``, ``alpha_dot`` (deg/s), ``u`` (V), ``theta_ref`` (deg), and
+``e_int`` (deg·s, the running sum ``Σ (theta_ref - theta) · dt`` up to and including sample k,
+for controllers with integral action). A term ``(signal, delay)`` is the signal's value at
+sample ``k - delay``; a negative delay is a preview and is allowed for ``theta_ref`` only. The
+voltage ``u(k)`` is what the controller computes, so ``u`` terms need ``delay >= 1``.
 
 At sample k the window receives the measurement of sample k, the voltage applied over the
 previous sample ``u(k-1)`` and the reference ``theta_ref(k .. k + max_lead)``. Before enough
 history exists the oldest available value is repeated (the plant starts at rest).
 
 The paper's regressor, eq. (13) with ``theta(k)`` replaced by ``theta_ref(k)`` in closed loop,
-is :data:`PAPER_SPEC`.
+is :data:`PAPER_REGRESSOR`.
 """
 
 from __future__ import annotations
@@ -26,9 +26,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rfl_plant_sim.common.errors import RflError
+
 __all__ = [
+    "CURRENT_STATE_TERMS",
     "MEASURED_SIGNALS",
-    "PAPER_SPEC",
+    "PAPER_REGRESSOR",
     "SIGNALS",
     "SIGNAL_UNITS",
     "RegressorError",
@@ -51,9 +54,12 @@ SIGNAL_UNITS: dict[str, str] = {
 }
 SIGNALS = tuple(SIGNAL_UNITS)
 MEASURED_SIGNALS = ("theta", "alpha", "theta_dot", "alpha_dot")
+#: The current measurement and the last applied voltage, as ``signal@delay`` terms: what the
+#: preview and closed-loop trained controllers see besides the reference.
+CURRENT_STATE_TERMS = ("theta@0", "alpha@0", "theta_dot@0", "alpha_dot@0", "u@1")
 
 
-class RegressorError(ValueError):
+class RegressorError(RflError):
     """A regressor specification or its input data is invalid."""
 
 
@@ -159,7 +165,7 @@ class RegressorSpec:
         return cls(tuple(terms))
 
 
-PAPER_SPEC = RegressorSpec.parse(
+PAPER_REGRESSOR = RegressorSpec.parse(
     [
         "theta_ref@0",  # theta(k) in training, theta_ref(k) in closed loop
         "theta@1",
@@ -191,7 +197,7 @@ class RegressorWindow:
         n_sig = len(SIGNALS)
         lead = spec.max_lead
         # One buffer: the history matrix (signal x age, row-major) followed by the preview, so
-        # phi(k) is a single fancy-index gather (issue 5: per-step speed).
+        # phi(k) is a single fancy-index gather (per-step speed).
         self._buf = np.zeros(n_sig * depth + lead + 1)
         self._hist = self._buf[: n_sig * depth].reshape(n_sig, depth)
         self._preview = self._buf[n_sig * depth :]
@@ -298,7 +304,8 @@ def build_regressor_matrix(
     arrays = {s: np.asarray(signals[s], dtype=np.float64).ravel() for s in needed - {"e_int"}}
     lengths = {a.size for a in arrays.values()}
     if len(lengths) != 1:
-        raise RegressorError(f"signals differ in length: { {s: a.size for s, a in arrays.items()} }")
+        sizes = {s: a.size for s, a in arrays.items()}
+        raise RegressorError(f"signals differ in length: {sizes}")
     n = lengths.pop()
     for name, arr in arrays.items():
         if not np.all(np.isfinite(arr)):

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from rfl_inverse_controller.policy.regressor import RegressorSpec, build_regressor_matrix
 from rfl_plant_sim.common.records import RunRecord
+from rfl_plant_sim.plant.limits import SATURATION_V
 from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.plant.simulator import PlantSimulator
 
@@ -89,7 +90,7 @@ def open_loop_record(
     model: PlantModel, voltage_v: FloatArray, noise_std_deg: float = 0.0,
     noise_seed: int | None = None, integrator: str | None = None,
 ) -> RunRecord:
-    """Drive the plant with ``voltage_v`` (V per sample) and record what the plant node publishes."""
+    """Drive the plant with ``voltage_v`` (V per sample); record what the plant node publishes."""
     plant = PlantSimulator(model, noise_std_deg=noise_std_deg, noise_seed=noise_seed,
                            integrator=integrator)
     u = np.asarray(voltage_v, dtype=np.float64)
@@ -112,7 +113,7 @@ def inverse_training_set(
     record: RunRecord, spec: RegressorSpec, dt_s: float
 ) -> tuple[FloatArray, FloatArray]:
     """``(X, u)`` for an inverse model: theta_ref is replaced by the plant's own theta."""
-    applied = np.clip(record.command_v, -10.0, 10.0)
+    applied = np.clip(record.command_v, -SATURATION_V, SATURATION_V)
     X, target, _ = build_regressor_matrix(
         spec,
         {

@@ -7,8 +7,9 @@ The algorithm follows MATLAB's ``trainlm`` (Neural Network Toolbox, 2012+ code b
   (``LMConfig.normalise_on = "all"``); ``"train"`` uses the training samples only.
 * **Division** (``dividerand``): a random permutation drawn from ``seed``; the validation and
   test counts are ``round(ratio N)`` (half away from zero), the training set takes the rest.
-* **Initialisation**: :func:`rfl_inverse_controller.policy.mlp.init_weights` (Nguyen-Widrow for the
-  ``logsig`` layers, ``rands`` for the linear output layer, as ``initnw`` does).
+* **Initialisation**: :func:`rfl_inverse_controller.training.initialisation.init_weights`
+  (Nguyen-Widrow for the ``logsig`` layers, ``rands`` for the linear output layer, as
+  ``initnw`` does).
 * **Performance**: the mean squared error.  By default (``LMConfig.performance = "normalised"``)
   it is the MSE of the *normalised* output, the project's reading of the paper; ``"raw"`` gives
   MATLAB's default (``performParam.normalization = 'none'``): the MSE in V² on the raw output,
@@ -65,11 +66,13 @@ from rfl_inverse_controller.policy.mlp import (
     MAPMINMAX_YMIN,
     MlpError,
     MlpWeights,
-    init_weights,
     mapminmax,
     mapminmax_ranges,
     mapminmax_reverse,
 )
+from rfl_inverse_controller.training.initialisation import init_weights
+from rfl_plant_sim.common.errors import RflError
+from rfl_plant_sim.common.numeric import finite_or_none
 
 __all__ = [
     "JTJ_BLOCK_COLUMNS",
@@ -115,7 +118,7 @@ _SPLIT_NAMES = ("train", "validation", "test")
 _DTYPE = torch.float64
 
 
-class LMError(ValueError):
+class LMError(RflError):
     """Invalid training data or configuration."""
 
 
@@ -211,10 +214,6 @@ class LMConfig:
         return data
 
 
-def _json_float(value: float) -> float | None:
-    return None if not math.isfinite(value) else float(value)
-
-
 @dataclass(frozen=True)
 class EpochLog:
     """One row of the training record (MATLAB ``tr``), taken before epoch ``epoch``'s update.
@@ -249,14 +248,19 @@ class EpochLog:
         """JSON-ready dictionary (NaN becomes ``None``)."""
         return {
             "epoch": self.epoch,
-            "train_mse": _json_float(self.train_mse),
-            "val_mse": _json_float(self.val_mse),
-            "test_mse": _json_float(self.test_mse),
+            "train_mse": finite_or_none(self.train_mse),
+            "val_mse": finite_or_none(self.val_mse),
+            "test_mse": finite_or_none(self.test_mse),
             "mu": self.mu,
             "grad_norm": self.grad_norm,
             "val_fail": self.val_fail,
             "seconds": self.seconds,
         }
+
+    def progress_line(self, name: str) -> str:
+        """One console line: ``NAME epoch E: train T val V mu M``."""
+        return (f"{name} epoch {self.epoch:3d}: train {self.train_mse:.3e} "
+                f"val {self.val_mse:.3e} mu {self.mu:.1e}")
 
 
 @dataclass(frozen=True)
@@ -320,8 +324,8 @@ class TrainResult:
             "best_epoch": self.best_epoch,
             "epochs_run": self.epochs_run,
             "stop_reason": self.stop_reason,
-            "mse_v2": {k: _json_float(v) for k, v in self.mse_v2.items()},
-            "mse_normalised": {k: _json_float(v) for k, v in self.mse_normalised.items()},
+            "mse_v2": {k: finite_or_none(v) for k, v in self.mse_v2.items()},
+            "mse_normalised": {k: finite_or_none(v) for k, v in self.mse_normalised.items()},
             "split_sizes": self.split_sizes,
             "seconds": self.seconds,
             "log": [row.to_dict() for row in self.log],
@@ -385,17 +389,17 @@ def _jacobian_into(
     layers = layout.layers(params)
     n = x.shape[0]
     delta = torch.ones(n, 1, dtype=_DTYPE)  # d y / d z_L (linear output layer)
-    for l in range(len(layers) - 1, -1, -1):
-        w, _ = layers[l]
-        out_size, in_size = layout.shapes[l]
-        off = layout.offsets[l]
-        a_prev = acts[l]
+    for layer in range(len(layers) - 1, -1, -1):
+        w, _ = layers[layer]
+        out_size, in_size = layout.shapes[layer]
+        off = layout.offsets[layer]
+        a_prev = acts[layer]
         block = jac[:, off:off + out_size * in_size].view(n, out_size, in_size)
         torch.mul(delta.unsqueeze(2), a_prev.unsqueeze(1), out=block)
         jac[:, off + out_size * in_size:off + out_size * in_size + out_size] = delta
-        if l > 0:
+        if layer > 0:
             delta = delta @ w
-            if layout.activations[l - 1] == "logsig":
+            if layout.activations[layer - 1] == "logsig":
                 delta *= a_prev * (1.0 - a_prev)
     return acts[-1][:, 0]
 

@@ -11,9 +11,9 @@ import numpy as np
 from tqdm import tqdm
 
 from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
-from rfl_inverse_controller.policy.mlp import ARCHITECTURES, MlpError
+from rfl_inverse_controller.policy.mlp import ARCHITECTURES, MlpError, mlp_architecture
 from rfl_inverse_controller.policy.onnx_export import export_onnx
-from rfl_inverse_controller.policy.regressor import PAPER_SPEC, RegressorSpec
+from rfl_inverse_controller.policy.regressor import PAPER_REGRESSOR, RegressorSpec
 from rfl_inverse_controller.training.data import (
     DataRecipe,
     array_hash,
@@ -23,11 +23,14 @@ from rfl_inverse_controller.training.data import (
 )
 from rfl_plant_sim.plant.model import PlantModel
 
-__all__ = ["make_paper_dataset", "train_architecture"]
+__all__ = ["PAPER_TABLE", "make_paper_dataset", "train_architecture"]
+
+#: The paper's table that lists the architectures C1-C6 (recorded in the sidecar).
+PAPER_TABLE = 2
 
 
 def make_paper_dataset(
-    model: PlantModel, recipe: DataRecipe, spec: RegressorSpec = PAPER_SPEC
+    model: PlantModel, recipe: DataRecipe, spec: RegressorSpec = PAPER_REGRESSOR
 ) -> tuple[np.ndarray, np.ndarray]:
     """The paper's open-loop data (random steps, Euler) as inverse-model ``(X, u)``."""
     u = random_step_voltage(recipe.duration_s, model.dt, recipe.hold_s, recipe.low_v,
@@ -73,10 +76,7 @@ def train_architecture(
             bar.set_postfix(train=f"{log.train_mse:.3e}", val=f"{log.val_mse:.3e}",
                             mu=f"{log.mu:.0e}")
             if progress:
-                progress(
-                    f"{arch} epoch {log.epoch:3d}: train {log.train_mse:.3e} "
-                    f"val {log.val_mse:.3e} mu {log.mu:.1e}"
-                )
+                progress(log.progress_line(arch))
 
         try:
             result = train_lm(X, y, ARCHITECTURES[arch], seed=seed, config=config,
@@ -89,14 +89,8 @@ def train_architecture(
         name=arch,
         kind="mlp_inverse",
         onnx_file=f"{arch}.onnx",
-        regressor=PAPER_SPEC,
-        architecture={
-            "type": "mlp",
-            "hidden": list(hidden),
-            "activations": ["logsig"] * len(hidden) + ["purelin"],
-            "normalisation": "mapminmax [-1, 1] on inputs and output, inside the ONNX graph",
-            "paper_table": 2,
-        },
+        regressor=PAPER_REGRESSOR,
+        architecture={**mlp_architecture(hidden), "paper_table": PAPER_TABLE},
         training={
             "algorithm": "Levenberg-Marquardt (MATLAB trainlm semantics)",
             "data": {**recipe.to_dict(), "samples": int(X.shape[0]),

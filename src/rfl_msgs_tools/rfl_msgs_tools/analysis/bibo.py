@@ -1,4 +1,4 @@
-"""Indirect discrete-time BIBO certification of a closed loop (paper section 3.8, SPEC section 7).
+r"""Indirect discrete-time BIBO certification of a closed loop (paper section 3.8).
 
 From a closed-loop record of the reference ``r`` (theta_ref) and the output
 ``y`` (theta), both sampled at ``dt``, :func:`fit_bibo` identifies the
@@ -6,8 +6,8 @@ discrete transfer function
 
 .. math::
 
-    G(z) = \\frac{b_1 z^{-d} + b_2 z^{-d-1} + \\dots + b_{n_b} z^{-d-n_b+1}}
-                {1 + a_1 z^{-1} + \\dots + a_{n_a} z^{-n_a}}
+    G(z) = \frac{b_1 z^{-d} + b_2 z^{-d-1} + \dots + b_{n_b} z^{-d-n_b+1}}
+                {1 + a_1 z^{-1} + \dots + a_{n_a} z^{-n_a}}
 
 (``na`` poles, ``nb`` numerator coefficients, ``d = delay`` samples of
 input delay; the default ``na=2, nb=1, delay=1`` is the paper's eq. (20),
@@ -62,15 +62,41 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
-__all__ = ['BiboError', 'BiboOrderRow', 'BiboResult', 'fit_bibo']
+from rfl_plant_sim.common.errors import RflError
+from rfl_plant_sim.common.numeric import as_finite_1d
+
+__all__ = [
+    'DEFAULT_DELAY',
+    'DEFAULT_NA',
+    'DEFAULT_NB',
+    'DEFAULT_TABLE_ORDERS',
+    'BiboError',
+    'BiboOrderRow',
+    'BiboResult',
+    'fit_bibo',
+]
+
+#: The model structure of the paper's eq. (20): poles, numerator coefficients, delay (samples).
+DEFAULT_NA = 2
+DEFAULT_NB = 1
+DEFAULT_DELAY = 1
+#: Numbers of poles of the default order table.
+DEFAULT_TABLE_ORDERS = (1, 2, 3, 4)
+
+FloatArray = NDArray[np.float64]
 
 # simulations beyond this magnitude are treated as diverged
 _DIVERGED = 1e150
 # change of r that counts as excitation
 _R_TOL = 1e-12
+# a reflected ARX pole still on the unit circle is pulled inside by this factor
+_POLE_SHRINK = 0.999
+# output-error least squares: tolerances and evaluations per estimated parameter
+_OE_TOL = 1e-12
+_OE_NFEV_PER_PARAM = 200
 
 
-class BiboError(ValueError):
+class BiboError(RflError):
     """Invalid input to :func:`fit_bibo` (lengths, orders, data length, excitation, values)."""
 
 
@@ -184,21 +210,6 @@ class BiboResult:
 
 # --------------------------------------------------------------------------- helpers
 
-def _as_1d(name: str, x: ArrayLike) -> NDArray[np.float64]:
-    try:
-        v = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise BiboError(f'{name} is not a numeric array: {exc}') from None
-    if v.ndim != 1:
-        raise BiboError(f'{name} must be 1-D, got shape {v.shape}')
-    bad = ~np.isfinite(v)
-    if bad.any():
-        first = int(np.flatnonzero(bad)[0])
-        raise BiboError(
-            f'{name} holds {int(bad.sum())} non-finite value(s), first {v[first]} at index {first}')
-    return v
-
-
 def _as_int(name: str, value: Any, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise BiboError(f'{name} must be an integer >= {minimum}, got {value!r}')
@@ -213,27 +224,27 @@ def _n_lag(na: int, nb: int, delay: int) -> int:
 
 
 def _min_samples(na: int, nb: int, delay: int) -> int:
-    """Samples after the excitation start needed for an order: twice as many equations as unknowns."""
+    """Samples after the excitation start an order needs: twice as many equations as unknowns."""
     return _n_lag(na, nb, delay) + 2 * (na + nb)
 
 
-def _split(theta: NDArray[np.float64], na: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _split(theta: FloatArray, na: int) -> tuple[FloatArray, FloatArray]:
     return np.concatenate(([1.0], theta[:na])), theta[na:]
 
 
-def _simulate(theta: NDArray[np.float64], u: NDArray[np.float64], na: int, delay: int) -> NDArray[np.float64]:
-    """Free-run deviation output of the model ``theta`` driven by ``u`` (zero initial conditions)."""
+def _simulate(theta: FloatArray, u: FloatArray, na: int, delay: int) -> FloatArray:
+    """Free-run deviation output of the model ``theta`` driven by ``u`` (zero initial state)."""
     den, b = _split(theta, na)
     num = np.concatenate((np.zeros(delay), b))
     with np.errstate(all='ignore'):
         return lfilter(num, den, u)
 
 
-def _diverged(yh: NDArray[np.float64]) -> bool:
+def _diverged(yh: FloatArray) -> bool:
     return not np.all(np.isfinite(yh)) or float(np.max(np.abs(yh), initial=0.0)) > _DIVERGED
 
 
-def _shift(x: NDArray[np.float64], s: int) -> NDArray[np.float64]:
+def _shift(x: FloatArray, s: int) -> FloatArray:
     """``x(k - s)`` with zeros before the start."""
     out = np.zeros_like(x)
     if s < x.size:
@@ -241,7 +252,7 @@ def _shift(x: NDArray[np.float64], s: int) -> NDArray[np.float64]:
     return out
 
 
-def _arx(u: NDArray[np.float64], y: NDArray[np.float64], na: int, nb: int, delay: int) -> NDArray[np.float64]:
+def _arx(u: FloatArray, y: FloatArray, na: int, nb: int, delay: int) -> FloatArray:
     """Equation-error least squares estimate ``[a_1..a_na, b_1..b_nb]``."""
     lag = _n_lag(na, nb, delay)
     n = y.size
@@ -254,8 +265,8 @@ def _arx(u: NDArray[np.float64], y: NDArray[np.float64], na: int, nb: int, delay
     return sol / scale
 
 
-def _refit_b(den: NDArray[np.float64], u: NDArray[np.float64], y: NDArray[np.float64],
-             nb: int, delay: int) -> NDArray[np.float64]:
+def _refit_b(den: FloatArray, u: FloatArray, y: FloatArray,
+             nb: int, delay: int) -> FloatArray:
     """Least-squares numerator for a fixed denominator (the output error is linear in b)."""
     w = lfilter([1.0], den, u)
     phi = np.column_stack([_shift(w, delay + j) for j in range(nb)])
@@ -263,7 +274,7 @@ def _refit_b(den: NDArray[np.float64], u: NDArray[np.float64], y: NDArray[np.flo
     return b
 
 
-def _initial(u: NDArray[np.float64], y: NDArray[np.float64], na: int, nb: int, delay: int) -> NDArray[np.float64]:
+def _initial(u: FloatArray, y: FloatArray, na: int, nb: int, delay: int) -> FloatArray:
     """ARX start, stabilised if its simulation diverges."""
     theta = _arx(u, y, na, nb, delay)
     if not _diverged(_simulate(theta, u, na, delay)):
@@ -271,28 +282,28 @@ def _initial(u: NDArray[np.float64], y: NDArray[np.float64], na: int, nb: int, d
     poles = np.roots(np.concatenate(([1.0], theta[:na])))
     outside = np.abs(poles) >= 1.0
     poles[outside] = 1.0 / np.conj(poles[outside])
-    poles[np.abs(poles) >= 1.0] *= 0.999
+    poles[np.abs(poles) >= 1.0] *= _POLE_SHRINK
     den = np.real(np.poly(poles))
     b = _refit_b(den, u, y, nb, delay)
     return np.concatenate((den[1:], b))
 
 
-def _output_error(u: NDArray[np.float64], y: NDArray[np.float64], na: int, nb: int,
-                  delay: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _output_error(u: FloatArray, y: FloatArray, na: int, nb: int,
+                  delay: int) -> tuple[FloatArray, FloatArray]:
     """OE estimate ``[a, b]`` and its deviation-output simulation."""
     theta0 = _initial(u, y, na, nb, delay)
     yh0 = _simulate(theta0, u, na, delay)
     if _diverged(yh0):
-        raise BiboError(f'no stable start for the output-error fit of na={na}, nb={nb}, delay={delay}: '
-                        'the simulated model diverges')
+        raise BiboError(f'no stable start for the output-error fit of na={na}, nb={nb}, '
+                        f'delay={delay}: the simulated model diverges')
     n = y.size
     nan = np.full(n, np.nan)
 
-    def residual(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+    def residual(theta: FloatArray) -> FloatArray:
         yh = _simulate(theta, u, na, delay)
         return nan if _diverged(yh) else yh - y
 
-    def jacobian(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+    def jacobian(theta: FloatArray) -> FloatArray:
         den, _ = _split(theta, na)
         yh = _simulate(theta, u, na, delay)
         with np.errstate(all='ignore'):
@@ -309,7 +320,8 @@ def _output_error(u: NDArray[np.float64], y: NDArray[np.float64], na: int, nb: i
 
     with np.errstate(all='ignore'):
         sol = least_squares(residual, theta0, jac=jacobian, method='trf', x_scale='jac',
-                            ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=200 * (na + nb))
+                            ftol=_OE_TOL, xtol=_OE_TOL, gtol=_OE_TOL,
+                            max_nfev=_OE_NFEV_PER_PARAM * (na + nb))
     theta = sol.x
     yh = _simulate(theta, u, na, delay)
     if _diverged(yh) or np.sum((yh - y) ** 2) > np.sum((yh0 - y) ** 2):
@@ -317,13 +329,13 @@ def _output_error(u: NDArray[np.float64], y: NDArray[np.float64], na: int, nb: i
     return theta, yh
 
 
-def _sorted_poles(den: NDArray[np.float64]) -> NDArray[np.complex128]:
+def _sorted_poles(den: FloatArray) -> NDArray[np.complex128]:
     poles = np.roots(den).astype(complex)
     order = np.lexsort((-poles.imag, -np.abs(poles)))
     return poles[order]
 
 
-def _scores(y: NDArray[np.float64], y_hat: NDArray[np.float64], n_par: int) -> tuple[float, float, float]:
+def _scores(y: FloatArray, y_hat: FloatArray, n_par: int) -> tuple[float, float, float]:
     """Fit %, FPE and AIC of a free-run simulation."""
     n = y.size
     err = y - y_hat
@@ -336,8 +348,9 @@ def _scores(y: NDArray[np.float64], y_hat: NDArray[np.float64], n_par: int) -> t
 
 # --------------------------------------------------------------------------- public API
 
-def fit_bibo(r: ArrayLike, y: ArrayLike, dt: float, na: int = 2, nb: int = 1, delay: int = 1,
-             table_orders: Iterable[int] = (1, 2, 3, 4)) -> BiboResult:
+def fit_bibo(r: ArrayLike, y: ArrayLike, dt: float, na: int = DEFAULT_NA, nb: int = DEFAULT_NB,
+             delay: int = DEFAULT_DELAY,
+             table_orders: Iterable[int] = DEFAULT_TABLE_ORDERS) -> BiboResult:
     """Identify ``G(z)`` from ``r`` to ``y`` and certify BIBO stability from its poles.
 
     Parameters
@@ -375,8 +388,8 @@ def fit_bibo(r: ArrayLike, y: ArrayLike, dt: float, na: int = 2, nb: int = 1, de
         ``max(na, delay + nb - 1) + 2 (na + nb)`` for the model or any table
         order.
     """
-    rr = _as_1d('r', r)
-    yy = _as_1d('y', y)
+    rr = as_finite_1d('r', r, error=BiboError)
+    yy = as_finite_1d('y', y, error=BiboError)
     if rr.size != yy.size:
         raise BiboError(f'r and y must have equal lengths, got r={rr.size}, y={yy.size}')
     try:
@@ -391,7 +404,8 @@ def fit_bibo(r: ArrayLike, y: ArrayLike, dt: float, na: int = 2, nb: int = 1, de
     try:
         orders = tuple(table_orders)
     except TypeError:
-        raise BiboError(f'table_orders must be an iterable of integers, got {table_orders!r}') from None
+        raise BiboError(
+            f'table_orders must be an iterable of integers, got {table_orders!r}') from None
     orders = tuple(_as_int('table_orders entry', o, 1) for o in orders)
 
     n = rr.size
@@ -399,15 +413,18 @@ def fit_bibo(r: ArrayLike, y: ArrayLike, dt: float, na: int = 2, nb: int = 1, de
         raise BiboError(f'need at least 2 samples, got {n}')
     moved = np.flatnonzero(np.abs(rr - rr[0]) > _R_TOL)
     if moved.size == 0:
-        raise BiboError(f'flat reference: r stays at {rr[0]!r} over all {n} samples, nothing excites the loop')
+        raise BiboError(f'flat reference: r stays at {rr[0]!r} over all {n} samples, '
+                        'nothing excites the loop')
     k1 = int(moved[0])
     if float(np.ptp(yy)) == 0.0:
-        raise BiboError(f'constant output: y stays at {yy[0]!r} over all {n} samples, fit % is undefined')
+        raise BiboError(f'constant output: y stays at {yy[0]!r} over all {n} samples, '
+                        'fit % is undefined')
     n_exc = n - k1
     for order in (na, *orders):
         need = _min_samples(order, nb, delay)
         if n_exc < need:
-            raise BiboError(f'too little data: {n_exc} samples after the first reference change at index {k1}, '
+            raise BiboError(f'too little data: {n_exc} samples after the first reference change '
+                            f'at index {k1}, '
                             f'na={order}, nb={nb}, delay={delay} needs at least {need}')
 
     r0 = float(rr[0])
@@ -415,7 +432,7 @@ def fit_bibo(r: ArrayLike, y: ArrayLike, dt: float, na: int = 2, nb: int = 1, de
     u = rr - r0
     yd = yy - y0
 
-    fits: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+    fits: dict[int, tuple[FloatArray, FloatArray]] = {}
     for order in dict.fromkeys((na, *orders)):
         fits[order] = _output_error(u, yd, order, nb, delay)
 

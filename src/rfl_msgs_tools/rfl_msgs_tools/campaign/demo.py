@@ -14,6 +14,7 @@ from rfl_inverse_controller.policy.exported import models_dir
 from rfl_msgs_tools.analysis.robustness import run_robustness
 from rfl_msgs_tools.campaign.campaign import run_campaign
 from rfl_msgs_tools.present.report import render_report
+from rfl_msgs_tools.present.robustness_report import write_robustness
 from rfl_reference.scenarios import PAPER_SCENARIOS
 
 __all__ = ["DEFAULT_CONTROLLERS", "run_demo"]
@@ -37,7 +38,7 @@ def run_demo(
     print()
     print((out / "tables.md").read_text())
     print("robustness sweeps of the same controllers on the step (offline, same code):")
-    run_robustness(chosen).write(out / "robustness")
+    write_robustness(run_robustness(chosen), out / "robustness")
     report = render_report(out)
     print(f"bags, figures and tables under {out}/; report: {report}")
     return report

@@ -8,12 +8,22 @@ from typing import Any
 
 from rfl_plant_sim.common.records import RunRecord
 
-__all__ = ["plot_identification", "plot_poles", "plot_run", "plot_runs"]
+__all__ = [
+    "FIGURE_DPI",
+    "plot_identification",
+    "plot_poles",
+    "plot_run",
+    "plot_runs",
+    "pyplot",
+    "save_figure",
+]
 
+#: Resolution of every PNG, dots per inch.
 FIGURE_DPI = 110
 
 
-def _pyplot():  # type: ignore[no-untyped-def]
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -22,9 +32,9 @@ def _pyplot():  # type: ignore[no-untyped-def]
     return plt
 
 
-def _save(fig: Any, path: str | Path) -> Path:
+def save_figure(fig: Any, path: str | Path) -> Path:
     """Lay out, write the PNG (creating its folder) and release the figure."""
-    plt = _pyplot()
+    plt = pyplot()
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -35,7 +45,7 @@ def _save(fig: Any, path: str | Path) -> Path:
 
 def plot_run(record: RunRecord, path: str | Path, title: str = "") -> Path:
     """θ with θ_ref, α, and u against time, one PNG."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     axes[0].plot(record.t_s, record.ref_deg, "k--", lw=1, label="θ_ref")
     axes[0].plot(record.t_s, record.theta_deg, lw=1.2, label="θ")
@@ -53,14 +63,14 @@ def plot_run(record: RunRecord, path: str | Path, title: str = "") -> Path:
         ax.grid(True, alpha=0.3)
     if title:
         axes[0].set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_runs(
     records: Sequence[tuple[str, RunRecord]], path: str | Path, title: str = ""
 ) -> Path:
     """θ (with θ_ref) and α of several labelled runs of one scenario, one PNG."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     if records:
         first = records[0][1]
@@ -76,14 +86,14 @@ def plot_runs(
         ax.grid(True, alpha=0.3)
     if title:
         axes[0].set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_poles(poles: Sequence[complex], path: str | Path, title: str = "") -> Path:
     """Poles in the z-plane with the unit circle, one PNG."""
     import numpy as np
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5, 5))
     angle = np.linspace(0, 2 * np.pi, 400)
     ax.plot(np.cos(angle), np.sin(angle), "k-", lw=0.8, label="|z| = 1")
@@ -96,12 +106,12 @@ def plot_poles(poles: Sequence[complex], path: str | Path, title: str = "") -> P
     ax.legend(loc="lower left")
     if title:
         ax.set_title(title, fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_identification(result: Any, path: str | Path) -> Path:
     """Measured against free-run simulated θ and α on the validation part, per order."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     first = result.orders[0]
     for i, name in enumerate(("θ", "α")):
@@ -116,4 +126,4 @@ def plot_identification(result: Any, path: str | Path) -> Path:
         axes[i].legend(loc="upper right", fontsize=7, ncol=3)
     axes[1].set_xlabel("t [s]")
     axes[0].set_title(f"validation, free run; selected order {result.selected_order}")
-    return _save(fig, path)
+    return save_figure(fig, path)

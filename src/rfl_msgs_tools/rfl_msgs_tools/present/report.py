@@ -2,17 +2,20 @@
 
 from __future__ import annotations
 
-import base64
 import html
 import json
 from pathlib import Path
 from typing import Any
 
-from rfl_msgs_tools.analysis.robustness import find_robustness_json, robustness_html
-from rfl_msgs_tools.campaign.campaign import Table, campaign_tables
+from rfl_msgs_tools.analysis.robustness import find_robustness_json
+from rfl_msgs_tools.present.campaign_tables import campaign_tables
+from rfl_msgs_tools.present.html import image_html, table_html
+from rfl_msgs_tools.present.robustness_report import robustness_html
+from rfl_plant_sim.common.errors import RflError
 
-__all__ = ["ReportError", "render_report"]
+__all__ = ["STYLE", "ReportError", "render_report"]
 
+#: The page's CSS.
 STYLE = """
 body { font-family: sans-serif; max-width: 1100px; margin: 2em auto; color: #222; }
 table { border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.9em; }
@@ -23,23 +26,8 @@ img { max-width: 100%; border: 1px solid #ddd; margin: 0.5em 0; }
 """
 
 
-class ReportError(ValueError):
+class ReportError(RflError):
     """A campaign folder lacks what a report needs."""
-
-
-def _table_html(table: Table) -> str:
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in table.header)
-    body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>"
-        for row in table.rows
-    )
-    note = f'<p class="note">{html.escape(table.note)}</p>' if table.note else ""
-    return f"<h3>{html.escape(table.title)}</h3><table><tr>{head}</tr>{body}</table>{note}"
-
-
-def _image(path: Path, alt: str) -> str:
-    data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
 def render_report(folder: str | Path, extra_sections: list[tuple[str, str]] | None = None) -> Path:
@@ -65,12 +53,12 @@ def render_report(folder: str | Path, extra_sections: list[tuple[str, str]] | No
         "Every number below is computed from the run's bag; the paper's values stand beside "
         "ours.</p>",
     ]
-    parts += [_table_html(t) for t in campaign_tables(campaign["runs"], campaign["paper"])]
+    parts += [table_html(t) for t in campaign_tables(campaign["runs"], campaign["paper"])]
     parts.append("<h2>Figures (analogues of the paper's Figures 5–10)</h2>")
     for scenario, rel in campaign.get("figures", {}).items():
         path = folder / rel
         if path.is_file():
-            parts.append(f"<h3>{html.escape(scenario)}</h3>{_image(path, scenario)}")
+            parts.append(f"<h3>{html.escape(scenario)}</h3>{image_html(path, scenario)}")
     robustness = find_robustness_json(folder)  # DIR/robustness.json or DIR/robustness/...
     if robustness is not None:
         parts.append("<h2>Robustness sweeps (paper §3.13, future work)</h2>")

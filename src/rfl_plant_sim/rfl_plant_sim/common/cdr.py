@@ -1,4 +1,4 @@
-"""Read sensor_msgs/JointState straight from its CDR bytes (issue 5: per-step cost).
+"""Read sensor_msgs/JointState straight from its CDR bytes (the per-step cost; docs/realtime.md).
 
 rclpy's deserialisation of a JointState builds a message, a header, a stamp and three Python
 lists through the generated message classes, about 30 us per message on the lab machines; the
@@ -19,12 +19,14 @@ from __future__ import annotations
 import struct
 from typing import Any
 
+from rfl_plant_sim.common.errors import RflError
+
 __all__ = ["CdrError", "JointStateView", "parse_joint_state"]
 
 _ORIGIN = 4  # alignment is relative to the end of the encapsulation header
 
 
-class CdrError(ValueError):
+class CdrError(RflError):
     """The bytes are not a well-formed JointState."""
 
 

@@ -10,7 +10,7 @@ clock (``time.perf_counter``, seconds):
 ``tick(k, t)``
     the plant is about to apply the command for sample k (the tick that produces sample k + 1).
 
-Definitions (issue 5; ``T`` is the nominal period)
+Definitions (docs/realtime.md; ``T`` is the nominal period)
 
 - **achieved rate**: ``(n - 1) / (t_last - t_first)`` over the publish times, Hz, and its error
   against ``1 / T`` in percent.

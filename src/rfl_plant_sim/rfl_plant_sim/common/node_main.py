@@ -1,4 +1,10 @@
-"""Small rclpy helpers shared by the RFL nodes (QoS, stamps, the demos' main loop)."""
+"""The node-process main of every RFL node, and the small rclpy helpers the nodes share.
+
+:func:`run_node` is the one main; :class:`NodeLifecycle` its signal, start-error and teardown
+handling; :func:`init_rclpy` and :func:`use_discovery_profile` the process's rclpy set-up;
+:func:`call_when_ready` the start-up handshakes' poll; :func:`stamp_to_ns` the stamp
+conversion. Every QoS profile lives in :mod:`rfl_plant_sim.common.qos`.
+"""
 
 from __future__ import annotations
 
@@ -7,22 +13,37 @@ import os
 import signal
 import sys
 from collections.abc import Callable
+from typing import Any
 
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from rfl_plant_sim.common.wire import QOS_DEPTH
+from rfl_plant_sim.common.errors import RflError
+from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_OK
+from rfl_plant_sim.common.files import package_data_dir
+from rfl_plant_sim.common.parameters import ParameterSpec
+from rfl_plant_sim.common.realtime import (
+    DEFAULT_BUSY_WAIT_S,
+    EXECUTORS,
+    drive_plant,
+    freeze_gc,
+    make_executor,
+    try_realtime_priority,
+)
+from rfl_plant_sim.common.wire import NS_PER_S
 
 __all__ = [
+    "EXECUTOR_PARAMETER",
+    "RT_PRIORITY_PARAMETER",
+    "START_ERRORS",
+    "TEARDOWN_DEADLINE_S",
     "NodeLifecycle",
     "call_when_ready",
     "init_rclpy",
-    "rfl_qos",
     "run_node",
     "stamp_to_ns",
     "use_discovery_profile",
@@ -49,8 +70,6 @@ def use_discovery_profile() -> str | None:
         "DEFAULT_FASTDDS_PROFILES.xml"
     ):
         return None
-    from rfl_plant_sim.common.paths import package_data_dir
-
     path = str(package_data_dir("rfl_plant_sim", "config") / DISCOVERY_PROFILE)
     os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = path
     return path
@@ -89,36 +108,34 @@ def init_rclpy(args: list[str] | None = None, context: object | None = None) -> 
     rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
 
 
-def rfl_qos(lockstep: bool) -> QoSProfile:
-    """The QoS of every RFL topic: reliable, keep-last ``QOS_DEPTH``.
-
-    In lock-step mode the topics are also transient-local, so a sample published before a
-    subscriber finished discovery is still delivered and the handshake cannot stall.
-    """
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=QOS_DEPTH,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if lockstep else DurabilityPolicy.VOLATILE,
-    )
-
-
 def stamp_to_ns(stamp: object) -> int:
     """builtin_interfaces/Time to integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)  # type: ignore[attr-defined]
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)  # type: ignore[attr-defined]
 
 
-#: spin_once timeout of :func:`run_node`, s: how quickly a finished node notices it is done.
+
+#: spin_once timeout of :func:`run_node` outside the plant's deadline loop, s: how quickly a
+#: finished node notices it is done.
 SPIN_PERIOD_S = 0.1
-
-
-#: Exit code of a node that could not start (bad parameter, model file or sidecar).
-EXIT_BAD_INPUT = 2
-#: Exit code of a node that ended its run with a fault (a non-empty ``fault`` attribute, e.g. a
-#: lock-step plant whose controller went silent).
-EXIT_FAULT = 1
-#: Errors of a node's constructor that are bad input, reported as one line (issue 6).
-START_ERRORS = (ValueError, OSError, KeyError, RuntimeError, ParameterException)
+#: Executor of a node that has no ``executor`` parameter (rclpy's own default).
+DEFAULT_EXECUTOR = "single"
+#: The highest SCHED_FIFO priority.
+MAX_RT_PRIORITY = 99
+#: The ``executor`` parameter :func:`run_node` reads (the plant's and the controller's).
+EXECUTOR_PARAMETER = ParameterSpec(
+    "executor", EXECUTORS[0],
+    "Executor of the node's process: events (rclpy EventsExecutor, faster) | single",
+    choices=EXECUTORS,
+)
+#: The ``rt_priority`` parameter :func:`run_node` reads (the plant's and the controller's).
+RT_PRIORITY_PARAMETER = ParameterSpec(
+    "rt_priority", 0,
+    "SCHED_FIFO priority for the process (1..99); 0 = off. Falls back with one log line",
+    minimum=0, maximum=MAX_RT_PRIORITY,
+)
+#: Errors of a node's constructor that are bad input, reported as one line
+#: (docs/conventions.md, Exit codes and errors).
+START_ERRORS = (RflError, ValueError, OSError, KeyError, RuntimeError, ParameterException)
 #: How long a stopping node process may spend in ROS teardown (node destroyed, executor and
 #: rclpy shut down, interpreter exit) once its own ``close()`` is done, s. Rarely (the
 #: four-node graph: 2 of some 200 whole-graph SIGINTs, one in CI; eight node processes
@@ -127,32 +144,33 @@ START_ERRORS = (ValueError, OSError, KeyError, RuntimeError, ParameterException)
 #: ``destroy_participant`` spinning in Fast DDS 3.2's ``DomainParticipant::set_listener``
 #: while a receive thread, handling another participant's leaving endpoints, waits on a mutex
 #: in the participant listener's ``on_writer_discovery``/``on_reader_discovery``. Past this
-#: deadline the process prints every thread's stack and exits with :data:`EXIT_FAULT`.
+#: deadline the process prints every thread's stack and exits with
+#: :data:`~rfl_plant_sim.common.exit_codes.EXIT_FAULT`.
 #: Normal teardown of eight node processes signalled at once, loaded machine: under 0.5 s.
 TEARDOWN_DEADLINE_S = 5.0
 
 
 class NodeLifecycle:
-    """The fault-handling parts of a node process's main (issue 6), shared by :func:`run_node`
-    and :func:`rfl_plant_sim.common.realtime.run_realtime_node`.
+    """The fault-handling parts of a node process's main (:func:`run_node`).
 
     - :meth:`install` (after ``rclpy.init(..., signal_handler_options=SignalHandlerOptions.NO)``):
       SIGINT and SIGTERM set :attr:`stopped` instead of shutting the context down inside the
       signal (rclpy's handlers), so the node can still take the messages already delivered.
     - :meth:`build`: a constructor error that is bad input (:data:`START_ERRORS`) is logged as
-      one line and gives exit code 2, no traceback (``RFL_DEBUG=1`` re-raises it).
+      one line and gives :data:`~rfl_plant_sim.common.exit_codes.EXIT_BAD_INPUT`, no traceback
+      (``RFL_DEBUG=1`` re-raises it).
     - :meth:`drain`: after a signal, a node with ``drain(spin)`` (the recorder) keeps spinning
       briefly through ``spin(timeout_s)``.
     - :meth:`release`: the node's own ``close()`` (a recorder closes its bag), then the ROS
       teardown under :data:`TEARDOWN_DEADLINE_S`.
-    - :meth:`finish`: restores the signal handlers and exits 2 (start failed), 1 (the node
-      has a non-empty ``fault``, e.g. a lock-step plant whose controller went silent) or
-      returns (0).
+    - :meth:`finish`: restores the signal handlers and exits with ``EXIT_BAD_INPUT`` (start
+      failed), ``EXIT_FAULT`` (the node has a non-empty ``fault``, e.g. a lock-step plant whose
+      controller went silent) or returns (``EXIT_OK``).
     """
 
     def __init__(self) -> None:
         self.signals: list[int] = []
-        self.code = 0
+        self.code = EXIT_OK
         self._previous: dict[int, object] = {}
 
     @property
@@ -170,7 +188,7 @@ class NodeLifecycle:
         return self
 
     def build(self, factory: Callable[[], Node]) -> Node | None:
-        """``factory()``, or None after logging a one-line start error (exit code 2)."""
+        """``factory()``, or None after logging a one-line start error (``EXIT_BAD_INPUT``)."""
         try:
             return factory()
         except START_ERRORS as exc:
@@ -220,26 +238,64 @@ class NodeLifecycle:
             sys.exit(self.code)
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
-    """The ROS 2 demos' main: init, spin, destroy, shutdown on SIGINT, SIGTERM or shutdown.
+def _parameter(node: Node, name: str, default: Any) -> Any:
+    """The node's parameter ``name``, or ``default`` when the node does not declare it."""
+    return node.get_parameter(name).value if node.has_parameter(name) else default
 
-    A node with a true ``done`` attribute (a player at the end of its bag, a plant with
-    ``shutdown_when_done``) ends the process, so a launch file's shutdown-on-exit fires.
-    Signals, start errors, draining and exit codes: :class:`NodeLifecycle`.
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
+    """The main of every RFL node process: init, build, spin, tear down, exit code.
+
+    - The node's ``executor`` parameter picks the executor (:data:`DEFAULT_EXECUTOR` for a
+      node without one); a positive ``rt_priority`` parameter asks for SCHED_FIFO.
+    - A node with ``next_deadline`` (the plant) is ticked by
+      :func:`rfl_plant_sim.common.realtime.drive_plant`; every other node is spun.
+    - SIGINT, SIGTERM or an rclpy shutdown stop the loop; so does a true ``done`` attribute
+      (a player at the end of its bag, a plant with ``shutdown_when_done``), so a launch file's
+      shutdown-on-exit fires.
+    - Signals, start errors, draining, the teardown deadline and the exit code:
+      :class:`NodeLifecycle` (docs/conventions.md, Exit codes and errors).
+
+    Parameters
+    ----------
+    factory
+        Builds the node (its class); called once rclpy is initialised.
+    args
+        The process's command line (``--ros-args ...``), or None for ``sys.argv``.
     """
     init_rclpy(args)
     life = NodeLifecycle().install()
     node = None
+    executor = None
     try:
         node = life.build(factory)
-        while node is not None and rclpy.ok() and not life.stopped and not getattr(
-            node, "done", False
-        ):
-            rclpy.spin_once(node, timeout_sec=SPIN_PERIOD_S)
-        life.drain(node, lambda timeout_s: rclpy.spin_once(node, timeout_sec=timeout_s))
+        if node is None:  # a start error, logged as one line: EXIT_BAD_INPUT (finally below)
+            return
+        priority = int(_parameter(node, RT_PRIORITY_PARAMETER.name, 0))
+        if priority > 0:
+            try_realtime_priority(priority, node.get_logger().info)
+        executor = make_executor(str(_parameter(node, EXECUTOR_PARAMETER.name, DEFAULT_EXECUTOR)))
+        executor.add_node(node)
+        freeze_gc()
+
+        def stop() -> bool:
+            return not rclpy.ok() or life.stopped or bool(getattr(node, "done", False))
+
+        if hasattr(node, "next_deadline"):
+            busy = float(getattr(node, "busy_wait_s", DEFAULT_BUSY_WAIT_S))
+            while not stop():
+                drive_plant(executor, node, stop, busy_wait_s=busy)
+                if not stop():  # finished but kept alive (shutdown_when_done false)
+                    executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+        else:
+            while not stop():
+                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+        life.drain(node, lambda timeout_s: executor.spin_once(timeout_sec=timeout_s))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        life.release(node)
+        life.release(node, executor)
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown()
-    life.finish(node)
+        life.finish(node)  # EXIT_BAD_INPUT after a start error, EXIT_FAULT after a node fault

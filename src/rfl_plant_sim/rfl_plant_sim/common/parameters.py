@@ -24,7 +24,7 @@ from typing import Any
 import yaml
 
 from rfl_plant_sim.common.errors import RflError
-from rfl_plant_sim.common.yaml_file import read_yaml_mapping
+from rfl_plant_sim.common.files import read_yaml_mapping
 
 __all__ = [
     "ParameterError",
@@ -64,6 +64,9 @@ class ParameterSpec:
         The allowed values of a string parameter, or empty for any.
     read_only
         True where a change after start-up cannot apply (``ros2 param set`` is refused).
+    built_in
+        True for a parameter rclpy declares on every node itself (``use_sim_time``): listed so
+        the parameter files document it, never declared by :func:`declare_parameters`.
     """
 
     name: str
@@ -74,6 +77,7 @@ class ParameterSpec:
     maximum: float | None = None
     choices: tuple[str, ...] = ()
     read_only: bool = True
+    built_in: bool = False
 
     def __post_init__(self) -> None:
         if self.choices and self.default not in self.choices:
@@ -85,6 +89,17 @@ class ParameterSpec:
                 raise ParameterError(f"parameter {self.name}: default below {self.minimum}")
             if self.maximum is not None and self.default > self.maximum:
                 raise ParameterError(f"parameter {self.name}: default above {self.maximum}")
+
+    @property
+    def range_text(self) -> str:
+        """The range as words: ``>= 0``, ``<= 1``, ``in [0, 1]``, or "" when open."""
+        if self.minimum is not None and self.maximum is not None:
+            return f"in [{self.minimum:g}, {self.maximum:g}]"
+        if self.minimum is not None:
+            return f">= {self.minimum:g}"
+        if self.maximum is not None:
+            return f"<= {self.maximum:g}"
+        return ""
 
     @property
     def full_description(self) -> str:
@@ -132,12 +147,30 @@ def _descriptor(spec: ParameterSpec) -> Any:
 def declare_parameters(node: Any, specs: Sequence[ParameterSpec]) -> None:
     """Declare every parameter of ``specs`` on an rclpy node, each with its descriptor.
 
-    A value given at start-up (``--ros-args -p`` or a parameter file) that is outside the
-    range is refused by rclpy with an error naming the parameter; a string outside
-    ``choices`` raises :class:`ParameterError` naming it.
+    Parameters
+    ----------
+    node
+        The rclpy node.
+    specs
+        Its parameter table; ``built_in`` entries are skipped (rclpy declared them).
+
+    Raises
+    ------
+    ParameterError
+        A value given at start-up (``--ros-args -p`` or a parameter file) outside the range
+        (refused by rclpy) or a string outside ``choices``; the message names the parameter.
     """
+    from rclpy.exceptions import InvalidParameterValueException
+
     for spec in specs:
-        node.declare_parameter(spec.name, spec.default, _descriptor(spec))
+        if spec.built_in:
+            continue
+        try:
+            node.declare_parameter(spec.name, spec.default, _descriptor(spec))
+        except InvalidParameterValueException as exc:
+            raise ParameterError(
+                f"parameter {spec.name} must be {spec.range_text or 'valid'} ({exc})"
+            ) from exc
         if spec.choices:
             value = node.get_parameter(spec.name).value
             if value not in spec.choices:

@@ -1,4 +1,4 @@
-"""Real-time helpers shared by the plant node and ``rfl hil`` (issue 5).
+"""Real-time helpers shared by the node main and ``rfl hil`` (docs/realtime.md).
 
 - :func:`make_executor`: the EventsExecutor (default, measured faster: docs/realtime.md) or
   rclpy's SingleThreadedExecutor.
@@ -8,10 +8,9 @@
   microseconds. This avoids the timer's drift and the executor's wake-up latency.
 - :func:`try_realtime_priority`: SCHED_FIFO for the calling thread if the OS allows it, else one
   log line and normal scheduling.
-- :func:`loop_qos`: the QoS of the real-time loop topics (reliable or best effort).
 
-SPEC §3: ``EventsExecutor.spin()`` busy-loops in this rclpy build, so everything here drives
-executors with ``spin_once(timeout_sec=...)``.
+``EventsExecutor.spin()`` busy-loops in this rclpy build, so everything here drives executors
+with ``spin_once(timeout_sec=...)``.
 """
 
 from __future__ import annotations
@@ -21,34 +20,30 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from rfl_plant_sim.common.wire import NS_PER_S
+
 __all__ = [
+    "DEFAULT_BUSY_WAIT_S",
     "EXECUTORS",
-    "RELIABILITIES",
     "TICK_SOURCES",
     "catch_up",
     "current_scheduling",
     "drive_plant",
     "freeze_gc",
-    "loop_qos",
     "make_executor",
     "restore_scheduling",
     "spin_until_deadline",
     "try_realtime_priority",
 ]
 
+#: The choices of the nodes' ``executor`` parameter.
 EXECUTORS = ("events", "single")
+#: The choices of the plant's ``tick_source`` parameter.
 TICK_SOURCES = ("loop", "timer")
-RELIABILITIES = ("reliable", "best_effort")
 #: Default SCHED_FIFO priority of ``--rt-priority`` (1..99; 50 is above kernel threads' default).
 DEFAULT_RT_PRIORITY = 50
 #: Default busy wait before each deadline, s (the executor's measured wake-up latency).
 DEFAULT_BUSY_WAIT_S = 300e-6
-#: Fall this many periods (1 s) behind and the loop re-anchors its deadlines instead of
-#: catching up (shorter stalls are caught up, so the sample clock keeps wall time).
-MAX_CATCH_UP_PERIODS = 500
-#: Default plant parameter ``catch_up_period_fraction``: while catching up, ticks come at
-#: least this fraction of a period apart (0: back to back).
-CATCH_UP_PERIOD_FRACTION = 0.9
 #: spin_once timeout while the plant has not started, s.
 IDLE_SPIN_S = 0.01
 
@@ -103,23 +98,6 @@ def current_scheduling() -> tuple[int, Any] | None:
         return os.sched_getscheduler(0), os.sched_getparam(0)
     except (AttributeError, OSError):
         return None
-
-
-def loop_qos(reliability: str, lockstep: bool) -> Any:
-    """QoS of joint_states/voltage: :func:`rfl_qos` with the chosen reliability.
-
-    Lock-step always uses the reliable, transient-local profile (its handshake needs it).
-    """
-    from rclpy.qos import ReliabilityPolicy
-
-    from rfl_plant_sim.common.node_main import rfl_qos
-
-    if reliability not in RELIABILITIES:
-        raise ValueError(f"reliability must be one of {RELIABILITIES}, got {reliability!r}")
-    qos = rfl_qos(lockstep)
-    if not lockstep and reliability == "best_effort":
-        qos.reliability = ReliabilityPolicy.BEST_EFFORT
-    return qos
 
 
 def freeze_gc() -> None:
@@ -182,7 +160,7 @@ def catch_up(executor: Any, plant: Any, deadline: float, wait_s: float) -> None:
     nothing: the plant never waits for a command then.
     """
     clock = time.perf_counter
-    period = getattr(plant, "dt_ns", 0) / 1e9
+    period = getattr(plant, "dt_ns", 0) / NS_PER_S
     if period <= 0 or clock() - deadline <= period or getattr(plant, "command_fresh", True):
         return
     end = clock() + wait_s
@@ -191,64 +169,3 @@ def catch_up(executor: Any, plant: Any, deadline: float, wait_s: float) -> None:
         if remaining <= 0:
             return
         executor.spin_once(timeout_sec=remaining)
-
-
-#: spin_once timeout of :func:`run_realtime_node` outside the deadline loop, s.
-NODE_SPIN_S = 0.1
-
-
-def run_realtime_node(factory: Callable[[], Any], args: list[str] | None = None) -> None:
-    """Main of a node process on a chosen executor (like :func:`ros_common.run_node`).
-
-    The node's ``executor`` parameter picks the executor (default ``events``), a positive
-    ``rt_priority`` parameter asks for SCHED_FIFO, and a node with ``next_deadline`` (the plant)
-    is driven by :func:`drive_plant`. SIGINT and SIGTERM stop the loop; the node's ``close()`` (if
-    any) runs before it is destroyed. A node with a true ``done`` attribute ends the process.
-    Signals, start errors, draining and exit codes: :class:`ros_common.NodeLifecycle` (issue 6).
-    """
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
-    from rfl_plant_sim.common.node_main import NodeLifecycle, init_rclpy
-
-    init_rclpy(args)
-    life = NodeLifecycle().install()
-    node = None
-    executor = None
-    try:
-        node = life.build(factory)
-        if node is None:  # a start error, logged as one line: exit code 2 (finally below)
-            return
-        kind = "events"
-        if node.has_parameter("executor"):
-            kind = str(node.get_parameter("executor").value)
-        priority = 0
-        if node.has_parameter("rt_priority"):
-            priority = int(node.get_parameter("rt_priority").value)
-        if priority > 0:
-            try_realtime_priority(priority, node.get_logger().info)
-        executor = make_executor(kind)
-        executor.add_node(node)
-        freeze_gc()
-
-        def stop() -> bool:
-            return not rclpy.ok() or life.stopped or bool(getattr(node, "done", False))
-
-        if hasattr(node, "next_deadline"):
-            busy = float(getattr(node, "busy_wait_s", DEFAULT_BUSY_WAIT_S))
-            while not stop():
-                drive_plant(executor, node, stop, busy_wait_s=busy)
-                if not stop():  # finished but kept alive (shutdown_when_done false)
-                    executor.spin_once(timeout_sec=NODE_SPIN_S)
-        else:
-            while not stop():
-                executor.spin_once(timeout_sec=NODE_SPIN_S)
-        life.drain(node, lambda timeout_s: executor.spin_once(timeout_sec=timeout_s))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        life.release(node, executor)
-        if executor is not None:
-            executor.shutdown()
-        rclpy.try_shutdown()
-        life.finish(node)  # exit 2 after a start error, 1 after a node fault

@@ -15,6 +15,7 @@ __all__ = [
     "JOINT_NAMES",
     "JOINT_STATES_TOPIC",
     "LOOP_STATS_TOPIC",
+    "NS_PER_S",
     "PLANT_START_TOPIC",
     "QOS_DEPTH",
     "REFERENCE_JOINT",
@@ -42,6 +43,8 @@ REFERENCE_JOINT = "base"
 QOS_DEPTH = 1000
 
 DEG_PER_RAD = 180.0 / math.pi
+#: Nanoseconds per second: stamps are integer ns on the wire (docs/conventions.md, Units).
+NS_PER_S = 1_000_000_000
 
 
 def deg_to_rad(value_deg: float) -> float:

@@ -1,14 +1,17 @@
-"""The physical limits of the rotary flexible link, defined once.
+"""The physical limits and the nominal sample period of the rotary flexible link, defined once.
 
-Every tool that needs the amplifier limit or the tip-deflection bound imports it from here;
-plant profiles and ROS parameters may lower or change them per run.
+Every tool that needs the amplifier limit, the tip-deflection bound or the bench's sample period
+imports it from here; plant profiles, model files and ROS parameters may change them per run.
 """
 
 from __future__ import annotations
 
-__all__ = ["ALPHA_LIMIT_RAD", "SATURATION_V"]
+__all__ = ["ALPHA_LIMIT_RAD", "NOMINAL_DT_S", "SATURATION_V"]
 
 #: The amplifier's output limit, V: commands are saturated to [-SATURATION_V, SATURATION_V].
 SATURATION_V = 10.0
 #: Safety bound on the tip deflection |alpha|, rad (the paper's criterion, eq. 17).
 ALPHA_LIMIT_RAD = 0.15
+#: The bench's sample period (500 Hz), s: the shipped paper model's ``dt`` and the default
+#: ``dt_s`` of the nodes that do not load the model (docs/conventions.md, Sample timing).
+NOMINAL_DT_S = 0.002

@@ -1,9 +1,9 @@
 """Linear state-space plant model and its YAML model file.
 
 The model is continuous time, ``dx/dt = A x + B u``, ``y = C x + D u``, with the voltage
-``u`` in V and the outputs ``y = [theta, alpha]`` in degrees (SPEC §1). The model file also
-records the sample period and how the model is discretised (``euler`` or ``zoh``), so a model
-identified from a bag of the simulated plant has the plant's own poles.
+``u`` in V and the outputs ``y = [theta, alpha]`` in degrees (docs/conventions.md, Units). The
+model file also records the sample period and how the model is discretised (``euler`` or
+``zoh``), so a model identified from a bag of the simulated plant has the plant's own poles.
 
 Model file (YAML)::
 
@@ -28,7 +28,9 @@ import yaml
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
-from rfl_plant_sim.common.yaml_file import read_yaml_mapping
+from rfl_plant_sim.common.errors import RflError
+from rfl_plant_sim.common.files import package_data_dir, read_yaml_mapping
+from rfl_plant_sim.plant.limits import NOMINAL_DT_S
 
 __all__ = [
     "DISCRETIZATIONS",
@@ -46,7 +48,7 @@ OUTPUT_NAMES = ("theta", "alpha")
 FloatArray = NDArray[np.float64]
 
 
-class ModelFileError(ValueError):
+class ModelFileError(RflError):
     """A model file is missing, malformed, or holds an invalid model."""
 
 
@@ -71,7 +73,7 @@ class PlantModel:
     B: FloatArray
     C: FloatArray
     D: FloatArray
-    dt: float = 0.002
+    dt: float = NOMINAL_DT_S
     discretization: str = "euler"
     name: str = "model"
     units: dict[str, Any] = field(
@@ -123,6 +125,27 @@ class PlantModel:
     def dc_gain(self) -> FloatArray:
         """Steady-state output per volt, ``-C A^-1 B + D``, shape (2,), deg/V."""
         return (-self.C @ np.linalg.solve(self.A, self.B) + self.D).ravel()
+
+    def with_input_gain(self, factor: float) -> PlantModel:
+        """The model with the input gain scaled, ``B -> factor B`` (motor/amplifier gain).
+
+        Parameters
+        ----------
+        factor
+            Dimensionless scale of ``B``; 1 returns this model itself.
+
+        Returns
+        -------
+        PlantModel
+            The scaled model, named ``NAME*gainFACTOR``; the rest is unchanged.
+        """
+        if factor == 1.0:
+            return self
+        return PlantModel(
+            A=self.A, B=self.B * factor, C=self.C, D=self.D, dt=self.dt,
+            discretization=self.discretization, name=f"{self.name}*gain{factor:g}",
+            units=dict(self.units),
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """The model file content as plain Python types."""
@@ -222,6 +245,4 @@ def save_model_file(model: PlantModel, path: str | Path, comment: str | None = N
 
 def paper_model_path() -> Path:
     """Path of the shipped paper model file (paper eq. 6-9)."""
-    from rfl_plant_sim.common.paths import package_data_dir
-
     return package_data_dir("rfl_plant_sim", "config") / "paper_model.yaml"

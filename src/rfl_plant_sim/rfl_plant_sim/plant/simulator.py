@@ -1,11 +1,12 @@
 """Discrete-time plant simulator: the one stepping rule shared by the plant node, the offline
 closed-loop simulator, training-data generation and bag replay.
 
-Timing convention (SPEC §1): sample k is taken at ``t_k = k * dt``. The measurement of sample k
-is ``y(k) = C x(k)`` (plus optional noise and quantisation) and the rates published with it are
-the output derivatives from the left, ``ydot(k) = C (A x(k) + B u(k-1))``, where ``u(k-1)`` is
-the voltage applied over the previous sample. After the command ``u(k)`` arrives the state
-advances one sample with the model's integrator: ``x(k+1) = Ad x(k) + Bd sat(u(k))``.
+Timing convention (docs/conventions.md, Sample timing): sample k is taken at ``t_k = k * dt``.
+The measurement of sample k is ``y(k) = C x(k)`` (plus optional noise and quantisation) and the
+rates published with it are the output derivatives from the left,
+``ydot(k) = C (A x(k) + B u(k-1))``, where ``u(k-1)`` is the voltage applied over the previous
+sample. After the command ``u(k)`` arrives the state advances one sample with the model's
+integrator: ``x(k+1) = Ad x(k) + Bd sat(u(k))``.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from rfl_plant_sim.plant.limits import SATURATION_V
 from rfl_plant_sim.plant.model import PlantModel
 
 __all__ = ["PlantSample", "PlantSimulator", "simulate_open_loop"]
@@ -70,7 +72,7 @@ class PlantSimulator:
     def __init__(
         self,
         model: PlantModel,
-        saturation_v: float = 10.0,
+        saturation_v: float = SATURATION_V,
         initial_state: FloatArray | None = None,
         noise_std_deg: float = 0.0,
         noise_seed: int | None = None,
@@ -119,7 +121,7 @@ class PlantSimulator:
         return PlantSample(self.k, *self.measure_values())
 
     def measure_values(self) -> tuple[float, float, float, float, float]:
-        """:meth:`measure` without the dataclass (the offline loop's fast path, issue 5):
+        """:meth:`measure` without the dataclass (the offline loop's fast path):
         ``(theta, alpha, theta_rate, alpha_rate, u_prev)`` of the current sample.
         """
         C = self.model.C
@@ -162,7 +164,7 @@ class PlantSimulator:
 def simulate_open_loop(
     model: PlantModel,
     voltage_v: FloatArray,
-    saturation_v: float = 10.0,
+    saturation_v: float = SATURATION_V,
     initial_state: FloatArray | None = None,
     integrator: str | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:

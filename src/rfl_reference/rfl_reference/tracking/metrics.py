@@ -1,4 +1,4 @@
-"""Closed-loop tracking metrics for one RFL run (SPEC section 6, paper section 3.4-3.5).
+"""Closed-loop tracking metrics for one RFL run (docs/metrics.md; paper section 3.4-3.5).
 
 Pure numerics (numpy only): the caller hands over the sampled signals of one
 run, already in degrees and on one common time base, and gets back a frozen
@@ -68,16 +68,18 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from rfl_plant_sim.common.errors import RflError
+from rfl_plant_sim.common.numeric import as_finite_1d
 from rfl_reference.tracking.criteria import ACCEPTANCE
 
 __all__ = [
-    'ACCEPTANCE',
+    'ESS_WINDOW_S',
+    'SETTLING_BAND',
+    'STEP_TOL_DEG',
     'MetricsError',
     'RunMetrics',
     'Step',
     'StepSegment',
-    'SETTLING_BAND',
-    'ESS_WINDOW_S',
     'compute_metrics',
     'find_steps',
 ]
@@ -89,12 +91,18 @@ SETTLING_BAND: float = 0.02
 #: Length of the window at the end of each plateau over which e_ss is averaged, s.
 ESS_WINDOW_S: float = 1.0
 
+#: Default step detection threshold, deg: ignores the round-off of a rad -> deg conversion.
+STEP_TOL_DEG: float = 1e-9
+
+# Timing tolerance of the e_ss window, in sample periods (half a sample).
+_ESS_WINDOW_SLACK = 0.5
+
 # Tolerated relative mismatch between dt_s and the median spacing of t_s. Catches unit
 # mistakes (ms vs s) and wrong rates while accepting the jitter of a real-time bag.
 _DT_REL_TOL = 0.25
 
 
-class MetricsError(ValueError):
+class MetricsError(RflError):
     """Invalid input to the metrics functions (bad shapes, values or a flat reference)."""
 
 
@@ -165,7 +173,8 @@ class StepSegment:
             'r_to_deg': float(self.r_to_deg),
             'step_deg': float(self.step_deg),
             'overshoot_pct': float(self.overshoot_pct),
-            'settling_time_s': None if self.settling_time_s is None else float(self.settling_time_s),
+            'settling_time_s': (
+                None if self.settling_time_s is None else float(self.settling_time_s)),
             'ess_deg': float(self.ess_deg),
         }
 
@@ -236,7 +245,8 @@ class RunMetrics:
             'iae': float(self.iae),
             'itae': float(self.itae),
             'overshoot_pct': float(self.overshoot_pct),
-            'settling_time_s': None if self.settling_time_s is None else float(self.settling_time_s),
+            'settling_time_s': (
+                None if self.settling_time_s is None else float(self.settling_time_s)),
             'ess_deg': float(self.ess_deg),
             'alpha_min_deg': float(self.alpha_min_deg),
             'alpha_max_deg': float(self.alpha_max_deg),
@@ -249,22 +259,6 @@ class RunMetrics:
 
 
 # --------------------------------------------------------------------------- validation
-
-def _as_1d(name: str, x: ArrayLike) -> NDArray[np.float64]:
-    """Convert ``x`` to a finite 1-D float array or raise MetricsError naming ``name``."""
-    try:
-        a = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise MetricsError(f'{name} is not a numeric array: {exc}') from None
-    if a.ndim != 1:
-        raise MetricsError(f'{name} must be 1-D, got shape {a.shape}')
-    bad = ~np.isfinite(a)
-    if bad.any():
-        first = int(np.flatnonzero(bad)[0])
-        raise MetricsError(
-            f'{name} holds {int(bad.sum())} non-finite value(s), first {a[first]} at index {first}')
-    return a
-
 
 def _check_lengths(arrays: Sequence[tuple[str, NDArray[np.float64]]]) -> int:
     """Return the common length of ``arrays`` (>= 2) or raise MetricsError naming the sizes."""
@@ -285,7 +279,8 @@ def _check_time(t: NDArray[np.float64]) -> None:
     if bad.size:
         k = int(bad[0]) + 1
         raise MetricsError(
-            f't_s must be strictly increasing, got t_s[{k}]={t[k]!r} after t_s[{k - 1}]={t[k - 1]!r}')
+            f't_s must be strictly increasing, got t_s[{k}]={t[k]!r} '
+            f'after t_s[{k - 1}]={t[k - 1]!r}')
 
 
 def _check_tol(tol_deg: float) -> float:
@@ -297,7 +292,9 @@ def _check_tol(tol_deg: float) -> float:
 
 # --------------------------------------------------------------------------- steps
 
-def find_steps(t_s: ArrayLike, ref_deg: ArrayLike, tol_deg: float = 1e-9) -> list[Step]:
+def find_steps(
+    t_s: ArrayLike, ref_deg: ArrayLike, tol_deg: float = STEP_TOL_DEG
+) -> list[Step]:
     """Find the instants where a piecewise-constant reference changes level.
 
     Parameters
@@ -323,8 +320,8 @@ def find_steps(t_s: ArrayLike, ref_deg: ArrayLike, tol_deg: float = 1e-9) -> lis
         On unequal lengths, fewer than 2 samples, non-finite values, a
         non-increasing time vector or a negative ``tol_deg``.
     """
-    t = _as_1d('t_s', t_s)
-    r = _as_1d('ref_deg', ref_deg)
+    t = as_finite_1d('t_s', t_s, error=MetricsError)
+    r = as_finite_1d('ref_deg', ref_deg, error=MetricsError)
     _check_lengths([('t_s', t), ('ref_deg', r)])
     _check_time(t)
     tol = _check_tol(tol_deg)
@@ -354,7 +351,7 @@ def _segment(t: NDArray[np.float64], theta: NDArray[np.float64], ref: NDArray[np
         settling = float(tt[outside[-1] + 1] - tt[0])
 
     # hold intervals [t_k, t_k + Ts) inside the last ESS_WINDOW_S of the plateau
-    t_from = tt[-1] + dt - ESS_WINDOW_S - 0.5 * dt
+    t_from = tt[-1] + dt - ESS_WINDOW_S - _ESS_WINDOW_SLACK * dt
     win = tt >= t_from
     ess = float(np.mean(ref[i0:end][win] - th[win]))
 
@@ -368,9 +365,9 @@ def _segment(t: NDArray[np.float64], theta: NDArray[np.float64], ref: NDArray[np
 
 def compute_metrics(t_s: ArrayLike, theta_deg: ArrayLike, alpha_deg: ArrayLike,
                     ref_deg: ArrayLike, dt_s: float, *,
-                    tol_deg: float = 1e-9,
+                    tol_deg: float = STEP_TOL_DEG,
                     acceptance: Mapping[str, float] | None = None) -> RunMetrics:
-    """Compute the SPEC section 6 metrics of one closed-loop run.
+    """Compute the tracking metrics of one closed-loop run (docs/metrics.md).
 
     Parameters
     ----------
@@ -411,10 +408,10 @@ def compute_metrics(t_s: ArrayLike, theta_deg: ArrayLike, alpha_deg: ArrayLike,
     The sums assume uniform sampling at ``dt_s``; dropped samples of a
     real-time bag are simply missing from them.
     """
-    t = _as_1d('t_s', t_s)
-    theta = _as_1d('theta_deg', theta_deg)
-    alpha = _as_1d('alpha_deg', alpha_deg)
-    ref = _as_1d('ref_deg', ref_deg)
+    t = as_finite_1d('t_s', t_s, error=MetricsError)
+    theta = as_finite_1d('theta_deg', theta_deg, error=MetricsError)
+    alpha = as_finite_1d('alpha_deg', alpha_deg, error=MetricsError)
+    ref = as_finite_1d('ref_deg', ref_deg, error=MetricsError)
     n = _check_lengths([('t_s', t), ('theta_deg', theta), ('alpha_deg', alpha), ('ref_deg', ref)])
     _check_time(t)
     try:
@@ -430,7 +427,8 @@ def compute_metrics(t_s: ArrayLike, theta_deg: ArrayLike, alpha_deg: ArrayLike,
     if acceptance is not None:
         unknown = sorted(set(acceptance) - set(ACCEPTANCE))
         if unknown:
-            raise MetricsError(f'unknown acceptance key(s) {unknown}, expected {sorted(ACCEPTANCE)}')
+            raise MetricsError(
+                f'unknown acceptance key(s) {unknown}, expected {sorted(ACCEPTANCE)}')
         crit.update({k: float(v) for k, v in acceptance.items()})
 
     steps = find_steps(t, ref, tol_deg)

@@ -1,0 +1,156 @@
+"""Closed loops of many plants at once, without ROS.
+
+:func:`simulate_batch` steps P closed loops together: a :class:`BatchPlant` (each plant its own
+model, saturation, noise seed and quantisation), one policy evaluated on a (P, L) block of
+regressors, each loop its own reference and its own computation delay. Per loop it follows the
+rule of the single closed loop (:func:`rfl_inverse_controller.loop.simulate.simulate_closed_loop`)
+and so of the lock-step graph: measure sample k, compute ``u(k)`` from the window, apply it
+(``delay_samples`` later, 0 V before), step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rfl_inverse_controller.policy.batched import BatchControllerCore
+from rfl_inverse_controller.policy.regressor import RegressorSpec
+from rfl_plant_sim.common.records import RunRecord
+from rfl_plant_sim.plant.batch import BatchPlant
+from rfl_reference.scenarios import Scenario, seconds_to_ns
+
+__all__ = ["BatchRecord", "reference_samples", "simulate_batch"]
+
+FloatArray = NDArray[np.float64]
+
+
+def reference_samples(scenario: Scenario, dt_s: float, count: int) -> FloatArray:
+    """``theta_ref`` of ``scenario`` at samples ``0 .. count-1``, deg."""
+    dt_ns = seconds_to_ns(dt_s)
+    return np.array([scenario.value_at_ns(k * dt_ns) for k in range(count)], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class BatchRecord:
+    """The samples of P closed loops over N samples; every array is (P, N).
+
+    ``command_v`` is what each controller computed at sample k; ``u_prev_v`` what its plant
+    applied over the sample before (saturated, delayed).
+    """
+
+    t_s: FloatArray
+    theta_deg: FloatArray
+    alpha_deg: FloatArray
+    theta_rate_deg_s: FloatArray
+    alpha_rate_deg_s: FloatArray
+    u_prev_v: FloatArray
+    command_v: FloatArray
+    ref_deg: FloatArray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        shape = self.theta_deg.shape
+        for name in ("alpha_deg", "theta_rate_deg_s", "alpha_rate_deg_s", "u_prev_v",
+                     "command_v", "ref_deg"):
+            if getattr(self, name).shape != shape:
+                raise ValueError(f"{name} has shape {getattr(self, name).shape}, expected {shape}")
+        if self.t_s.shape != shape[1:]:
+            raise ValueError(f"t_s has shape {self.t_s.shape}, expected {shape[1:]}")
+
+    @property
+    def size(self) -> int:
+        """How many loops."""
+        return int(self.theta_deg.shape[0])
+
+    def record(self, i: int) -> RunRecord:
+        """Loop ``i`` as a :class:`RunRecord`, the form every analysis takes."""
+        return RunRecord(
+            t_s=self.t_s.copy(),
+            theta_deg=self.theta_deg[i].copy(),
+            alpha_deg=self.alpha_deg[i].copy(),
+            theta_rate_deg_s=self.theta_rate_deg_s[i].copy(),
+            alpha_rate_deg_s=self.alpha_rate_deg_s[i].copy(),
+            u_prev_v=self.u_prev_v[i].copy(),
+            command_v=self.command_v[i].copy(),
+            ref_deg=self.ref_deg[i].copy(),
+            meta=dict(self.meta),
+        )
+
+
+def simulate_batch(
+    plant: BatchPlant,
+    policy: Callable[[FloatArray], FloatArray],
+    spec: RegressorSpec,
+    reference_deg: FloatArray,
+    samples: int,
+    delay_samples: Sequence[int] | NDArray[np.int64] | int = 0,
+    progress: Callable[[int], None] | None = None,
+) -> BatchRecord:
+    """Run P closed loops for ``samples`` samples.
+
+    Parameters
+    ----------
+    plant
+        The P plants; reset before the run.
+    policy
+        Maps a (P, L) block of regressors to (P,) voltages (e.g. ``NumpyOnnxPolicy.batch``).
+    spec
+        The policy's regressor.
+    reference_deg
+        (P, samples + spec.max_lead) or (samples + spec.max_lead,) for one reference shared by
+        every loop, deg.
+    delay_samples
+        Computation delay per loop (or one for all): the command computed at sample k is
+        applied over sample ``k + delay``, 0 V before.
+    progress
+        Called with the number of samples done, every few thousand samples.
+    """
+    size, lead = plant.size, spec.max_lead
+    ref = np.asarray(reference_deg, dtype=np.float64)
+    if ref.ndim == 1:
+        ref = np.broadcast_to(ref, (size, ref.size))
+    if ref.shape != (size, samples + lead):
+        raise ValueError(
+            f"reference_deg must have shape {(size, samples + lead)}, got {ref.shape}"
+        )
+    delays = np.broadcast_to(np.asarray(delay_samples, dtype=np.int64), (size,))
+    if np.any(delays < 0):
+        raise ValueError(f"delay_samples must be >= 0, got {delays.min()}")
+    core = BatchControllerCore(policy, spec, plant.dt, size)
+    plant.reset()
+    out = {name: np.empty((size, samples)) for name in
+           ("theta", "alpha", "theta_rate", "alpha_rate", "u_prev", "command")}
+    rows = np.arange(size)
+    depth = int(delays.max()) + 1
+    pending = np.zeros((depth, size))  # ring of computed commands; slot k % depth
+    for k in range(samples):
+        y, ydot = plant.measure()
+        out["theta"][:, k] = y[:, 0]
+        out["alpha"][:, k] = y[:, 1]
+        out["theta_rate"][:, k] = ydot[:, 0]
+        out["alpha_rate"][:, k] = ydot[:, 1]
+        out["u_prev"][:, k] = plant.u_prev_v
+        u = core.step(y, ydot, plant.u_prev_v, ref[:, k : k + lead + 1])
+        out["command"][:, k] = u
+        if depth > 1:
+            pending[k % depth] = u
+            late = k - delays
+            u = np.where(late >= 0, pending[late % depth, rows], 0.0)
+        plant.step(u)
+        if progress is not None and (k + 1) % 4096 == 0:
+            progress(k + 1)
+    return BatchRecord(
+        t_s=np.arange(samples) * (seconds_to_ns(plant.dt) / 1e9),
+        theta_deg=out["theta"],
+        alpha_deg=out["alpha"],
+        theta_rate_deg_s=out["theta_rate"],
+        alpha_rate_deg_s=out["alpha_rate"],
+        u_prev_v=out["u_prev"],
+        command_v=out["command"],
+        ref_deg=np.ascontiguousarray(ref[:, :samples]),
+        meta={"source": "offline-batch"},
+    )

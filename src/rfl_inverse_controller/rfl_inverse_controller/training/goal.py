@@ -1,0 +1,147 @@
+"""Offline closed-loop metrics of an exported controller and its check against the goal.
+
+:func:`closed_loop_metrics` runs a controller offline on the paper's scenarios with
+:func:`~rfl_inverse_controller.loop.simulate.simulate_closed_loop` (the same trajectories as the
+lock-step graph) and reports the tracking metrics of docs/metrics.md;
+:func:`goal_check` compares them with the nominal goal
+(:data:`rfl_reference.tracking.criteria.GOAL`), the IAE against the shipped LQR's;
+:func:`goal_metrics_record` is the form a trained controller's sidecar stores as ``metrics``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.regressor import RegressorSpec
+from rfl_plant_sim.plant.limits import SATURATION_V
+from rfl_plant_sim.plant.model import PlantModel
+from rfl_plant_sim.plant.simulator import PlantSimulator
+from rfl_reference.scenarios import PAPER_SCENARIOS, load_scenario
+from rfl_reference.tracking.criteria import GOAL
+from rfl_reference.tracking.metrics import compute_metrics
+
+__all__ = [
+    "LQR_IAE_REFERENCE",
+    "OFFLINE_SOURCE",
+    "closed_loop_metrics",
+    "goal_check",
+    "goal_metrics_record",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: IAE of the shipped LQR (load_policy('lqr')) on the default scenarios, deg*s (measured).
+LQR_IAE_REFERENCE: dict[str, float] = {
+    "step": 15.04,
+    "variable_periodic_step": 117.28,
+    "constant_periodic_step": 172.94,
+}
+
+#: Where the metrics of :func:`closed_loop_metrics` come from (recorded in sidecars).
+OFFLINE_SOURCE = (
+    f"offline closed loop (simulate_closed_loop == lock-step graph), Euler, {SATURATION_V:g} V"
+)
+
+
+def closed_loop_metrics(
+    policy: Callable[[FloatArray], float],
+    spec: RegressorSpec,
+    model: PlantModel,
+    scenarios: Sequence[str] = PAPER_SCENARIOS,
+    saturation_v: float = SATURATION_V,
+) -> dict[str, dict[str, Any]]:
+    """Tracking metrics (docs/metrics.md) of offline closed-loop runs, per scenario.
+
+    Parameters
+    ----------
+    policy
+        Maps one regressor vector to a voltage, V.
+    spec
+        The policy's regressor.
+    model
+        The plant.
+    scenarios
+        Names of the shipped scenarios to run.
+    saturation_v
+        Amplifier limit, V.
+
+    Returns
+    -------
+    dict
+        Per scenario: ``settling_time_s`` (s, worst plateau, None if one never settles),
+        ``overshoot_pct`` (%), ``ess_deg``, ``alpha_peak_deg``, ``alpha_range_deg`` (deg),
+        ``iae`` (deg s), ``rmse_deg`` (deg), ``itae`` (deg s^2), ``u_max_v`` (largest |command|,
+        V) and ``step_settling_s`` (the per-step settling times, s).
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for name in scenarios:
+        rec = simulate_closed_loop(
+            PlantSimulator(model, saturation_v=saturation_v), policy, spec, load_scenario(name)
+        )
+        m = compute_metrics(rec.t_s, rec.theta_deg, rec.alpha_deg, rec.ref_deg, model.dt)
+        d = m.to_dict()
+        out[name] = {
+            "settling_time_s": d["settling_time_s"],
+            "overshoot_pct": d["overshoot_pct"],
+            "ess_deg": d["ess_deg"],
+            "alpha_peak_deg": d["alpha_peak_deg"],
+            "alpha_range_deg": [d["alpha_min_deg"], d["alpha_max_deg"]],
+            "iae": d["iae"],
+            "rmse_deg": d["rmse_deg"],
+            "itae": d["itae"],
+            "u_max_v": float(np.max(np.abs(rec.command_v))),
+            "step_settling_s": [s["settling_time_s"] for s in d["steps"]],
+        }
+    return out
+
+
+def goal_check(
+    metrics: Mapping[str, Mapping[str, Any]],
+    lqr_iae: Mapping[str, float] | None = None,
+    goal: Mapping[str, float] = GOAL,
+) -> dict[str, dict[str, bool]]:
+    """Per scenario, which points of the goal hold (``all`` = every one).
+
+    Parameters
+    ----------
+    metrics
+        :func:`closed_loop_metrics` (or the same keys from a recorded run), per scenario.
+    lqr_iae
+        The LQR's IAE per scenario, deg s (default :data:`LQR_IAE_REFERENCE`); a scenario
+        without one gets no ``iae`` point.
+    goal
+        The thresholds (:data:`rfl_reference.tracking.criteria.GOAL`).
+    """
+    lqr_iae = LQR_IAE_REFERENCE if lqr_iae is None else lqr_iae
+    out: dict[str, dict[str, bool]] = {}
+    for name, m in metrics.items():
+        ts = m["settling_time_s"]
+        checks = {
+            "settling": ts is not None and ts <= goal["settling_time_s"],
+            "overshoot": m["overshoot_pct"] <= goal["overshoot_pct"],
+            "ess": abs(m["ess_deg"]) <= goal["ess_deg"],
+            "alpha": m["alpha_peak_deg"] < goal["alpha_peak_deg"],
+        }
+        if name in lqr_iae:
+            checks["iae"] = m["iae"] <= goal["iae_ratio_to_lqr"] * lqr_iae[name]
+        checks["all"] = all(checks.values())
+        out[name] = checks
+    return out
+
+
+def goal_metrics_record(runs: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """The sidecar's ``metrics``: the offline runs of :func:`closed_loop_metrics` and their goal
+    check.
+    """
+    return {
+        "source": OFFLINE_SOURCE,
+        "scenarios": dict(runs),
+        "lqr_iae": dict(LQR_IAE_REFERENCE),
+        "goal": dict(GOAL),
+        "goal_check": goal_check(runs),
+    }

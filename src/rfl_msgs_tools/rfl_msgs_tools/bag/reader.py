@@ -1,0 +1,154 @@
+"""Reading bags: open one, iterate its messages, or read a run into analysis units.
+
+:func:`read_run` turns a recorded run into a :class:`~rfl_plant_sim.common.records.RunRecord`
+in deg, deg/s and V (docs/conventions.md, Units).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rfl_msgs_tools.bag.errors import BagError, damaged_bag
+from rfl_msgs_tools.bag.format import NS_PER_S, RFL_TOPIC_TYPES, stamp_ns, typestore
+from rfl_plant_sim.common.records import RunRecord
+from rfl_plant_sim.common.wire import (
+    DEG_PER_RAD,
+    JOINT_STATES_TOPIC,
+    REFERENCE_TOPIC,
+    VOLTAGE_TOPIC,
+)
+
+__all__ = ["iter_messages", "open_reader", "read_run"]
+
+
+def open_reader(path: Path) -> Any:
+    """An opened rosbags ``AnyReader`` of the bag ``path``; the caller closes it.
+
+    Raises
+    ------
+    BagError
+        The bag does not exist or does not open (e.g. a recorder killed before its footer:
+        the message points to ``rfl bag repair``).
+    """
+    from rosbags.highlevel import AnyReader
+
+    if not path.exists():
+        raise BagError(f"{path}: bag not found")
+    try:
+        reader = AnyReader([path], default_typestore=typestore())
+        reader.open()
+    except Exception as exc:  # rosbags raises several reader error types
+        raise BagError(
+            f"{path}: not a readable rosbag2 bag ({exc}); "
+            f"if its recorder was killed, try 'rfl bag repair {path}'"
+        ) from exc
+    return reader
+
+
+def iter_messages(path: str | Path, topics: list[str]) -> Iterator[tuple[str, int, Any]]:
+    """Yield ``(topic, log_time_ns, message)`` for the given topics, in log-time order."""
+    path = Path(path)
+    reader = open_reader(path)
+    try:
+        conns = [c for c in reader.connections if c.topic in topics]
+        for conn, t_ns, raw in reader.messages(connections=conns):
+            yield conn.topic, t_ns, reader.deserialize(raw, conn.msgtype)
+    except Exception as exc:  # a damaged chunk or message: rosbags raises many types
+        raise damaged_bag(path, exc) from exc
+    finally:
+        reader.close()
+
+
+def _require_topics(path: Path, reader: Any, needed: dict[str, str]) -> None:
+    present = {c.topic: c.msgtype for c in reader.connections}
+    for topic, msgtype in needed.items():
+        if topic not in present:
+            raise BagError(f"{path}: no topic {topic} ({msgtype}) in the bag")
+        if present[topic] != msgtype:
+            raise BagError(f"{path}: topic {topic} has type {present[topic]}, expected {msgtype}")
+
+
+def read_run(path: str | Path, require_reference: bool = False) -> RunRecord:
+    """Read a closed-loop (or open-loop) run from a bag into analysis units.
+
+    Samples are the ``/rfl/joint_states`` messages ordered by header stamp, with times relative
+    to the first one. The reference is the ``/rfl/reference`` sample applying at each sample
+    time (zero-order hold of the stamped samples). ``command_v`` is the k-th ``/rfl/voltage``
+    message where the bag holds one per sample, else the applied voltage.
+    """
+    path = Path(path)
+    reader = open_reader(path)
+    try:
+        needed = {JOINT_STATES_TOPIC: RFL_TOPIC_TYPES[JOINT_STATES_TOPIC]}
+        if require_reference:
+            needed[REFERENCE_TOPIC] = RFL_TOPIC_TYPES[REFERENCE_TOPIC]
+        _require_topics(path, reader, needed)
+        present = {c.topic: c.msgtype for c in reader.connections}
+        states: list[tuple[int, tuple[float, ...]]] = []
+        refs: list[tuple[int, float]] = []
+        volts: list[float] = []
+        for conn, _t, raw in reader.messages(
+            connections=[c for c in reader.connections if c.topic in RFL_TOPIC_TYPES]
+        ):
+            if present[conn.topic] != RFL_TOPIC_TYPES[conn.topic]:
+                continue
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == JOINT_STATES_TOPIC:
+                stamp = stamp_ns(msg)
+                if len(msg.position) < 2 or len(msg.velocity) < 2 or len(msg.effort) < 1:
+                    raise BagError(f"{path}: a {JOINT_STATES_TOPIC} message lacks base/tip fields")
+                states.append(
+                    (
+                        stamp,
+                        (
+                            msg.position[0],
+                            msg.position[1],
+                            msg.velocity[0],
+                            msg.velocity[1],
+                            msg.effort[0],
+                        ),
+                    )
+                )
+            elif conn.topic == REFERENCE_TOPIC:
+                refs.append((stamp_ns(msg), msg.position[0]))
+            elif conn.topic == VOLTAGE_TOPIC:
+                volts.append(float(msg.data))
+    except BagError:
+        raise
+    except Exception as exc:  # a damaged chunk or message: rosbags raises many types
+        raise damaged_bag(path, exc) from exc
+    finally:
+        reader.close()
+    if len(states) < 2:
+        raise BagError(f"{path}: {len(states)} {JOINT_STATES_TOPIC} messages; need at least 2")
+    states.sort(key=lambda s: s[0])
+    stamps = np.array([s[0] for s in states], dtype=np.int64)
+    data = np.array([s[1] for s in states], dtype=np.float64)
+    ref = np.full(stamps.size, math.nan)
+    if refs:
+        refs.sort(key=lambda r: r[0])
+        r_stamps = np.array([r[0] for r in refs], dtype=np.int64)
+        r_vals = np.array([r[1] for r in refs]) * DEG_PER_RAD
+        idx = np.searchsorted(r_stamps, stamps, side="right") - 1
+        ok = idx >= 0
+        ref[ok] = r_vals[idx[ok]]
+    elif require_reference:
+        raise BagError(f"{path}: no {REFERENCE_TOPIC} messages")
+    applied = np.append(data[1:, 4], math.nan)
+    command = np.array(volts) if len(volts) == stamps.size else applied
+    return RunRecord(
+        t_s=(stamps - stamps[0]) / NS_PER_S,
+        theta_deg=data[:, 0] * DEG_PER_RAD,
+        alpha_deg=data[:, 1] * DEG_PER_RAD,
+        theta_rate_deg_s=data[:, 2] * DEG_PER_RAD,
+        alpha_rate_deg_s=data[:, 3] * DEG_PER_RAD,
+        u_prev_v=data[:, 4],
+        command_v=command,
+        ref_deg=ref,
+        meta={"source": str(path), "first_stamp_ns": int(stamps[0])},
+    )

@@ -1,0 +1,307 @@
+"""The analyses of bags and controllers: ``rfl metrics``, ``bibo``, ``identify``, ``excite``,
+``certificate`` and ``robustness``.
+
+The analysis modules load only when their command runs (scipy and onnx take a second to import):
+an option left out leaves the analysis' own default in place.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from typing import Any
+
+from rfl_msgs_tools.cli.output import write_json
+from rfl_plant_sim.common.errors import RflError
+from rfl_plant_sim.common.exit_codes import EXIT_OK
+from rfl_plant_sim.plant.limits import NOMINAL_DT_S, SATURATION_V
+
+__all__ = ["EXCITE_NOISE_DEG", "EXCITE_SECONDS", "add_parser", "parse_orders",
+           "parse_sweep_values"]
+
+#: Default length of an ``rfl excite`` record, s ...
+EXCITE_SECONDS = 120.0
+#: ... and its measurement noise (standard deviation on theta and alpha), deg.
+EXCITE_NOISE_DEG = 0.01
+
+
+def add_parser(sub: Any) -> None:
+    """Add ``metrics``, ``bibo``, ``identify``, ``excite``, ``certificate`` and ``robustness``."""
+    p = sub.add_parser("metrics", help="tracking metrics of a closed-loop bag (docs/metrics.md)")
+    p.add_argument("bag")
+    p.add_argument("--json", default=None, help="write the metrics JSON here")
+    p.add_argument("--dt", type=float, default=NOMINAL_DT_S, help="sample period, s")
+    p.set_defaults(func=_cmd_metrics)
+
+    p = sub.add_parser("bibo", help="fit G(z) theta_ref -> theta of a closed-loop bag")
+    p.add_argument("bag")
+    p.add_argument("--json", default=None)
+    p.add_argument("--plot", default=None, help="unit-circle pole plot PNG")
+    p.add_argument("--na", type=int, default=None)
+    p.add_argument("--nb", type=int, default=None)
+    p.add_argument("--delay", type=int, default=None)
+    p.add_argument("--dt", type=float, default=NOMINAL_DT_S)
+    p.set_defaults(func=_cmd_bibo)
+
+    p = sub.add_parser("identify", help="prediction-error identification of orders 2-6 from a bag")
+    p.add_argument("bag")
+    p.add_argument("--json", default=None)
+    p.add_argument("--orders", default=None)
+    p.add_argument("--split", type=float, default=None, help="identification fraction (time)")
+    p.add_argument("--discretization", choices=("euler", "zoh"), default="euler")
+    p.add_argument("--model-out", default=None, help="write the selected model (plant format)")
+    p.add_argument("--plot", default=None, help="validation PNG, measured vs simulated")
+    p.set_defaults(func=_cmd_identify)
+
+    p = sub.add_parser("excite", help="open-loop excitation bag of the plant (identification data)")
+    p.add_argument("--signal", choices=("prbs", "random_step"), default="prbs",
+                   help="pseudo-random square voltage (paper 2.3) or the 2 s random steps (2.4)")
+    p.add_argument("--seconds", type=float, default=EXCITE_SECONDS)
+    p.add_argument("--noise-deg", type=float, default=EXCITE_NOISE_DEG,
+                   help="measurement noise sigma, deg")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--model", default=None)
+    p.add_argument("--compression", choices=("none", "zstd"), default="zstd")
+    p.add_argument("--arrays", default=None, help="also save the signals and regressor (.npz)")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_cmd_excite)
+
+    p = sub.add_parser("robustness", help="sweeps of plant perturbations for fixed controllers")
+    p.add_argument("--controllers", nargs="+", required=True, help="shipped names or paths")
+    p.add_argument("--out", required=True, help="folder for robustness.json, .md and PNGs")
+    p.add_argument("--scenario", default="step")
+    p.add_argument("--scenarios-file", default=None)
+    p.add_argument("--sweeps", nargs="+", default=None,
+                   help="flex_frequency flex_damping input_gain noise delay saturation (all)")
+    p.add_argument("--values", action="append", default=None, metavar="SWEEP=V1,V2",
+                   help="override a sweep's values, e.g. delay=0,1,2,3,4 (repeatable)")
+    p.add_argument("--duration", type=float, default=None, help="s (default: the scenario's)")
+    p.add_argument("--model", default=None, help="nominal plant model YAML (default: paper)")
+    p.add_argument("--noise-seed", type=int, default=0)
+    p.add_argument("--no-linear", action="store_true", help="skip the per-point certificate")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_robustness)
+
+    p = sub.add_parser("certificate", help="local stability certificate of a controller")
+    p.add_argument("--controller", required=True, help="shipped name or path")
+    p.add_argument("--theta-ref", type=float, default=None,
+                   help="operating point: the constant reference, deg (step final value)")
+    p.add_argument("--origin", action="store_true", help="also certify at theta_ref = 0")
+    p.add_argument("--delay", type=int, default=0, help="computation delay, samples")
+    p.add_argument("--jacobian", choices=("auto", "analytic", "fd"), default="auto")
+    p.add_argument("--saturation", type=float, default=SATURATION_V, help="amplifier limit, V")
+    p.add_argument("--model", default=None, help="plant model YAML (default: paper model)")
+    p.add_argument("--json", default=None, help="write the certificate JSON here (- = stdout)")
+    p.set_defaults(func=_cmd_certificate)
+
+
+def parse_orders(text: str) -> list[int]:
+    """``2-6`` or ``2,4,5`` -> a list of model orders.
+
+    Raises
+    ------
+    RflError
+        Not of either form, or an order below 1.
+    """
+    try:
+        if "-" in text:
+            low, high = (int(v) for v in text.split("-", 1))
+            orders = list(range(low, high + 1))
+        else:
+            orders = [int(v) for v in text.split(",")]
+    except ValueError as exc:
+        raise RflError(f"--orders must look like 2-6 or 2,4, got {text!r}") from exc
+    if not orders or min(orders) < 1:
+        raise RflError(f"--orders must name positive orders, got {text!r}")
+    return orders
+
+
+def parse_sweep_values(items: Sequence[str] | None) -> dict[str, list[float]]:
+    """``["delay=0,1,2", "noise=0,0.2"]`` -> ``{"delay": [0, 1, 2], "noise": [0, 0.2]}``.
+
+    Raises
+    ------
+    RflError
+        An item without ``=`` or with a value that is not a number.
+    """
+    out: dict[str, list[float]] = {}
+    for item in items or []:
+        name, sep, text = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out[name.strip()] = [float(v) for v in text.split(",") if v.strip()]
+        except ValueError as exc:
+            raise RflError(f"--values must look like delay=0,1,2, got {item!r}") from exc
+    return out
+
+
+def _given(**options: Any) -> dict[str, Any]:
+    """The options given on the command line (the others keep the analysis' defaults)."""
+    return {name: value for name, value in options.items() if value is not None}
+
+
+def _cmd_metrics(args: argparse.Namespace) -> int:
+    from rfl_msgs_tools.bag import read_run
+    from rfl_reference.tracking.metrics import compute_metrics
+
+    record = read_run(args.bag, require_reference=True)
+    m = compute_metrics(
+        record.t_s, record.theta_deg, record.alpha_deg, record.ref_deg, args.dt
+    )
+    if args.json:
+        write_json(args.json, m.to_dict())
+    print(
+        f"{args.bag}: RMSE {m.rmse_deg:.3f} deg, IAE {m.iae:.3f}, ITAE {m.itae:.3f}, "
+        f"overshoot {m.overshoot_pct:.2f} %, settling "
+        + (f"{m.settling_time_s:.3f} s" if m.settling_time_s is not None else "never")
+        + f", e_ss {m.ess_deg:.4f} deg, alpha [{m.alpha_min_deg:.2f}, {m.alpha_max_deg:.2f}]"
+        + f" deg, criteria {'met' if m.meets_criteria['all'] else 'not met'}"
+    )
+    return EXIT_OK
+
+
+def _cmd_bibo(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from rfl_msgs_tools.analysis.bibo import fit_bibo
+    from rfl_msgs_tools.bag import read_run
+
+    record = read_run(args.bag, require_reference=True)
+    ok = np.isfinite(record.ref_deg)
+    result = fit_bibo(record.ref_deg[ok], record.theta_deg[ok], args.dt,
+                      **_given(na=args.na, nb=args.nb, delay=args.delay))
+    if args.json:
+        write_json(args.json, result.to_dict())
+    if args.plot:
+        from rfl_msgs_tools.present.plots import plot_poles
+
+        plot_poles(result.poles, args.plot, title=str(args.bag))
+    mags = ", ".join(f"{m:.4f}" for m in result.pole_magnitudes)
+    print(
+        f"{args.bag}: G(z) fit {result.fit_pct:.2f} %, |p| = {mags} -> "
+        + ("BIBO stable" if result.bibo_stable else "NOT BIBO stable")
+    )
+    return EXIT_OK
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    import time
+
+    import numpy as np
+
+    from rfl_msgs_tools.analysis.identification import identify
+    from rfl_msgs_tools.bag import read_run
+    from rfl_plant_sim.plant.model import save_model_file
+
+    record = read_run(args.bag)
+    u = record.applied_v[:-1]
+    y = np.column_stack([record.theta_deg, record.alpha_deg])[:-1]
+    dt = float(np.median(np.diff(record.t_s)))
+    start = time.perf_counter()
+    orders = parse_orders(args.orders) if args.orders is not None else None
+    result = identify(u, y, dt, discretization=args.discretization,
+                      progress=lambda line: print(line, flush=True),
+                      **_given(orders=orders, split=args.split))
+    data = result.to_dict()
+    data["bag"] = str(args.bag)
+    data["seconds"] = round(time.perf_counter() - start, 2)
+    if args.json:
+        write_json(args.json, data)
+    chosen = result.selected
+    if args.model_out:
+        save_model_file(chosen.model, args.model_out,
+                        comment=f"identified from {args.bag} (order {chosen.n}) by rfl identify")
+    if args.plot:
+        from rfl_msgs_tools.present.plots import plot_identification
+
+        plot_identification(result, args.plot)
+    print(f"selected order {result.selected_order}: {result.selection_reason}")
+    return EXIT_OK
+
+
+def _cmd_excite(args: argparse.Namespace) -> int:
+    from rfl_inverse_controller.training.data import (
+        open_loop_record,
+        pseudo_random_square_voltage,
+        random_step_voltage,
+    )
+    from rfl_msgs_tools.bag import record_to_bag
+    from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+
+    model = load_model_file(args.model or paper_model_path())
+    if args.signal == "prbs":
+        u = pseudo_random_square_voltage(args.seconds, model.dt, seed=args.seed)
+    else:
+        u = random_step_voltage(args.seconds, model.dt, seed=args.seed)
+    record = open_loop_record(model, u, noise_std_deg=args.noise_deg, noise_seed=args.seed)
+    path = record_to_bag(record, args.out, compression=args.compression)
+    if args.arrays:
+        import numpy as np
+
+        from rfl_inverse_controller.policy.regressor import PAPER_REGRESSOR
+        from rfl_inverse_controller.training.data import inverse_training_set
+
+        X, target = inverse_training_set(record, PAPER_REGRESSOR, model.dt)
+        np.savez_compressed(
+            args.arrays, t_s=record.t_s, theta_deg=record.theta_deg,
+            alpha_deg=record.alpha_deg, theta_rate_deg_s=record.theta_rate_deg_s,
+            alpha_rate_deg_s=record.alpha_rate_deg_s, voltage_v=record.command_v,
+            paper_regressor=X, paper_target_v=target,
+            paper_regressor_labels=np.array(PAPER_REGRESSOR.labels),
+        )
+        print(f"arrays (signals and the eq. 13 regressor, {X.shape[0]} rows) -> {args.arrays}")
+    print(f"{args.signal}: {record.n_samples} samples ({args.seconds:g} s), noise "
+          f"{args.noise_deg:g} deg, seed {args.seed} -> {path}")
+    return EXIT_OK
+
+
+def _cmd_certificate(args: argparse.Namespace) -> int:
+    from rfl_msgs_tools.analysis.certificate import certificate_record
+    from rfl_plant_sim.plant.model import load_model_file
+
+    data = certificate_record(
+        args.controller,
+        include_origin=args.origin,
+        model=load_model_file(args.model) if args.model else None,
+        delay_samples=args.delay,
+        jacobian=args.jacobian,
+        saturation_v=args.saturation,
+        **_given(theta_ref_deg=args.theta_ref),
+    )
+    print(data["summary"])
+    if "origin" in data:
+        print(data["origin"]["summary"])
+    for note in data["notes"]:
+        print(f"  note: {note}")
+    if args.json:
+        write_json(args.json, data)
+    return EXIT_OK
+
+
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    from rfl_msgs_tools.analysis.robustness import run_robustness
+    from rfl_msgs_tools.present.robustness_report import write_robustness
+    from rfl_msgs_tools.present.robustness_tables import summary_table
+    from rfl_plant_sim.plant.model import load_model_file
+
+    result = run_robustness(
+        args.controllers,
+        scenario=args.scenario,
+        sweeps=args.sweeps,
+        values=parse_sweep_values(args.values),
+        model=load_model_file(args.model) if args.model else None,
+        duration_s=args.duration,
+        noise_seed=args.noise_seed,
+        linear=not args.no_linear,
+        scenarios_file=args.scenarios_file,
+        progress=not args.quiet,
+    )
+    paths = write_robustness(result, args.out, plots=not args.no_plots)
+    summary = summary_table(result)
+    print(summary.title)
+    for row in summary.rows:
+        print("  " + " | ".join(row))
+    print(f"wrote {paths['json']}, {paths['markdown']} and {len(paths['figures'])} figures")
+    return EXIT_OK

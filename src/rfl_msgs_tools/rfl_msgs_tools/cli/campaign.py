@@ -1,0 +1,58 @@
+"""``rfl campaign``, ``rfl report`` and ``rfl demo``: controllers x scenarios through the graph,
+and the HTML report of the result.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from rfl_plant_sim.common.exit_codes import EXIT_OK
+
+__all__ = ["DEMO_OUT", "add_parser"]
+
+#: Where ``rfl demo`` writes unless ``--out`` says otherwise.
+DEMO_OUT = "results/demo"
+
+
+def add_parser(sub: Any) -> None:
+    """Add ``campaign``, ``report`` and ``demo`` to the subcommands ``sub``."""
+    p = sub.add_parser("campaign", help="controllers x scenarios through the lock-step graph")
+    p.add_argument("--out", required=True)
+    p.add_argument("--controllers", nargs="+", required=True)
+    p.add_argument("--scenarios", nargs="+", default=None)
+    p.set_defaults(func=_cmd_campaign)
+
+    p = sub.add_parser("report", help="one self-contained HTML page of a campaign folder")
+    p.add_argument("folder")
+    p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("demo", help="the campaign over the shipped defaults, with the report")
+    p.add_argument("--out", default=DEMO_OUT)
+    p.add_argument("--controllers", nargs="+", default=None)
+    p.add_argument("--scenarios", nargs="+", default=None)
+    p.set_defaults(func=_cmd_demo)
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from rfl_msgs_tools.campaign.campaign import run_campaign
+    from rfl_reference.scenarios import PAPER_SCENARIOS
+
+    run_campaign(args.out, args.controllers, args.scenarios or PAPER_SCENARIOS)
+    print((Path(args.out) / "tables.md").read_text())
+    return EXIT_OK
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from rfl_msgs_tools.present.report import render_report
+
+    print(f"wrote {render_report(args.folder)}")
+    return EXIT_OK
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from rfl_msgs_tools.campaign.demo import run_demo
+
+    run_demo(Path(args.out), controllers=args.controllers, scenarios=args.scenarios)
+    return EXIT_OK

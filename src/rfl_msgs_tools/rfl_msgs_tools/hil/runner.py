@@ -1,0 +1,58 @@
+"""``rfl hil``: run plant, reference, controller and recorder as one ROS 2 graph into a bag.
+
+:func:`run_hil` checks a :class:`~rfl_msgs_tools.hil.request.HilRequest` once
+(:meth:`~rfl_msgs_tools.hil.request.HilRequest.resolve`), then runs it in the layout its loop
+options name: every node in this process (:mod:`rfl_msgs_tools.hil.inprocess`) or plant and
+controller as processes of their own (:mod:`rfl_msgs_tools.hil.processes`);
+:mod:`rfl_msgs_tools.hil.options` describes both. SIGINT and SIGTERM end the run early; the bag
+is closed either way. A lock-step run whose controller went silent raises
+:class:`~rfl_msgs_tools.hil.errors.HilError` with the plant's watchdog message; a run the
+plant's alpha limit stopped returns a summary with ``fault`` set.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from rfl_msgs_tools.hil.inprocess import run_in_process
+from rfl_msgs_tools.hil.options import LAYOUT_MULTI, LAYOUT_SINGLE
+from rfl_msgs_tools.hil.processes import run_in_processes
+from rfl_msgs_tools.hil.request import HilPlan, HilRequest
+from rfl_msgs_tools.hil.summary import HilSummary, write_stats_json
+
+__all__ = ["LAYOUT_RUNNERS", "run_hil"]
+
+#: How each layout runs a plan.
+LAYOUT_RUNNERS: dict[str, Callable[[HilPlan, Callable[[str], None] | None], HilSummary]] = {
+    LAYOUT_SINGLE: run_in_process,
+    LAYOUT_MULTI: run_in_processes,
+}
+
+
+def run_hil(
+    request: HilRequest,
+    progress: Callable[[str], None] | None = None,
+    on_start: Callable[[str], None] | None = None,
+) -> HilSummary:
+    """Run the graph and record the request's bag; see the module docstring.
+
+    Parameters
+    ----------
+    request
+        The run.
+    progress
+        Called with the summary line at the end.
+    on_start
+        Called with one line when the plant starts stepping.
+
+    Raises
+    ------
+    HilError, PolicyError, ScenarioError, ModelFileError, ParameterError, BagError
+        Bad input (checked before the graph starts) or a graph that fails to connect or stalls.
+    """
+    plan = request.resolve()
+    summary = LAYOUT_RUNNERS[plan.loop.layout](plan, on_start)
+    write_stats_json(request.stats_json, summary)
+    if progress:
+        progress(summary.line())
+    return summary

@@ -1,0 +1,143 @@
+"""What one ``rfl hil`` run did: the summary built from its bag, and its statistics JSON."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rfl_msgs_tools.bag import read_run
+from rfl_msgs_tools.hil.request import HilPlan
+
+__all__ = ["WATCHDOG_FAULT", "HilSummary", "summarize_run", "write_stats_json"]
+
+#: The plant's ``fault_kind`` when its controller-silence watchdog ended a lock-step run.
+WATCHDOG_FAULT = "watchdog"
+
+
+@dataclass(frozen=True)
+class HilSummary:
+    """What one ``rfl hil`` run did.
+
+    Attributes
+    ----------
+    bag, controller, scenario, mode
+        The run's identity.
+    samples
+        Samples in the bag.
+    wall_s
+        Wall time of the run from the plant's start, s.
+    sim_s
+        Simulated time in the bag, s.
+    theta_rmse_deg
+        RMS of reference minus theta over the bag, deg (NaN without a reference).
+    late_commands
+        Commands the plant received after their sample's deadline.
+    interrupted
+        Whether SIGINT or SIGTERM ended the run.
+    fault
+        The plant's message when its safety supervisor stopped the run, else None.
+    watchdog_trips, non_finite_commands
+        The plant's fault counters.
+    stats
+        The loop statistics of the plant and the controller.
+    """
+
+    bag: str
+    controller: str
+    scenario: str
+    mode: str
+    samples: int
+    wall_s: float
+    sim_s: float
+    theta_rmse_deg: float
+    late_commands: int
+    interrupted: bool
+    fault: str | None = None
+    watchdog_trips: int = 0
+    non_finite_commands: int = 0
+    stats: dict[str, Any] | None = None
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall second."""
+        return self.sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+    def line(self) -> str:
+        """The one-line summary printed by ``rfl hil``."""
+        return (
+            f"{self.controller}/{self.scenario} {self.mode}: {self.samples} samples, "
+            f"wall {self.wall_s:.2f} s, real-time factor {self.real_time_factor:.1f}x, "
+            f"theta RMSE {self.theta_rmse_deg:.3f} deg, late commands {self.late_commands}"
+            + (f", watchdog trips {self.watchdog_trips}" if self.watchdog_trips else "")
+            + (f", non-finite commands {self.non_finite_commands}"
+               if self.non_finite_commands else "")
+            + (" (interrupted)" if self.interrupted else "")
+            + (f" (stopped: {self.fault})" if self.fault else "")
+            + f" -> {self.bag}"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {**self.__dict__, "real_time_factor": self.real_time_factor}
+
+
+def summarize_run(
+    plan: HilPlan,
+    wall_s: float,
+    late_commands: int,
+    interrupted: bool,
+    faults: Mapping[str, Any],
+    stats: dict[str, Any],
+) -> HilSummary:
+    """The summary of a finished run, its samples and tracking error read from its bag.
+
+    Parameters
+    ----------
+    plan
+        The run's plan (identity, sample period).
+    wall_s
+        Wall time from the plant's start to its end, s.
+    late_commands
+        The plant's late-command count.
+    interrupted
+        Whether a signal ended the run.
+    faults
+        The plant's fault counters (``fault``, ``watchdog_trips``, ``non_finite_commands``).
+    stats
+        The loop statistics to keep in the summary.
+    """
+    record = read_run(plan.out)
+    err = record.ref_deg - record.theta_deg
+    rmse = float(np.sqrt(np.nanmean(err**2))) if np.any(np.isfinite(err)) else float("nan")
+    return HilSummary(
+        **plan.summary_fields(),
+        samples=record.n_samples,
+        wall_s=wall_s,
+        sim_s=record.n_samples * plan.model.dt,
+        theta_rmse_deg=rmse,
+        late_commands=int(late_commands),
+        interrupted=interrupted,
+        fault=faults.get("fault"),
+        watchdog_trips=int(faults.get("watchdog_trips", 0)),
+        non_finite_commands=int(faults.get("non_finite_commands", 0)),
+        stats=stats,
+    )
+
+
+def write_stats_json(path: str | Path | None, summary: HilSummary) -> None:
+    """``rfl hil --stats-json``: the loop statistics of a run, with the run's identity."""
+    if path is None:
+        return
+    data = {
+        "bag": summary.bag, "controller": summary.controller, "scenario": summary.scenario,
+        "mode": summary.mode, "samples": summary.samples, "wall_s": summary.wall_s,
+        "real_time_factor": summary.real_time_factor, **(summary.stats or {}),
+    }
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2, default=str) + "\n")

@@ -1,0 +1,71 @@
+"""simulate_batch gives every loop the trajectory of simulate_closed_loop, to 1e-9."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rfl_inverse_controller.loop.batched import reference_samples, simulate_batch
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.exported import load_policy
+from rfl_inverse_controller.policy.numpy_eval import numpy_policy
+from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant.simulator import PlantSimulator
+from rfl_reference.scenarios import load_scenario
+
+FIELDS = ("t_s", "theta_deg", "alpha_deg", "theta_rate_deg_s", "alpha_rate_deg_s", "u_prev_v",
+          "command_v", "ref_deg")
+TOLERANCE = 1e-9
+
+
+@pytest.mark.parametrize("controller", ["lqr", "pid", "P50", "S200"])
+def test_every_loop_equals_the_serial_closed_loop(controller: str) -> None:
+    model = load_model_file(paper_model_path())
+    scenario = load_scenario("variable_periodic_step")
+    policy = load_policy(controller)
+    spec = policy.sidecar.regressor
+    specs = [
+        PlantSpec(model),
+        PlantSpec(model, noise_std_deg=0.01, noise_seed=7, quantization_deg=360 / 4096),
+        PlantSpec(model.__class__(**{**model.__dict__, "B": model.B * 0.8}), saturation_v=6.0),
+    ]
+    delays = [0, 2, 1]
+    samples = 4000
+    ref = reference_samples(scenario, model.dt, samples + spec.max_lead)
+    batch = simulate_batch(BatchPlant(specs), numpy_policy(policy).batch, spec, ref, samples,
+                           delays)
+    for i, s in enumerate(specs):
+        plant = PlantSimulator(s.model, s.saturation_v, noise_std_deg=s.noise_std_deg,
+                               noise_seed=s.noise_seed, quantization_deg=s.quantization_deg)
+        serial = simulate_closed_loop(plant, policy, spec, scenario, samples * model.dt,
+                                      delay_samples=delays[i])
+        mine = batch.record(i)
+        for field in FIELDS:
+            np.testing.assert_allclose(getattr(mine, field), getattr(serial, field), rtol=0,
+                                       atol=TOLERANCE, err_msg=f"loop {i}: {field}")
+
+
+def test_a_non_finite_output_holds_the_last_command() -> None:
+    model = load_model_file(paper_model_path())
+    spec = load_policy("lqr").sidecar.regressor
+    calls = []
+
+    def policy(phi: np.ndarray) -> np.ndarray:
+        calls.append(len(calls))
+        u = np.full(phi.shape[0], float(len(calls)))
+        if len(calls) == 3:
+            u[1] = np.nan
+        return u
+
+    ref = np.zeros(5 + spec.max_lead)
+    rec = simulate_batch(BatchPlant([PlantSpec(model)] * 2), policy, spec, ref, 5)
+    np.testing.assert_array_equal(rec.command_v[0], [1, 2, 3, 4, 5])
+    np.testing.assert_array_equal(rec.command_v[1], [1, 2, 2, 4, 5])
+
+
+def test_reference_shape_is_checked() -> None:
+    model = load_model_file(paper_model_path())
+    spec = load_policy("lqr").sidecar.regressor
+    with pytest.raises(ValueError, match="reference_deg must have shape"):
+        simulate_batch(BatchPlant([PlantSpec(model)]), lambda x: x[:, 0], spec, np.zeros(3), 5)

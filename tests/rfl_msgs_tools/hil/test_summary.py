@@ -1,0 +1,39 @@
+"""The summary of an `rfl hil` run, built from its bag, and its statistics JSON."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rfl_msgs_tools.bag import record_to_bag
+from rfl_msgs_tools.hil.request import HilRequest
+from rfl_msgs_tools.hil.summary import summarize_run, write_stats_json
+from rfl_plant_sim.common.records import RunRecord
+
+N = 200
+
+
+def test_summary_from_the_bag(tmp_path) -> None:
+    plan = HilRequest("lqr", "step", "lockstep", tmp_path / "bag", duration_s=N * 0.002).resolve()
+    t = plan.model.dt * np.arange(N)
+    theta = np.full(N, 1.0)
+    ref = np.full(N, 2.0)
+    zeros = np.zeros(N)
+    record_to_bag(RunRecord(t, theta, zeros, zeros, zeros, zeros, zeros, ref), plan.out)
+    summary = summarize_run(plan, 0.5, 3, False, {"fault": None, "watchdog_trips": 2},
+                            {"plant": {"samples": N}})
+    assert summary.samples == N and summary.sim_s == N * plan.model.dt
+    assert summary.theta_rmse_deg == pytest.approx(1.0)
+    assert summary.real_time_factor == pytest.approx(N * plan.model.dt / 0.5)
+    assert summary.controller == "lqr" and summary.scenario == "step"
+    assert summary.watchdog_trips == 2 and summary.non_finite_commands == 0
+    line = summary.line()
+    assert line.startswith(f"lqr/step lockstep: {N} samples") and "watchdog trips 2" in line
+    assert summary.to_dict()["real_time_factor"] == summary.real_time_factor
+    stats = tmp_path / "out" / "stats.json"
+    write_stats_json(stats, summary)
+    data = json.loads(stats.read_text())
+    assert data["samples"] == N and data["plant"] == {"samples": N}
+    write_stats_json(None, summary)  # nothing asked, nothing written
