@@ -31,7 +31,9 @@ setup(
     zip_safe=False,
     maintainer='RFL-HIL developers',
     maintainer_email='rfl-hil@example.org',
-    description='Bag recording, playback, conversions and offline analysis for RFL-HIL (the rfl command).',
+    description=(
+        'Bag recording, playback, conversions and offline analysis for RFL-HIL (the rfl command).'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -368,7 +368,7 @@ def test_sigint_of_a_realtime_hil_run_keeps_every_sample(tmp_path) -> None:
     # mcap + mcap_ros2
     stamps = []
     with open(next(bag.glob("*.mcap")), "rb") as fh:
-        for _s, channel, _m, msg in make_reader(
+        for _s, _channel, _m, msg in make_reader(
             fh, decoder_factories=[DecoderFactory()]
         ).iter_decoded_messages(topics=["/rfl/joint_states"]):
             stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)

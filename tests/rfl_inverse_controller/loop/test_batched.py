@@ -40,7 +40,7 @@ def test_every_loop_equals_the_serial_closed_loop(controller: str) -> None:
                                noise_seed=s.noise_seed, quantization_deg=s.quantization_deg)
         serial = simulate_closed_loop(plant, policy, spec, scenario, samples * model.dt,
                                       delay_samples=delays[i])
-        mine = batch.record(i)
+        mine = batch.loop(i)
         for field in FIELDS:
             np.testing.assert_allclose(getattr(mine, field), getattr(serial, field), rtol=0,
                                        atol=TOLERANCE, err_msg=f"loop {i}: {field}")

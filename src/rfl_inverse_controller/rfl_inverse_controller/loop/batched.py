@@ -11,8 +11,6 @@ and so of the lock-step graph: measure sample k, compute ``u(k)`` from the windo
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,7 +21,7 @@ from rfl_plant_sim.common.records import RunRecord
 from rfl_plant_sim.plant.batch import BatchPlant
 from rfl_reference.scenarios import Scenario, seconds_to_ns
 
-__all__ = ["BatchRecord", "reference_samples", "simulate_batch"]
+__all__ = ["reference_samples", "simulate_batch"]
 
 FloatArray = NDArray[np.float64]
 
@@ -34,53 +32,6 @@ def reference_samples(scenario: Scenario, dt_s: float, count: int) -> FloatArray
     return np.array([scenario.value_at_ns(k * dt_ns) for k in range(count)], dtype=np.float64)
 
 
-@dataclass(frozen=True)
-class BatchRecord:
-    """The samples of P closed loops over N samples; every array is (P, N).
-
-    ``command_v`` is what each controller computed at sample k; ``u_prev_v`` what its plant
-    applied over the sample before (saturated, delayed).
-    """
-
-    t_s: FloatArray
-    theta_deg: FloatArray
-    alpha_deg: FloatArray
-    theta_rate_deg_s: FloatArray
-    alpha_rate_deg_s: FloatArray
-    u_prev_v: FloatArray
-    command_v: FloatArray
-    ref_deg: FloatArray
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        shape = self.theta_deg.shape
-        for name in ("alpha_deg", "theta_rate_deg_s", "alpha_rate_deg_s", "u_prev_v",
-                     "command_v", "ref_deg"):
-            if getattr(self, name).shape != shape:
-                raise ValueError(f"{name} has shape {getattr(self, name).shape}, expected {shape}")
-        if self.t_s.shape != shape[1:]:
-            raise ValueError(f"t_s has shape {self.t_s.shape}, expected {shape[1:]}")
-
-    @property
-    def size(self) -> int:
-        """How many loops."""
-        return int(self.theta_deg.shape[0])
-
-    def record(self, i: int) -> RunRecord:
-        """Loop ``i`` as a :class:`RunRecord`, the form every analysis takes."""
-        return RunRecord(
-            t_s=self.t_s.copy(),
-            theta_deg=self.theta_deg[i].copy(),
-            alpha_deg=self.alpha_deg[i].copy(),
-            theta_rate_deg_s=self.theta_rate_deg_s[i].copy(),
-            alpha_rate_deg_s=self.alpha_rate_deg_s[i].copy(),
-            u_prev_v=self.u_prev_v[i].copy(),
-            command_v=self.command_v[i].copy(),
-            ref_deg=self.ref_deg[i].copy(),
-            meta=dict(self.meta),
-        )
-
-
 def simulate_batch(
     plant: BatchPlant,
     policy: Callable[[FloatArray], FloatArray],
@@ -89,8 +40,8 @@ def simulate_batch(
     samples: int,
     delay_samples: Sequence[int] | NDArray[np.int64] | int = 0,
     progress: Callable[[int], None] | None = None,
-) -> BatchRecord:
-    """Run P closed loops for ``samples`` samples.
+) -> RunRecord:
+    """Run P closed loops for ``samples`` samples; a :class:`RunRecord` of (P, N) signals.
 
     Parameters
     ----------
@@ -143,7 +94,7 @@ def simulate_batch(
         plant.step(u)
         if progress is not None and (k + 1) % 4096 == 0:
             progress(k + 1)
-    return BatchRecord(
+    return RunRecord(
         t_s=np.arange(samples) * (seconds_to_ns(plant.dt) / 1e9),
         theta_deg=out["theta"],
         alpha_deg=out["alpha"],
@@ -151,6 +102,6 @@ def simulate_batch(
         alpha_rate_deg_s=out["alpha_rate"],
         u_prev_v=out["u_prev"],
         command_v=out["command"],
-        ref_deg=np.ascontiguousarray(ref[:, :samples]),
+        ref_deg=ref[:, :samples],
         meta={"source": "offline-batch"},
     )

@@ -63,7 +63,7 @@ from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
 from rfl_plant_sim.common.errors import RflError
-from rfl_plant_sim.common.numeric import as_finite_1d
+from rfl_plant_sim.common.numeric import as_finite_1d, positive_seconds
 
 __all__ = [
     'DEFAULT_DELAY',
@@ -392,12 +392,7 @@ def fit_bibo(r: ArrayLike, y: ArrayLike, dt: float, na: int = DEFAULT_NA, nb: in
     yy = as_finite_1d('y', y, error=BiboError)
     if rr.size != yy.size:
         raise BiboError(f'r and y must have equal lengths, got r={rr.size}, y={yy.size}')
-    try:
-        ts = float(dt)
-    except (TypeError, ValueError):
-        raise BiboError(f'dt must be a number of seconds, got {dt!r}') from None
-    if not (math.isfinite(ts) and ts > 0.0):
-        raise BiboError(f'dt must be a positive finite number of seconds, got {dt!r}')
+    ts = positive_seconds('dt', dt, error=BiboError)
     na = _as_int('na', na, 1)
     nb = _as_int('nb', nb, 1)
     delay = _as_int('delay', delay, 0)

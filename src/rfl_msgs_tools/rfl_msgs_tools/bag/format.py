@@ -11,11 +11,12 @@ from typing import Any
 from rfl_plant_sim.common.wire import (
     CLOCK_TOPIC,
     JOINT_STATES_TOPIC,
+    NS_PER_S,
     REFERENCE_TOPIC,
     VOLTAGE_TOPIC,
 )
 
-__all__ = ["COMPRESSIONS", "NS_PER_S", "RFL_TOPIC_TYPES", "stamp_ns", "typestore"]
+__all__ = ["COMPRESSIONS", "RFL_TOPIC_TYPES", "stamp_ns", "typestore"]
 
 #: The message type of every topic an RFL bag may hold.
 RFL_TOPIC_TYPES: dict[str, str] = {
@@ -26,8 +27,6 @@ RFL_TOPIC_TYPES: dict[str, str] = {
 }
 #: Chunk compressions a bag may use: none, or zstd-compressed MCAP chunks.
 COMPRESSIONS = ("none", "zstd")
-#: Nanoseconds per second (log times and stamps are integer ns).
-NS_PER_S = 1_000_000_000
 
 
 def typestore() -> Any:

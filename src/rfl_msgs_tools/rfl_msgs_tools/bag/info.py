@@ -6,8 +6,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rfl_msgs_tools.bag.format import NS_PER_S
 from rfl_msgs_tools.bag.reader import open_reader
+from rfl_plant_sim.common.wire import NS_PER_S
 
 __all__ = ["BagInfo", "bag_info"]
 

@@ -14,11 +14,12 @@ from typing import Any
 import numpy as np
 
 from rfl_msgs_tools.bag.errors import BagError, damaged_bag
-from rfl_msgs_tools.bag.format import NS_PER_S, RFL_TOPIC_TYPES, stamp_ns, typestore
+from rfl_msgs_tools.bag.format import RFL_TOPIC_TYPES, stamp_ns, typestore
 from rfl_plant_sim.common.records import RunRecord
 from rfl_plant_sim.common.wire import (
     DEG_PER_RAD,
     JOINT_STATES_TOPIC,
+    NS_PER_S,
     REFERENCE_TOPIC,
     VOLTAGE_TOPIC,
 )

@@ -14,12 +14,13 @@ from typing import Any
 import numpy as np
 
 from rfl_msgs_tools.bag.errors import BagError
-from rfl_msgs_tools.bag.format import COMPRESSIONS, NS_PER_S, RFL_TOPIC_TYPES, typestore
+from rfl_msgs_tools.bag.format import COMPRESSIONS, RFL_TOPIC_TYPES, typestore
 from rfl_plant_sim.common.records import RunRecord
 from rfl_plant_sim.common.wire import (
     DEG_PER_RAD,
     JOINT_NAMES,
     JOINT_STATES_TOPIC,
+    NS_PER_S,
     REFERENCE_JOINT,
     REFERENCE_TOPIC,
     VOLTAGE_TOPIC,

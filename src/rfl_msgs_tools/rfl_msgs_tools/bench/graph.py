@@ -12,6 +12,7 @@ from typing import Any
 
 from rfl_msgs_tools.bench.offline import paper_period_s
 from rfl_msgs_tools.hil.options import LAYOUT_MULTI, MODE_REALTIME, LoopOptions
+from rfl_plant_sim.common.wire import NS_PER_S
 from rfl_reference.scenarios import PAPER_SCENARIOS
 
 __all__ = [
@@ -26,8 +27,6 @@ __all__ = [
 #: The controller and scenario of every run through the graph.
 BENCH_CONTROLLER = "lqr"
 BENCH_SCENARIO = PAPER_SCENARIOS[0]
-#: Nanoseconds per second (bag log times are in ns).
-NS_PER_S = 1e9
 #: Milliseconds per second.
 MS_PER_S = 1e3
 

@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from rfl_plant_sim.common.errors import RflError
 
-__all__ = ["as_finite_1d", "finite_or_none", "json_ready"]
+__all__ = ["as_finite_1d", "finite_or_none", "json_ready", "positive_seconds"]
 
 
 def as_finite_1d(
@@ -62,3 +62,23 @@ def json_ready(obj: Any) -> Any:
     if isinstance(obj, (float, np.floating)):
         return finite_or_none(obj)
     return obj
+
+
+def positive_seconds(name: str, value: object, error: type[Exception] = RflError) -> float:
+    """``value`` as a positive, finite number of seconds.
+
+    Raises
+    ------
+    error
+        ``<name> must be a number of seconds, got …`` (not a number, or a bool) or
+        ``<name> must be a positive finite number of seconds, got …``.
+    """
+    if isinstance(value, bool):
+        raise error(f"{name} must be a number of seconds, got {value!r}")
+    try:
+        seconds = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise error(f"{name} must be a number of seconds, got {value!r}") from None
+    if not (math.isfinite(seconds) and seconds > 0.0):
+        raise error(f"{name} must be a positive finite number of seconds, got {value!r}")
+    return seconds

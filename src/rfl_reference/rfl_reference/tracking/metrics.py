@@ -69,7 +69,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rfl_plant_sim.common.errors import RflError
-from rfl_plant_sim.common.numeric import as_finite_1d
+from rfl_plant_sim.common.numeric import as_finite_1d, positive_seconds
 from rfl_reference.tracking.criteria import ACCEPTANCE
 
 __all__ = [
@@ -414,12 +414,7 @@ def compute_metrics(t_s: ArrayLike, theta_deg: ArrayLike, alpha_deg: ArrayLike,
     ref = as_finite_1d('ref_deg', ref_deg, error=MetricsError)
     n = _check_lengths([('t_s', t), ('theta_deg', theta), ('alpha_deg', alpha), ('ref_deg', ref)])
     _check_time(t)
-    try:
-        dt = float(dt_s)
-    except (TypeError, ValueError):
-        raise MetricsError(f'dt_s must be a number of seconds, got {dt_s!r}') from None
-    if not (math.isfinite(dt) and dt > 0.0):
-        raise MetricsError(f'dt_s must be a positive finite number of seconds, got {dt_s!r}')
+    dt = positive_seconds('dt_s', dt_s, error=MetricsError)
     spacing = float(np.median(np.diff(t)))
     if abs(spacing - dt) > _DT_REL_TOL * dt:
         raise MetricsError(f'dt_s={dt!r} s disagrees with the median spacing {spacing!r} s of t_s')

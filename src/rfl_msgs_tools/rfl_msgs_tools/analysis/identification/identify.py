@@ -37,6 +37,7 @@ from rfl_msgs_tools.analysis.identification.subspace import (
     observability,
     subspace_AC,
 )
+from rfl_plant_sim.common.numeric import positive_seconds
 from rfl_plant_sim.plant.model import DISCRETIZATIONS, PlantModel
 
 __all__ = [
@@ -76,12 +77,7 @@ def _check_inputs(
         )
     if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
         raise IdentificationError("u and y must be finite (no NaN/inf samples)")
-    try:
-        dt_ok = not isinstance(dt, bool) and math.isfinite(float(dt)) and float(dt) > 0
-    except (TypeError, ValueError):
-        dt_ok = False
-    if not dt_ok:
-        raise IdentificationError(f"dt must be a positive number of seconds, got {dt!r}")
+    positive_seconds("dt", dt, error=IdentificationError)
     if isinstance(split, bool) or not isinstance(split, (int, float)) or not 0.0 < split < 1.0:
         raise IdentificationError(f"split must be in (0, 1), got {split!r}")
     if discretization not in DISCRETIZATIONS:
