@@ -19,12 +19,13 @@ SIM_SIGNALS = ("t_s", "theta_deg", "alpha_deg", "theta_rate_deg_s", "alpha_rate_
 
 def add_parser(sub: Any) -> None:
     """Add ``hil`` and ``sim`` to the subcommands ``sub``."""
-    from rfl_msgs_tools.hil.arguments import add_loop_arguments
+    from rfl_msgs_tools.cli.loop_arguments import add_loop_arguments
+    from rfl_msgs_tools.hil.options import MODE_LOCKSTEP, MODES
 
     p = sub.add_parser("hil", help="run plant, reference, controller and recorder into a bag")
     p.add_argument("--controller", required=True, help="shipped name (lqr, C5, ...) or path")
     p.add_argument("--scenario", required=True, help="step, variable_periodic_step, ...")
-    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--mode", choices=MODES, default=MODE_LOCKSTEP)
     p.add_argument("--duration", type=float, default=None, help="s (default: the scenario's)")
     p.add_argument("--params", default=None, help="ROS 2 parameter YAML for the nodes")
     p.add_argument("--scenarios-file", default=None, help="scenario YAML (default: shipped)")
@@ -50,7 +51,7 @@ def add_parser(sub: Any) -> None:
 
 
 def _cmd_hil(args: argparse.Namespace) -> int:
-    from rfl_msgs_tools.hil.arguments import loop_options
+    from rfl_msgs_tools.cli.loop_arguments import loop_options
     from rfl_msgs_tools.hil.request import HilRequest
     from rfl_msgs_tools.hil.runner import run_hil
 

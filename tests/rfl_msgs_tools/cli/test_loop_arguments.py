@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from rfl_inverse_controller.policy.numpy_eval import BACKENDS
-from rfl_msgs_tools.hil.arguments import (
+from rfl_msgs_tools.cli.loop_arguments import (
     BACKEND_CHOICES,
     RELIABILITY_CHOICES,
     add_loop_arguments,
