@@ -3,12 +3,19 @@
 rfl_plant_sim <- rfl_reference <- rfl_inverse_controller <- rfl_msgs_tools: a package imports
 only from itself and from the packages before it, and its package.xml declares each project
 package it imports. Imports inside functions count too: a lazy import is still a dependency.
+
+Each third-party module a package imports (setup.py and launch/*.py included) maps to a rosdep
+key in IMPORT_TO_ROSDEP, and that key is a dependency in the package's package.xml, so that
+``rosdep install --from-paths src -y --ignore-src`` installs everything the nodes and the rfl
+command import. Imports under ``if TYPE_CHECKING:`` do not count.
 """
 
 from __future__ import annotations
 
 import ast
+import sys
 import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import pytest
@@ -16,28 +23,143 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src"
 LAYERS = ("rfl_plant_sim", "rfl_reference", "rfl_inverse_controller", "rfl_msgs_tools")
 
+#: Top-level import name -> rosdep key (ros/rosdistro, rosdep/python.yaml; ROS packages are
+#: their own key). None: rosdistro has no key for it, so rosdep cannot install it; it must be
+#: installed with pip (requirements.txt pins it).
+IMPORT_TO_ROSDEP: dict[str, str | None] = {
+    # ROS 2 packages
+    "ament_index_python": "ament_index_python",
+    "builtin_interfaces": "builtin_interfaces",
+    "launch": "launch",
+    "launch_ros": "launch_ros",
+    "rcl_interfaces": "rcl_interfaces",
+    "rclpy": "rclpy",
+    "rosgraph_msgs": "rosgraph_msgs",
+    "sensor_msgs": "sensor_msgs",
+    "std_msgs": "std_msgs",
+    # system packages (Debian/Ubuntu)
+    "matplotlib": "python3-matplotlib",
+    "numpy": "python3-numpy",
+    "scipy": "python3-scipy",
+    "setuptools": "python3-setuptools",
+    "torch": "python3-torch",
+    "tqdm": "python3-tqdm",
+    "yaml": "python3-yaml",
+    # pip-backed keys
+    "control": "python-control-pip",
+    "mcap_ros2": "mcap-ros2-support",
+    "onnxruntime": "python3-onnxruntime-pip",
+    "rosbags": "python3-rosbags-pip",
+    # no rosdep key: install with pip (requirements.txt pins it)
+    "distributed": None,
+    "mcap": None,
+    "onnx": None,
+}
 
-def _project_imports(path: Path) -> list[tuple[int, str]]:
-    """(line, top-level project package) for every import of a project package in ``path``."""
+#: package.xml tags whose keys rosdep installs for the running package ...
+RUN_DEPENDS = ("exec_depend", "depend")
+#: ... and for building it (what setup.py imports).
+BUILD_DEPENDS = ("buildtool_depend", "build_depend", "depend")
+
+
+def _is_type_checking(test: ast.expr) -> bool:
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
+
+
+def _import_nodes(
+    nodes: Iterable[ast.AST], *, type_checking: bool
+) -> Iterator[ast.Import | ast.ImportFrom]:
+    """Every import in or under ``nodes``; the bodies of ``if TYPE_CHECKING:`` only if asked."""
+    for node in nodes:
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            yield node
+        elif isinstance(node, ast.If) and not type_checking and _is_type_checking(node.test):
+            yield from _import_nodes(node.orelse, type_checking=type_checking)
+        else:
+            yield from _import_nodes(ast.iter_child_nodes(node), type_checking=type_checking)
+
+
+def _imports(path: Path, *, type_checking: bool = True) -> list[tuple[int, str]]:
+    """(line, top-level name) for every absolute import in ``path`` but ``__future__``."""
+    tree = ast.parse(path.read_text(), filename=str(path))
     found = []
-    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+    for node in _import_nodes([tree], type_checking=type_checking):
         if isinstance(node, ast.Import):
             names = [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+        elif node.level == 0 and node.module:
             names = [node.module]
         else:
             continue
-        found += [(node.lineno, n.split(".")[0]) for n in names if n.split(".")[0] in LAYERS]
+        found += [(node.lineno, n.split(".")[0]) for n in names if n != "__future__"]
     return found
+
+
+def _project_imports(path: Path) -> list[tuple[int, str]]:
+    """(line, top-level project package) for every import of a project package in ``path``."""
+    return [(line, name) for line, name in _imports(path) if name in LAYERS]
+
+
+def _third_party_imports(path: Path) -> list[tuple[int, str]]:
+    """(line, top-level name) for every run-time import of a third-party module in ``path``."""
+    return [
+        (line, name)
+        for line, name in _imports(path, type_checking=False)
+        if name not in LAYERS and name not in sys.stdlib_module_names
+    ]
 
 
 def _sources(package: str) -> list[Path]:
     return sorted(p for p in (SRC / package).rglob("*.py") if "__pycache__" not in p.parts)
 
 
-def _exec_depends(package: str) -> set[str]:
+def _is_test(path: Path) -> bool:
+    return (
+        bool({"test", "tests"} & set(path.parts))
+        or path.name.startswith("test_")
+        or path.name == "conftest.py"
+    )
+
+
+def _depends(package: str, tags: Iterable[str] = RUN_DEPENDS) -> set[str]:
     root = ET.parse(SRC / package / "package.xml").getroot()
-    return {e.text.strip() for e in root if e.tag in ("exec_depend", "depend") and e.text}
+    return {e.text.strip() for e in root if e.tag in tuple(tags) and e.text}
+
+
+def _exec_depends(package: str) -> set[str]:
+    return _depends(package, RUN_DEPENDS)
+
+
+def _where(path: Path) -> Path:
+    return path.relative_to(SRC) if path.is_relative_to(SRC) else path
+
+
+def _dependency_problems(package: str, paths: Iterable[Path]) -> list[str]:
+    """Each third-party import in ``paths`` without a rosdep key, or whose key ``package``
+    does not declare (setup.py: as a build dependency; anything else: as an exec_depend).
+    """
+    declared = {"run": _depends(package, RUN_DEPENDS), "build": _depends(package, BUILD_DEPENDS)}
+    problems = []
+    for path in paths:
+        if _is_test(path):
+            continue
+        kind = "build" if path.name == "setup.py" else "run"
+        for line, name in _third_party_imports(path):
+            if name not in IMPORT_TO_ROSDEP:
+                problems.append(
+                    f"{_where(path)}:{line} imports {name}, which IMPORT_TO_ROSDEP lacks "
+                    "(add its rosdep key from ros/rosdistro rosdep/*.yaml, or None)"
+                )
+                continue
+            key = IMPORT_TO_ROSDEP[name]
+            if key is not None and key not in declared[kind]:
+                tag = "buildtool_depend" if kind == "build" else "exec_depend"
+                problems.append(
+                    f"{_where(path)}:{line} imports {name}, but {package}/package.xml lacks "
+                    f"<{tag}>{key}</{tag}>"
+                )
+    return problems
 
 
 @pytest.mark.parametrize("package", LAYERS)
@@ -59,7 +181,44 @@ def test_package_xml_declares_every_project_package_it_imports(package: str) -> 
     assert not missing, f"{package}/package.xml lacks exec_depend on {sorted(missing)}"
 
 
+@pytest.mark.parametrize("package", LAYERS)
+def test_package_xml_declares_the_rosdep_key_of_every_third_party_import(package: str) -> None:
+    problems = _dependency_problems(package, _sources(package))
+    assert not problems, "undeclared third-party imports:\n" + "\n".join(problems)
+
+
 def test_the_check_sees_an_upward_import(tmp_path: Path) -> None:
     bad = tmp_path / "bad.py"
     bad.write_text("def f():\n    from rfl_msgs_tools.bag import io\n")
     assert _project_imports(bad) == [(2, "rfl_msgs_tools")]
+
+
+def test_the_check_sees_a_missing_rosdep_key(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.py"
+    bad.write_text("import os\n\ndef f():\n    import not_a_known_dependency.sub\n")
+    assert _dependency_problems("rfl_plant_sim", [bad]) == [
+        f"{bad}:4 imports not_a_known_dependency, which IMPORT_TO_ROSDEP lacks "
+        "(add its rosdep key from ros/rosdistro rosdep/*.yaml, or None)"
+    ]
+
+
+def test_the_check_sees_an_undeclared_rosdep_key(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.py"
+    bad.write_text("from torch import nn\n")
+    assert _dependency_problems("rfl_plant_sim", [bad]) == [
+        f"{bad}:1 imports torch, but rfl_plant_sim/package.xml lacks "
+        "<exec_depend>python3-torch</exec_depend>"
+    ]
+
+
+def test_type_checking_imports_do_not_count(tmp_path: Path) -> None:
+    typed = tmp_path / "typed.py"
+    typed.write_text(
+        "from __future__ import annotations\n"
+        "import typing\n"
+        "if typing.TYPE_CHECKING:\n"
+        "    import torch\n"
+        "else:\n"
+        "    import tqdm\n"
+    )
+    assert _third_party_imports(typed) == [(6, "tqdm")]

@@ -7,6 +7,8 @@
   <maintainer email="rfl-hil@example.org">RFL-HIL developers</maintainer>
   <license>Apache-2.0</license>
 
+  <buildtool_depend>python3-setuptools</buildtool_depend>
+
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -16,6 +18,12 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- pip-backed rosdep keys -->
+  <exec_depend>python3-onnxruntime-pip</exec_depend>
+  <exec_depend>python-control-pip</exec_depend>
+  <!-- onnx has no rosdep key: install it with pip (requirements.txt pins it) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -7,6 +7,8 @@
   <maintainer email="rfl-hil@example.org">RFL-HIL developers</maintainer>
   <license>Apache-2.0</license>
 
+  <buildtool_depend>python3-setuptools</buildtool_depend>
+
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -18,6 +20,15 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- pip-backed rosdep key -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- mcap has no rosdep key: install it with pip (requirements.txt pins it) -->
+  <!-- dask and distributed (rfl campaign --workers/--scheduler) have no rosdep key either:
+       pip, as requirements.txt pins them (docs/scale_out.md) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -7,6 +7,8 @@
   <maintainer email="rfl-hil@example.org">RFL-HIL developers</maintainer>
   <license>Apache-2.0</license>
 
+  <buildtool_depend>python3-setuptools</buildtool_depend>
+
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rfl_plant_sim</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
