@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from rfl_inverse_controller.policy.onnx_export import INPUT_NAME, OUTPUT_NAME
 from rfl_inverse_controller.policy.regressor import RegressorError, RegressorSpec
 from rfl_plant_sim.common.errors import RflError
+from rfl_plant_sim.common.files import write_atomic
 
 __all__ = [
     "SIDECAR_FORMAT",
@@ -45,6 +46,11 @@ SIDECAR_FORMAT = "rfl-hil-controller"
 SIDECAR_VERSION = 1
 
 FloatArray = NDArray[np.float64]
+
+#: The output's rank: batch x 1.
+_OUTPUT_RANK = 2
+#: The output's shape for one regressor.
+_ONE_VOLTAGE = (1, 1)
 
 
 class PolicyError(RflError):
@@ -111,10 +117,10 @@ class Sidecar:
 
 
 def write_sidecar(sidecar: Sidecar, path: str | Path) -> Path:
-    """Write ``sidecar`` as indented JSON."""
+    """Write ``sidecar`` as indented JSON (atomically, creating its folder)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(sidecar.to_dict(), indent=2) + "\n")
+    write_atomic(path, json.dumps(sidecar.to_dict(), indent=2) + "\n")
     return path
 
 
@@ -125,6 +131,14 @@ class OnnxPolicy:
     ----------
     sidecar_path
         The ``NAME.json`` file; its ``onnx`` field is resolved relative to it.
+
+    Raises
+    ------
+    PolicyError
+        At load, naming the file: the sidecar or the ONNX file is missing or unreadable; the
+        input is not one float64 ``regressor`` as wide as the sidecar's regressor; the output
+        is not one ``voltage``, batch x 1; an initializer holds NaN or inf; or the voltage at a
+        zero regressor is not finite.
     """
 
     def __init__(self, sidecar_path: str | Path) -> None:
@@ -155,7 +169,55 @@ class OnnxPolicy:
             )
         if inputs[0].type != "tensor(double)":
             raise PolicyError(f"{self.onnx_path}: input must be float64, got {inputs[0].type}")
+        self._check_output()
+        self._check_constants()
         self._buffer = np.zeros((1, width))
+        self._check_zero_regressor()
+
+    def _check_output(self) -> None:
+        """Refuse an output other than one ``voltage``, batch x 1 (a symbolic batch is fine)."""
+        outputs = self._session.get_outputs()
+        names = ", ".join(repr(o.name) for o in outputs)
+        if len(outputs) != 1 or outputs[0].name != OUTPUT_NAME:
+            raise PolicyError(
+                f"{self.onnx_path}: expected one output named '{OUTPUT_NAME}', got {names}"
+            )
+        shape = list(outputs[0].shape)
+        fixed_wider = any(isinstance(d, int) and d != 1 for d in shape[1:])
+        if fixed_wider or len(shape) != _OUTPUT_RANK:
+            raise PolicyError(
+                f"{self.onnx_path}: output '{OUTPUT_NAME}' has shape {shape}, expected batch x 1"
+            )
+
+    def _check_constants(self) -> None:
+        """Refuse an initializer or ``Constant`` node that holds NaN or inf."""
+        import onnx
+
+        from rfl_inverse_controller.policy.onnx_graph import check_finite_constants
+
+        check_finite_constants(onnx.load(str(self.onnx_path)).graph, str(self.onnx_path))
+
+    def _check_zero_regressor(self) -> None:
+        """Evaluate once at a zero regressor: one finite voltage or a :class:`PolicyError`."""
+        try:
+            out = np.asarray(
+                self._session.run([OUTPUT_NAME], {INPUT_NAME: np.zeros_like(self._buffer)})[0]
+            )
+        except Exception as exc:  # onnxruntime raises its own exception types
+            first_line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise PolicyError(
+                f"{self.onnx_path}: cannot evaluate at a zero regressor ({first_line})"
+            ) from exc
+        if out.shape != _ONE_VOLTAGE:
+            raise PolicyError(
+                f"{self.onnx_path}: output '{OUTPUT_NAME}' is {out.shape} for one regressor, "
+                f"expected {_ONE_VOLTAGE}"
+            )
+        if not np.all(np.isfinite(out)):
+            raise PolicyError(
+                f"{self.onnx_path}: the voltage at a zero regressor is {float(out[0, 0])}, "
+                "expected a finite value"
+            )
 
     @property
     def name(self) -> str:

@@ -20,6 +20,7 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 from rfl_inverse_controller.policy.mlp import MlpError, MlpWeights, mapminmax_affine
+from rfl_plant_sim.common.files import write_atomic
 
 __all__ = ["INPUT_NAME", "IR_VERSION", "OPSET", "OUTPUT_NAME", "export_onnx"]
 
@@ -100,5 +101,5 @@ def export_onnx(weights: MlpWeights, path: str | Path, name: str = "rfl_controll
     model.ir_version = IR_VERSION
     onnx.checker.check_model(model)
     path.parent.mkdir(parents=True, exist_ok=True)
-    onnx.save_model(model, str(path))
+    write_atomic(path, model.SerializeToString())
     return path

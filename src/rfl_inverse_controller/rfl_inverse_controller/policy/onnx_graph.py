@@ -37,6 +37,7 @@ __all__ = [
     "DenseLayer",
     "Elementwise",
     "LayeredGraph",
+    "check_finite_constants",
     "read_layered_graph",
 ]
 
@@ -48,6 +49,8 @@ ACTIVATIONS = ("Sigmoid", "Tanh", "Relu", "Identity")
 ELEMENTWISE_OPS = ("Mul", "Add")
 _LINEAR_OPS = ("Gemm", "MatMul")
 _CONSTANT_OPS = ("Mul", "Add", "Sub")
+#: The attributes of a ``Constant`` node that hold numbers.
+_CONSTANT_VALUE_ATTRIBUTES = ("value", "value_float", "value_floats")
 
 
 @dataclass(frozen=True)
@@ -108,6 +111,45 @@ class LayeredGraph:
         return int(self.layers[0].weight.shape[1])
 
 
+def check_finite_constants(graph: Any, where: str) -> None:
+    """Refuse a graph whose initializers or ``Constant`` nodes hold NaN or inf.
+
+    Parameters
+    ----------
+    graph
+        The ``onnx.GraphProto``.
+    where
+        The file, for the message.
+
+    Raises
+    ------
+    PolicyError
+        Naming the file and the first initializer (or ``Constant`` node's output) that holds a
+        non-finite value.
+    """
+    import onnx
+    from onnx import numpy_helper
+
+    def finite(values: Any) -> bool:
+        array = np.asarray(values)
+        return array.dtype.kind not in "fc" or bool(np.all(np.isfinite(array)))
+
+    for init in graph.initializer:
+        if not finite(numpy_helper.to_array(init)):
+            raise PolicyError(f"{where}: initializer '{init.name}' holds non-finite values")
+    for node in graph.node:
+        if node.op_type != "Constant":
+            continue
+        for attr in node.attribute:
+            if attr.name not in _CONSTANT_VALUE_ATTRIBUTES:
+                continue
+            value = (numpy_helper.to_array(attr.t) if attr.name == "value"
+                     else onnx.helper.get_attribute_value(attr))
+            if not finite(value):
+                raise PolicyError(f"{where}: Constant node '{node.output[0]}' holds "
+                                  "non-finite values")
+
+
 def _constant_op(
     node: Any, current: str, inits: dict[str, FloatArray], where: str
 ) -> list[Elementwise]:
@@ -164,7 +206,7 @@ def read_layered_graph(onnx_path: str | Path) -> LayeredGraph:
         Naming the file and the operator: an operator other than ``Mul``, ``Add``, ``Sub``,
         ``Gemm``, ``MatMul``, ``Sigmoid``, ``Tanh``, ``Relu``, ``Identity``; a node off the
         single chain; inputs or outputs other than the export's; no layer, or more than one
-        output.
+        output; an initializer that holds NaN or inf.
     """
     import onnx
     from onnx import numpy_helper
@@ -172,6 +214,7 @@ def read_layered_graph(onnx_path: str | Path) -> LayeredGraph:
     path = Path(onnx_path)
     where = str(path)
     graph = onnx.load(str(path)).graph
+    check_finite_constants(graph, where)
     inits = {i.name: np.asarray(numpy_helper.to_array(i), dtype=np.float64)
              for i in graph.initializer}
     if [i.name for i in graph.input if i.name not in inits] != [INPUT_NAME]:

@@ -11,7 +11,7 @@ import argparse
 from collections.abc import Sequence
 from typing import Any
 
-from rfl_msgs_tools.cli.output import write_json
+from rfl_msgs_tools.cli.output import write_json, write_npz
 from rfl_plant_sim.common.errors import RflError
 from rfl_plant_sim.common.exit_codes import EXIT_OK
 from rfl_plant_sim.plant.limits import NOMINAL_DT_S, SATURATION_V
@@ -244,13 +244,13 @@ def _cmd_excite(args: argparse.Namespace) -> int:
         from rfl_inverse_controller.training.data import inverse_training_set
 
         X, target = inverse_training_set(record, PAPER_REGRESSOR, model.dt)
-        np.savez_compressed(
-            args.arrays, t_s=record.t_s, theta_deg=record.theta_deg,
-            alpha_deg=record.alpha_deg, theta_rate_deg_s=record.theta_rate_deg_s,
-            alpha_rate_deg_s=record.alpha_rate_deg_s, voltage_v=record.command_v,
-            paper_regressor=X, paper_target_v=target,
-            paper_regressor_labels=np.array(PAPER_REGRESSOR.labels),
-        )
+        write_npz(args.arrays, {
+            "t_s": record.t_s, "theta_deg": record.theta_deg,
+            "alpha_deg": record.alpha_deg, "theta_rate_deg_s": record.theta_rate_deg_s,
+            "alpha_rate_deg_s": record.alpha_rate_deg_s, "voltage_v": record.command_v,
+            "paper_regressor": X, "paper_target_v": target,
+            "paper_regressor_labels": np.array(PAPER_REGRESSOR.labels),
+        }, compressed=True)
         print(f"arrays (signals and the eq. 13 regressor, {X.shape[0]} rows) -> {args.arrays}")
     print(f"{args.signal}: {record.n_samples} samples ({args.seconds:g} s), noise "
           f"{args.noise_deg:g} deg, seed {args.seed} -> {path}")

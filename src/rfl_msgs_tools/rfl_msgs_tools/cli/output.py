@@ -1,15 +1,25 @@
-"""The one JSON writer of every ``rfl`` command."""
+"""The one JSON writer of every ``rfl`` command, and its ``.npz`` array writer.
+
+Both write atomically (:func:`rfl_plant_sim.common.files.write_atomic`): a reader, or a crash,
+never sees half a file.
+"""
 
 from __future__ import annotations
 
+import io
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["STDOUT", "write_json"]
+from rfl_plant_sim.common.files import write_atomic
+
+__all__ = ["NPZ_SUFFIX", "STDOUT", "write_json", "write_npz"]
 
 #: The ``--json`` value that means standard output.
 STDOUT = "-"
+#: The suffix numpy gives an array archive (appended when the path lacks it).
+NPZ_SUFFIX = ".npz"
 
 
 def write_json(path: str | None, data: dict[str, Any]) -> None:
@@ -23,4 +33,31 @@ def write_json(path: str | None, data: dict[str, Any]) -> None:
         print(text)
     else:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(text + "\n")
+        write_atomic(path, text + "\n")
+
+
+def write_npz(path: str | Path, arrays: Mapping[str, Any], compressed: bool = False) -> Path:
+    """Write ``arrays`` as a numpy ``.npz`` archive, as :func:`numpy.savez` names it.
+
+    Parameters
+    ----------
+    path
+        The file; :data:`NPZ_SUFFIX` is appended when its name does not end with it.
+    arrays
+        Array name to array.
+    compressed
+        Deflate the archive (:func:`numpy.savez_compressed`).
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    import numpy as np
+
+    path = Path(path)
+    if not path.name.endswith(NPZ_SUFFIX):
+        path = path.with_name(path.name + NPZ_SUFFIX)
+    buffer = io.BytesIO()
+    (np.savez_compressed if compressed else np.savez)(buffer, **arrays)
+    return write_atomic(path, buffer.getvalue())

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from rfl_msgs_tools.cli.output import write_json
+from rfl_msgs_tools.cli.output import write_json, write_npz
 from rfl_plant_sim.common.exit_codes import EXIT_INTERRUPTED, EXIT_OK, EXIT_SAFETY_STOP
 from rfl_plant_sim.plant.limits import ALPHA_LIMIT_RAD
 
@@ -100,7 +100,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - start
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(out, **{k: getattr(record, k) for k in SIM_SIGNALS})
+    write_npz(out, {k: getattr(record, k) for k in SIM_SIGNALS})
     rmse = float(np.sqrt(np.mean((record.ref_deg - record.theta_deg) ** 2)))
     print(
         f"{policy.name}/{scenario.name} offline: {record.n_samples} samples in {wall:.2f} s "

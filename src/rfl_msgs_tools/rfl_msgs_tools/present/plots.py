@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import io
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from rfl_plant_sim.common.files import write_atomic
 from rfl_plant_sim.common.records import RunRecord
 
 __all__ = [
@@ -38,8 +40,10 @@ def save_figure(fig: Any, path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=FIGURE_DPI)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=FIGURE_DPI)
     plt.close(fig)
+    write_atomic(path, buffer.getvalue())
     return path
 
 

@@ -9,9 +9,9 @@ from typing import Any
 
 from rfl_msgs_tools.analysis.robustness import find_robustness_json
 from rfl_msgs_tools.present.campaign_tables import campaign_tables
-from rfl_msgs_tools.present.html import image_html, table_html
+from rfl_msgs_tools.present.html import ReportError, image_html, read_figure, table_html
 from rfl_msgs_tools.present.robustness_report import robustness_html
-from rfl_plant_sim.common.errors import RflError
+from rfl_plant_sim.common.files import write_atomic
 
 __all__ = ["STYLE", "ReportError", "render_report"]
 
@@ -26,12 +26,18 @@ img { max-width: 100%; border: 1px solid #ddd; margin: 0.5em 0; }
 """
 
 
-class ReportError(RflError):
-    """A campaign folder lacks what a report needs."""
-
-
 def render_report(folder: str | Path, extra_sections: list[tuple[str, str]] | None = None) -> Path:
-    """Write ``folder/report.html`` from ``folder/campaign.json`` and its figures."""
+    """Write ``folder/report.html`` from ``folder/campaign.json`` and its figures.
+
+    Every figure path (``campaign.json``'s ``figures``, ``robustness.json``'s) is resolved
+    against the folder of the JSON file that names it and must be a PNG inside ``folder``.
+
+    Raises
+    ------
+    ReportError
+        Naming the file and the field or figure: ``campaign.json`` missing or malformed; a
+        figure that resolves outside ``folder`` (after following symlinks) or is not a PNG.
+    """
     folder = Path(folder)
     source = folder / "campaign.json"
     if not source.is_file():
@@ -56,16 +62,16 @@ def render_report(folder: str | Path, extra_sections: list[tuple[str, str]] | No
     parts += [table_html(t) for t in campaign_tables(campaign["runs"], campaign["paper"])]
     parts.append("<h2>Figures (analogues of the paper's Figures 5–10)</h2>")
     for scenario, rel in campaign.get("figures", {}).items():
-        path = folder / rel
-        if path.is_file():
-            parts.append(f"<h3>{html.escape(scenario)}</h3>{image_html(path, scenario)}")
+        png = read_figure(rel, folder, folder, source)
+        if png is not None:
+            parts.append(f"<h3>{html.escape(scenario)}</h3>{image_html(png, scenario)}")
     robustness = find_robustness_json(folder)  # DIR/robustness.json or DIR/robustness/...
     if robustness is not None:
         parts.append("<h2>Robustness sweeps (paper §3.13, future work)</h2>")
-        parts.append(robustness_html(robustness))
+        parts.append(robustness_html(robustness, root=folder))
     for title, body in extra_sections or []:
         parts.append(f"<h2>{html.escape(title)}</h2>{body}")
     parts.append("</body></html>")
     out = folder / "report.html"
-    out.write_text("\n".join(parts))
+    write_atomic(out, "\n".join(parts))
     return out

@@ -10,10 +10,11 @@ from pathlib import Path
 from typing import Any
 
 from rfl_msgs_tools.analysis.robustness import RobustnessResult
-from rfl_msgs_tools.present.html import image_html, table_html
+from rfl_msgs_tools.present.html import image_html, read_figure, table_html
 from rfl_msgs_tools.present.markdown import table_markdown
 from rfl_msgs_tools.present.robustness_plots import plot_robustness
 from rfl_msgs_tools.present.robustness_tables import robustness_tables
+from rfl_plant_sim.common.files import write_atomic
 
 __all__ = ["robustness_html", "robustness_markdown", "write_robustness"]
 
@@ -49,15 +50,31 @@ def write_robustness(
     if plots:
         data["figures"] = {p.stem.removeprefix("robustness_"): p.name
                            for p in plot_robustness(result, out_dir)}
-    (out_dir / "robustness.json").write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")
-    (out_dir / "robustness.md").write_text(robustness_markdown(result))
+    write_atomic(out_dir / "robustness.json", json.dumps(data, indent=2, allow_nan=False) + "\n")
+    write_atomic(out_dir / "robustness.md", robustness_markdown(result))
     return {"json": out_dir / "robustness.json", "markdown": out_dir / "robustness.md",
             "figures": [out_dir / f for f in data.get("figures", {}).values()]}
 
 
-def robustness_html(path: str | Path) -> str:
-    """HTML body of the report's robustness section (tables and inline PNGs)."""
+def robustness_html(path: str | Path, root: str | Path | None = None) -> str:
+    """HTML body of the report's robustness section (tables and inline PNGs).
+
+    Parameters
+    ----------
+    path
+        The ``robustness.json``; its figures are resolved against its folder.
+    root
+        The folder every figure must lie in (the campaign folder); ``path``'s folder by
+        default.
+
+    Raises
+    ------
+    ReportError
+        A figure resolves outside ``root`` or is not a PNG (see
+        :func:`~rfl_msgs_tools.present.html.read_figure`).
+    """
     path = Path(path)
+    root = path.parent if root is None else Path(root)
     data = json.loads(path.read_text())
     result = RobustnessResult.from_dict(data)
     parts = [f"<p>Scenario <b>{html.escape(result.scenario)}</b>, "
@@ -69,6 +86,7 @@ def robustness_html(path: str | Path) -> str:
     for sweep, table in zip(result.sweeps, per_sweep):
         parts.append(table_html(table))
         fig = figures.get(sweep["name"])
-        if fig and (path.parent / fig).is_file():
-            parts.append(image_html(path.parent / fig, sweep["name"]))
+        png = read_figure(fig, path.parent, root, path) if fig else None
+        if png is not None:
+            parts.append(image_html(png, sweep["name"]))
     return "\n".join(parts)

@@ -1,14 +1,20 @@
-"""The files every package reads: its shipped data folders and YAML mappings.
+"""The files every package reads and writes: its shipped data folders, YAML mappings, and
+result files written atomically.
 
 In a source checkout or an editable ``pip install -e`` a package's data folders (``config``,
 ``models``) sit beside its Python package (``src/<pkg>/config``); after ``colcon build`` they
 are installed under ``share/<pkg>/`` and found through the ament index. A YAML file is read
-with one-line errors that name the file.
+with one-line errors that name the file. A result file is written with :func:`write_atomic`,
+so a reader (or a crash) never sees half of it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import os
+import secrets
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +22,21 @@ import yaml
 
 from rfl_plant_sim.common.errors import RflError
 
-__all__ = ["PackageDataError", "package_data_dir", "read_yaml_mapping"]
+__all__ = [
+    "TEXT_ENCODING",
+    "PackageDataError",
+    "package_data_dir",
+    "read_yaml_mapping",
+    "write_atomic",
+]
+
+#: The encoding :func:`write_atomic` writes text in.
+TEXT_ENCODING = "utf-8"
+#: The mode a new file is created with, before the umask (as ``open(..., "w")``).
+_NEW_FILE_MODE = 0o666
+#: Random bytes in a temporary file's name, and how many names to try.
+_TEMP_TOKEN_BYTES = 8
+_TEMP_ATTEMPTS = 16
 
 
 class PackageDataError(RflError, FileNotFoundError):
@@ -94,3 +114,68 @@ def read_yaml_mapping(
     if not isinstance(data, dict):
         raise error(f"{path}: expected a mapping in the {what}")
     return data
+
+
+def _create_temporary(target: Path) -> tuple[int, Path]:
+    """A new, empty file beside ``target``: its descriptor (open for writing) and its path."""
+    for _ in range(_TEMP_ATTEMPTS):
+        temp = target.with_name(f".{target.name}.{secrets.token_hex(_TEMP_TOKEN_BYTES)}.tmp")
+        try:
+            return os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, _NEW_FILE_MODE), temp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"{target}: no free temporary file name beside it")
+
+
+def _sync_folder(folder: Path) -> None:
+    """Flush ``folder``'s entries to disk where the platform allows it (best effort)."""
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def write_atomic(path: str | Path, data: bytes | str) -> Path:
+    """Write ``data`` to ``path`` whole or not at all.
+
+    The content goes to a temporary file in the same folder, is flushed and fsynced, then
+    replaces ``path`` with :func:`os.replace`. If anything fails, the temporary file is removed
+    and ``path`` is left as it was. A new file gets the usual mode (``0o666`` less the umask),
+    a replaced file keeps its mode, and a symlink is written through to its target.
+
+    Parameters
+    ----------
+    path
+        The file to write; its folder must exist.
+    data
+        The content: bytes as they are, text encoded as :data:`TEXT_ENCODING`.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path = Path(path)
+    payload = data.encode(TEXT_ENCODING) if isinstance(data, str) else bytes(data)
+    target = Path(os.path.realpath(path))
+    try:
+        mode: int | None = stat.S_IMODE(target.stat().st_mode)
+    except FileNotFoundError:
+        mode = None
+    fd, temp = _create_temporary(target)
+    try:
+        with os.fdopen(fd, "wb") as stream:
+            stream.write(payload)
+            stream.flush()
+            os.fsync(stream.fileno())
+        if mode is not None:
+            os.chmod(temp, mode)
+        os.replace(temp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(temp)
+        raise
+    _sync_folder(target.parent)
+    return path

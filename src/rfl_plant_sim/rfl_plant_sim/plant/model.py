@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from scipy.linalg import expm
 
 from rfl_plant_sim.common.errors import RflError
-from rfl_plant_sim.common.files import package_data_dir, read_yaml_mapping
+from rfl_plant_sim.common.files import package_data_dir, read_yaml_mapping, write_atomic
 from rfl_plant_sim.plant.limits import NOMINAL_DT_S
 
 __all__ = [
@@ -239,7 +239,7 @@ def save_model_file(model: PlantModel, path: str | Path, comment: str | None = N
     text = yaml.safe_dump(model.to_dict(), sort_keys=False, default_flow_style=None, width=100)
     if comment:
         text = "".join(f"# {line}\n" for line in comment.splitlines()) + text
-    path.write_text(text)
+    write_atomic(path, text)
     return path
 
 
