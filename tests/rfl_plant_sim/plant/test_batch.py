@@ -1,4 +1,8 @@
-"""BatchPlant steps every plant as PlantSimulator steps one, to the last bit."""
+"""BatchPlant follows the plant's stepping rule, written out here independently, to the bit.
+
+PlantSimulator is a BatchPlant of one plant, so the reference below is the rule itself
+(docs/conventions.md, Sample timing), not the simulator.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +11,34 @@ import pytest
 
 from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
-from rfl_plant_sim.plant.simulator import PlantSimulator
+
+
+class ReferencePlant:
+    """The stepping rule on one plant, in plain numpy (the test's own implementation)."""
+
+    def __init__(self, spec: PlantSpec) -> None:
+        m = spec.model
+        self.Ad, bd = m.discrete(spec.integrator or m.discretization)
+        self.bd, self.A, self.b, self.C = bd[:, 0], m.A, m.B[:, 0], m.C
+        self.x = np.zeros(m.order) if spec.initial_state is None else np.array(spec.initial_state)
+        self.u_prev = 0.0
+        self.spec = spec
+        self.rng = np.random.default_rng(spec.noise_seed)
+
+    def measure(self) -> tuple[float, float, float, float]:
+        y = self.C @ self.x
+        ydot = self.C @ (self.A @ self.x + self.b * self.u_prev)
+        if self.spec.noise_std_deg > 0:
+            y = y + self.rng.normal(0.0, self.spec.noise_std_deg, size=2)
+        if self.spec.quantization_deg > 0:
+            y = np.round(y / self.spec.quantization_deg) * self.spec.quantization_deg
+        return y[0], y[1], ydot[0], ydot[1]
+
+    def step(self, u: float) -> None:
+        limit = self.spec.saturation_v
+        applied = min(max(u, -limit), limit) if np.isfinite(u) else 0.0
+        self.x = self.Ad @ self.x + self.bd * applied
+        self.u_prev = applied
 
 
 @pytest.fixture(scope="module")
@@ -26,26 +57,23 @@ def _specs(model):
     ]
 
 
-def test_batch_equals_serial_simulators_bit_for_bit(model) -> None:
-    specs = _specs(model)
+@pytest.mark.parametrize("single", [False, True])
+def test_batch_follows_the_rule_bit_for_bit(model, single: bool) -> None:
+    specs = _specs(model)[:1] if single else _specs(model)
     batch = BatchPlant(specs)
-    serial = [
-        PlantSimulator(s.model, s.saturation_v, s.initial_state, s.noise_std_deg, s.noise_seed,
-                       s.quantization_deg, s.integrator)
-        for s in specs
-    ]
+    serial = [ReferencePlant(s) for s in specs]
     commands = np.random.default_rng(0).normal(0.0, 8.0, size=(5000, len(specs)))
-    commands[100, 1] = np.nan  # a non-finite command applies 0 V in both
+    commands[100, -1] = np.nan  # a non-finite command applies 0 V
     for u in commands:
         y, ydot = batch.measure()
-        for i, sim in enumerate(serial):
-            theta, alpha, theta_rate, alpha_rate, u_prev = sim.measure_values()
-            assert (y[i, 0], y[i, 1], ydot[i, 0], ydot[i, 1]) == (
-                theta, alpha, theta_rate, alpha_rate)
-            assert batch.u_prev_v[i] == u_prev
-            sim.step(float(u[i]))
+        for i, ref in enumerate(serial):
+            assert (y[i, 0], y[i, 1], ydot[i, 0], ydot[i, 1]) == ref.measure()
+            assert batch.u_prev_v[i] == ref.u_prev
+            ref.step(float(u[i]))
         batch.step(u)
     assert batch.k == 5000
+    assert batch.non_finite_commands[-1] == 1
+    assert np.all(batch.saturated_commands > 0)
 
 
 def test_reset_replays_the_same_noise(model) -> None:

@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from rfl_inverse_controller.policy.batched import BatchControllerCore
+from rfl_inverse_controller.policy.controller_core import BatchControllerCore
 from rfl_inverse_controller.policy.regressor import RegressorSpec
 from rfl_plant_sim.common.records import RunRecord
 from rfl_plant_sim.plant.batch import BatchPlant

@@ -1,7 +1,13 @@
 """One control step, without ROS: measurement + reference preview -> voltage.
 
-Shared by the controller node and the offline closed-loop simulator, so a lock-step run through
-the graph and an offline run compute the same voltages.
+:class:`ControllerCore` is the step of one loop, shared by the controller node and the single
+offline closed loop, so a lock-step run through the graph and an offline run compute the same
+voltages. :class:`BatchControllerCore` is the same step for P loops at once (the batched
+closed loop). Both build phi(k) with the one regressor window
+(:class:`~rfl_inverse_controller.policy.regressor.BatchRegressorWindow`) and follow one rule
+for bad samples: a loop whose measurement or reference is non-finite, or whose policy output
+is, holds its last good output (0 V before the first), counts the event, and keeps the bad
+sample out of its window.
 """
 
 from __future__ import annotations
@@ -13,9 +19,13 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from rfl_inverse_controller.policy.regressor import RegressorSpec, RegressorWindow
+from rfl_inverse_controller.policy.regressor import (
+    BatchRegressorWindow,
+    RegressorSpec,
+    RegressorWindow,
+)
 
-__all__ = ["ControllerCore"]
+__all__ = ["BatchControllerCore", "ControllerCore"]
 
 FloatArray = NDArray[np.float64]
 
@@ -94,3 +104,59 @@ class ControllerCore:
             self.non_finite_events += 1
         self.last_compute_s = time.perf_counter() - start
         return self.last_output_v
+
+
+class BatchControllerCore:
+    """One control step for P loops: build phi(k), evaluate the policy, hold on bad samples.
+
+    Parameters
+    ----------
+    policy
+        Maps a (P, L) block of regressors (the spec's units) to (P,) voltages, V.
+    spec
+        The policy's regressor.
+    dt_s
+        Sample period, s.
+    size
+        How many loops.
+    """
+
+    def __init__(
+        self,
+        policy: Callable[[FloatArray], FloatArray],
+        spec: RegressorSpec,
+        dt_s: float,
+        size: int,
+    ) -> None:
+        self.policy = policy
+        self.spec = spec
+        self.window = BatchRegressorWindow(spec, dt_s, size)
+        self.last_output_v = np.zeros(size)
+        self.non_finite_events = np.zeros(size, dtype=np.int64)
+
+    def reset(self) -> None:
+        """Forget the windows and the held outputs."""
+        self.window.reset()
+        self.last_output_v[:] = 0.0
+        self.non_finite_events[:] = 0
+
+    def step(
+        self,
+        y_deg: FloatArray,
+        ydot_deg_s: FloatArray,
+        u_prev_v: FloatArray,
+        reference_deg: FloatArray,
+    ) -> FloatArray:
+        """The voltages u(k) of every loop, (P,), V."""
+        good = (
+            np.isfinite(y_deg).all(axis=1)
+            & np.isfinite(ydot_deg_s).all(axis=1)
+            & np.isfinite(u_prev_v)
+            & np.isfinite(reference_deg).all(axis=1)
+        )
+        self.window.push(y_deg, ydot_deg_s, u_prev_v, reference_deg, accept=good)
+        u = np.asarray(self.policy(self.window.vectors()), dtype=np.float64).reshape(-1)
+        fresh = good & np.isfinite(u)
+        self.non_finite_events += ~fresh
+        self.last_output_v = np.where(fresh, u, self.last_output_v)
+        return self.last_output_v.copy()

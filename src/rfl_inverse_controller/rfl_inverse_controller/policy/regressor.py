@@ -37,6 +37,7 @@ __all__ = [
     "RegressorError",
     "RegressorSpec",
     "RegressorWindow",
+    "BatchRegressorWindow",
     "Term",
     "build_regressor_matrix",
 ]
@@ -182,55 +183,62 @@ PAPER_REGRESSOR = RegressorSpec.parse(
 )
 
 
-class RegressorWindow:
-    """Streaming window over the signals of :class:`RegressorSpec`, one sample at a time.
+class BatchRegressorWindow:
+    """Streaming regressor windows of P closed loops with one :class:`RegressorSpec`.
 
-    Call :meth:`push` once per sample with the measurement of sample k, ``u(k-1)`` and the
-    reference preview ``theta_ref(k .. k + max_lead)``; :meth:`vector` then returns phi(k).
+    Per loop one row of a buffer holds the history (signal x age: ``hist[s, j]`` is signal s at
+    sample ``k - j``; the ``u`` row holds ``u(k-1-j)``) followed by the previewed reference
+    values the spec uses, so phi(k) of every loop is a single gather. :meth:`push` adds a
+    sample to every loop (or to those ``accept`` selects); :meth:`push_one` is the same for a
+    batch of one loop, on scalars (the controller node's per-sample path).
     """
 
-    def __init__(self, spec: RegressorSpec, dt_s: float) -> None:
+    def __init__(self, spec: RegressorSpec, dt_s: float, size: int = 1) -> None:
+        if size < 1:
+            raise RegressorError(f"a batch needs at least one loop, got {size}")
         self.spec = spec
         self.dt_s = float(dt_s)
+        self.size = int(size)
         depth = spec.max_lag + 1
         self._depth = depth
         n_sig = len(SIGNALS)
-        lead = spec.max_lead
-        # One buffer: the history matrix (signal x age, row-major) followed by the preview, so
-        # phi(k) is a single fancy-index gather (per-step speed).
-        self._buf = np.zeros(n_sig * depth + lead + 1)
-        self._hist = self._buf[: n_sig * depth].reshape(n_sig, depth)
-        self._preview = self._buf[n_sig * depth :]
-        # history[signal][j] is the value at sample k - j (u holds u(k-1-j)); row views.
-        self._history: dict[str, FloatArray] = {s: self._hist[i] for i, s in enumerate(SIGNALS)}
-        self._e_int = 0.0
-        self._count = 0
-        self._index = [(t.signal, t.delay) for t in spec.terms]
+        self._lead = spec.max_lead
+        leads = {-term.delay for term in spec.terms if term.delay < 0}  # only theta_ref has one
+        preview_at = sorted(leads)
+        self._preview_at = np.array(preview_at, dtype=np.intp)
+        width = n_sig * depth
+        self._buf = np.zeros((self.size, width + len(preview_at)))
+        self._hist = self._buf[:, :width].reshape(self.size, n_sig, depth)
+        self._preview = self._buf[:, width:]
         row = {s: i for i, s in enumerate(SIGNALS)}
+        slot = {lead: width + i for i, lead in enumerate(preview_at)}
         flat = []
-        for signal, delay in self._index:
-            if signal == "u":
-                flat.append(row["u"] * depth + delay - 1)
-            elif delay < 0:
-                flat.append(n_sig * depth - delay)
+        for term in spec.terms:
+            if term.signal == "u":
+                flat.append(row["u"] * depth + term.delay - 1)
+            elif term.delay < 0:
+                flat.append(slot[-term.delay])
             else:
-                flat.append(row[signal] * depth + delay)
+                flat.append(row[term.signal] * depth + term.delay)
         self._flat = np.array(flat, dtype=np.intp)
-        self._current = np.zeros(n_sig)
-        self._shift = depth > 1
-
-    @property
-    def samples_seen(self) -> int:
-        """How many samples have been pushed."""
-        return self._count
+        self._e_int = np.zeros(self.size)
+        self.counts = np.zeros(self.size, dtype=np.int64)
+        self._current = np.zeros((self.size, n_sig))
+        self._first_row = self._buf[0]
 
     def reset(self) -> None:
-        """Forget all history."""
-        self._hist[:] = 0.0
-        self._e_int = 0.0
-        self._count = 0
+        """Forget all history of every loop."""
+        self._buf[:] = 0.0
+        self._e_int[:] = 0.0
+        self.counts[:] = 0
 
-    def push(
+    def _check_preview(self, width: int) -> None:
+        if width != self._lead + 1:
+            raise RegressorError(
+                f"reference preview needs {self._lead + 1} samples, got {width}"
+            )
+
+    def push_one(
         self,
         theta_deg: float,
         alpha_deg: float,
@@ -239,38 +247,126 @@ class RegressorWindow:
         u_prev_v: float,
         reference_deg: Sequence[float] | FloatArray,
     ) -> None:
-        """Add sample k. ``reference_deg`` holds ``theta_ref(k), ..., theta_ref(k + max_lead)``."""
+        """Add sample k to a batch of one loop; ``reference_deg`` is theta_ref(k .. k + lead)."""
+        if self.size != 1:
+            raise RegressorError(f"push_one fills a batch of one loop; this one has {self.size}")
         ref = np.asarray(reference_deg, dtype=np.float64).ravel()
-        if ref.size != self._preview.size:
-            raise RegressorError(
-                f"reference preview needs {self._preview.size} samples, got {ref.size}"
-            )
+        self._check_preview(ref.size)
         ref0 = float(ref[0])
-        self._e_int += (ref0 - theta_deg) * self.dt_s
+        e_int = float(self._e_int[0]) + (ref0 - theta_deg) * self.dt_s
+        self._e_int[0] = e_int
         # Order of SIGNALS: theta, alpha, theta_dot, alpha_dot, u, theta_ref, e_int.
-        current = self._current
+        current = self._current[0]
         current[0] = theta_deg
         current[1] = alpha_deg
         current[2] = theta_dot_deg_s
         current[3] = alpha_dot_deg_s
         current[4] = u_prev_v
         current[5] = ref0
-        current[6] = self._e_int
-        hist = self._hist
-        if self._count == 0:
+        current[6] = e_int
+        hist = self._hist[0]
+        if self.counts[0] == 0:
             hist[:] = current[:, None]
         else:
-            if self._shift:
+            if self._depth > 1:
                 hist[:, 1:] = hist[:, :-1]
             hist[:, 0] = current
-        self._preview[:] = ref
-        self._count += 1
+        if self._preview_at.size:
+            self._preview[0] = ref[self._preview_at]
+        self.counts[0] += 1
+
+    def push(
+        self,
+        y_deg: FloatArray,
+        ydot_deg_s: FloatArray,
+        u_prev_v: FloatArray,
+        reference_deg: FloatArray,
+        accept: NDArray[np.bool_] | None = None,
+    ) -> None:
+        """Add sample k to the loops where ``accept`` holds (all when None).
+
+        Parameters
+        ----------
+        y_deg, ydot_deg_s
+            (P, 2): theta and alpha, deg; their rates, deg/s.
+        u_prev_v
+            (P,): the voltage applied over the previous sample, V.
+        reference_deg
+            (P, max_lead + 1): ``theta_ref(k) .. theta_ref(k + max_lead)``, deg.
+        accept
+            (P,) bool: the loops whose sample enters the window.
+        """
+        ref = np.asarray(reference_deg, dtype=np.float64)
+        if ref.ndim != 2 or ref.shape[0] != self.size:
+            raise RegressorError(
+                f"reference preview needs shape ({self.size}, {self._lead + 1}), got {ref.shape}"
+            )
+        self._check_preview(ref.shape[1])
+        every = accept is None or bool(np.all(accept))
+        take: slice | NDArray[np.bool_] = slice(None) if every else np.asarray(accept, bool)
+        e_int = self._e_int + (ref[:, 0] - y_deg[:, 0]) * self.dt_s
+        self._e_int = e_int if every else np.where(take, e_int, self._e_int)
+        current = self._current
+        current[:, 0:2] = y_deg
+        current[:, 2:4] = ydot_deg_s
+        current[:, 4] = u_prev_v
+        current[:, 5] = ref[:, 0]
+        current[:, 6] = self._e_int
+        hist = self._hist
+        if every and bool(np.all(self.counts > 0)):
+            if self._depth > 1:
+                hist[:, :, 1:] = hist[:, :, :-1]
+            hist[:, :, 0] = current
+        else:
+            mask = np.ones(self.size, dtype=bool) if every else np.asarray(take)
+            first = mask & (self.counts == 0)
+            later = mask & (self.counts > 0)
+            if later.any():
+                if self._depth > 1:
+                    hist[later, :, 1:] = hist[later, :, :-1]
+                hist[later, :, 0] = current[later]
+            if first.any():
+                hist[first] = current[first, :, None]
+        if self._preview_at.size:
+            self._preview[take] = ref[take][:, self._preview_at]
+        self.counts[take] += 1
+
+    def vectors(self) -> FloatArray:
+        """phi(k) of every loop, (P, L), in the spec's order and units."""
+        return self._buf[:, self._flat]
+
+    def vector_one(self) -> FloatArray:
+        """phi(k) of the first loop, (L,) (the one loop of :meth:`push_one`)."""
+        return self._first_row[self._flat]
+
+
+class RegressorWindow:
+    """The regressor window of one closed loop: a :class:`BatchRegressorWindow` of one loop.
+
+    Call :meth:`push` once per sample with the measurement of sample k, ``u(k-1)`` and the
+    reference preview ``theta_ref(k .. k + max_lead)``; :meth:`vector` then returns phi(k).
+    """
+
+    def __init__(self, spec: RegressorSpec, dt_s: float) -> None:
+        self.spec = spec
+        self.dt_s = float(dt_s)
+        self._batch = BatchRegressorWindow(spec, dt_s, 1)
+        self.push = self._batch.push_one
+
+    @property
+    def samples_seen(self) -> int:
+        """How many samples have been pushed."""
+        return int(self._batch.counts[0])
+
+    def reset(self) -> None:
+        """Forget all history."""
+        self._batch.reset()
 
     def vector(self) -> FloatArray:
         """phi(k), in the spec's order and units."""
-        if self._count == 0:
+        if self._batch.counts[0] == 0:
             raise RegressorError("the window is empty: push a sample first")
-        return self._buf[self._flat]
+        return self._batch.vector_one()
 
 
 def build_regressor_matrix(

@@ -10,12 +10,13 @@ noise and quantisation. All of them step together, one sample at a time. The rul
 - the state advances as ``x(k+1) = Ad x(k) + Bd u(k)``.
 
 Each plant's noise comes from its own generator (numpy PCG64 seeded with its seed), drawn in
-the same order as the serial simulator draws it. A batch of one therefore gives the serial
-simulator's numbers, and the serial simulator's measurement is this one's with one plant.
+the same order for every batch size. :class:`~rfl_plant_sim.plant.simulator.PlantSimulator`,
+the plant of the node and of the single closed loop, is this batch with one plant.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -81,6 +82,8 @@ class BatchPlant:
         (P,) the voltage each plant applied over the previous sample, V.
     k
         The current sample index (common to all plants).
+    non_finite_commands, saturated_commands
+        (P,) how many commands were not finite (0 V applied) or were clipped.
     """
 
     def __init__(self, plants: Sequence[PlantSpec]) -> None:
@@ -103,6 +106,7 @@ class BatchPlant:
         self._A = np.stack([p.model.A for p in plants])
         self._b = np.stack([p.model.B[:, 0] for p in plants])
         self.saturation_v = np.array([float(p.saturation_v) for p in plants])
+        self._limit_one = float(self.saturation_v[0])
         if not (np.all(np.isfinite(self.saturation_v)) and np.all(self.saturation_v > 0)):
             raise ValueError(f"saturation_v must be positive, got {self.saturation_v}")
         n = orders.pop()
@@ -131,6 +135,8 @@ class BatchPlant:
         self.x = self._x0.copy()
         self.u_prev_v = np.zeros(self.size)
         self.k = 0
+        self.non_finite_commands = np.zeros(self.size, dtype=np.int64)
+        self.saturated_commands = np.zeros(self.size, dtype=np.int64)
         self._rngs = {int(i): np.random.default_rng(self.plants[i].noise_seed) for i in self._noisy}
         self._noise = np.zeros((self._noisy.size, 0, 2))
         self._noise_at = 0
@@ -159,9 +165,14 @@ class BatchPlant:
             (P, 2): their rates from the left, deg/s (noise-free).
         """
         x = self.x
-        y = np.einsum("pij,pj->pi", self._C, x)
-        xdot = np.einsum("pij,pj->pi", self._A, x) + self._b * self.u_prev_v[:, None]
-        ydot = np.einsum("pij,pj->pi", self._C, xdot)
+        if self.size == 1:  # the same products as the einsums, without their overhead
+            c = self._C[0]
+            y = (c @ x[0])[None]
+            ydot = (c @ (self._A[0] @ x[0] + self._b[0] * self.u_prev_v[0]))[None]
+        else:
+            y = np.einsum("pij,pj->pi", self._C, x)
+            xdot = np.einsum("pij,pj->pi", self._A, x) + self._b * self.u_prev_v[:, None]
+            ydot = np.einsum("pij,pj->pi", self._C, xdot)
         if self._noisy.size:
             y[self._noisy] += self._next_noise()
         if self._quantized.size:
@@ -181,8 +192,32 @@ class BatchPlant:
 
         Returns the applied voltages, (P,), V.
         """
-        applied = self.saturate(command_v)
+        if self.size == 1:  # one plant: the same rule on scalars (the node's per-sample path)
+            applied_one = self.step_one(float(np.asarray(command_v).reshape(-1)[0]))
+            return np.array([applied_one])
+        u = np.asarray(command_v, dtype=np.float64)
+        applied = self.saturate(u)
+        finite = np.isfinite(u)
+        self.non_finite_commands += ~finite
+        self.saturated_commands += finite & (applied != u)
         self.x = np.einsum("pij,pj->pi", self._Ad, self.x) + self._bd * applied[:, None]
         self.u_prev_v = applied
+        self.k += 1
+        return applied
+
+    def step_one(self, command_v: float) -> float:
+        """:meth:`step` of a batch of one plant, on a scalar; returns the applied V."""
+        if self.size != 1:
+            raise ValueError(f"step_one steps a batch of one plant; this one has {self.size}")
+        if math.isfinite(command_v):
+            limit = self._limit_one
+            applied = min(max(command_v, -limit), limit)
+            if applied != command_v:
+                self.saturated_commands[0] += 1
+        else:
+            self.non_finite_commands[0] += 1
+            applied = 0.0
+        self.x = (self._Ad[0] @ self.x[0] + self._bd[0] * applied)[None]
+        self.u_prev_v[0] = applied
         self.k += 1
         return applied

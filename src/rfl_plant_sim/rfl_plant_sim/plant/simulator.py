@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
 from rfl_plant_sim.plant.limits import SATURATION_V
 from rfl_plant_sim.plant.model import PlantModel
 
@@ -50,7 +51,7 @@ class PlantSample:
 
 
 class PlantSimulator:
-    """Steps the linear plant one sample at a time.
+    """Steps the linear plant one sample at a time: a :class:`BatchPlant` of one plant.
 
     Parameters
     ----------
@@ -85,36 +86,54 @@ class PlantSimulator:
             raise ValueError(f"noise_std_deg must be >= 0, got {noise_std_deg!r}")
         if not (math.isfinite(quantization_deg) and quantization_deg >= 0):
             raise ValueError(f"quantization_deg must be >= 0, got {quantization_deg!r}")
-        self.model = model
-        self.saturation_v = float(saturation_v)
-        self.noise_std_deg = float(noise_std_deg)
-        self.quantization_deg = float(quantization_deg)
-        self.integrator = integrator or model.discretization
-        self._Ad, self._Bd = model.discrete(self.integrator)
-        self._bd = self._Bd[:, 0]
-        self._b = model.B[:, 0]
         x0 = np.zeros(model.order) if initial_state is None else np.asarray(initial_state, float)
         if x0.shape != (model.order,) or not np.all(np.isfinite(x0)):
             raise ValueError(
                 f"initial_state must hold {model.order} finite numbers, got {initial_state!r}"
             )
-        self._x0 = x0.copy()
-        self._noise_seed = noise_seed
-        self.reset()
+        self.model = model
+        self.saturation_v = float(saturation_v)
+        self.noise_std_deg = float(noise_std_deg)
+        self.quantization_deg = float(quantization_deg)
+        self.integrator = integrator or model.discretization
+        self._plant = BatchPlant([
+            PlantSpec(model, self.saturation_v, x0, self.noise_std_deg, noise_seed,
+                      self.quantization_deg, self.integrator)
+        ])
 
     def reset(self) -> None:
         """Return to ``x(0)``, ``k = 0``, ``u(-1) = 0`` and reseed the noise."""
-        self.x = self._x0.copy()
-        self.k = 0
-        self.u_prev_v = 0.0
-        self.non_finite_commands = 0
-        self.saturated_commands = 0
-        self._rng = np.random.default_rng(self._noise_seed)
+        self._plant.reset()
 
     @property
     def dt(self) -> float:
         """Sample period, s."""
         return self.model.dt
+
+    @property
+    def k(self) -> int:
+        """The current sample index."""
+        return self._plant.k
+
+    @property
+    def x(self) -> FloatArray:
+        """The state of the current sample, in the model's basis."""
+        return self._plant.x[0]
+
+    @property
+    def u_prev_v(self) -> float:
+        """The voltage applied over the previous sample, V."""
+        return float(self._plant.u_prev_v[0])
+
+    @property
+    def non_finite_commands(self) -> int:
+        """Commands that were not finite (0 V applied), since the last reset."""
+        return int(self._plant.non_finite_commands[0])
+
+    @property
+    def saturated_commands(self) -> int:
+        """Commands clipped to the saturation, since the last reset."""
+        return int(self._plant.saturated_commands[0])
 
     def measure(self) -> PlantSample:
         """The measurement of the current sample k (noise is drawn once per call)."""
@@ -124,16 +143,9 @@ class PlantSimulator:
         """:meth:`measure` without the dataclass (the offline loop's fast path):
         ``(theta, alpha, theta_rate, alpha_rate, u_prev)`` of the current sample.
         """
-        C = self.model.C
-        x = self.x
-        y = C @ x
-        ydot = C @ (self.model.A @ x + self._b * self.u_prev_v)
-        if self.noise_std_deg > 0:
-            y = y + self._rng.normal(0.0, self.noise_std_deg, size=2)
-        if self.quantization_deg > 0:
-            y = np.round(y / self.quantization_deg) * self.quantization_deg
-        theta, alpha = y.tolist()
-        theta_rate, alpha_rate = ydot.tolist()
+        y, ydot = self._plant.measure()
+        theta, alpha = y[0].tolist()
+        theta_rate, alpha_rate = ydot[0].tolist()
         return theta, alpha, theta_rate, alpha_rate, self.u_prev_v
 
     def saturate(self, command_v: float) -> float:
@@ -147,18 +159,7 @@ class PlantSimulator:
 
         A non-finite command applies 0 V and is counted in ``non_finite_commands``.
         """
-        if math.isfinite(command_v):
-            limit = self.saturation_v
-            applied = min(max(float(command_v), -limit), limit)
-            if applied != command_v:
-                self.saturated_commands += 1
-        else:
-            self.non_finite_commands += 1
-            applied = 0.0
-        self.x = self._Ad @ self.x + self._bd * applied
-        self.u_prev_v = applied
-        self.k += 1
-        return applied
+        return self._plant.step_one(float(command_v))
 
 
 def simulate_open_loop(

@@ -1,0 +1,147 @@
+"""Monte-Carlo throughput: the batched closed loop against the serial one, in one run.
+
+Usage::
+
+    .venv/bin/python bench/monte_carlo.py [--plants 1000] [--controller S200] [--serial 12]
+
+1. The Monte-Carlo: ``--plants`` plants sampled from the uncertainty ranges (seed 0), the
+   three paper scenarios, one controller, batched (``run_monte_carlo``), metrics included.
+   Wall time and peak resident memory.
+2. The serial simulator (``simulate_closed_loop``) on the first ``--serial`` of the same
+   plants and scenarios, in the same run; its time per plant is scaled to ``--plants``.
+3. Throughput (plant-steps per second) of the batched loop against the batch size, on the
+   step scenario for ``--curve-samples`` samples.
+
+Writes ``bench/results/monte_carlo.json`` and prints a Markdown table (docs/benchmarks.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from rfl_inverse_controller.loop.batched import reference_samples, simulate_batch
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.batch import BatchPolicy
+from rfl_inverse_controller.policy.exported import load_policy
+from rfl_msgs_tools.analysis.robustness.monte_carlo import run_monte_carlo, sample_perturbations
+from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant.simulator import PlantSimulator
+from rfl_reference.scenarios import PAPER_SCENARIOS, load_scenario
+from rfl_reference.tracking.metrics import compute_metrics
+
+RESULTS = Path(__file__).resolve().parent / "results" / "monte_carlo.json"
+BATCH_SIZES = (1, 4, 16, 64, 256, 1024, 4096)
+#: Goals: the whole Monte-Carlo within this many seconds, this much faster than serial, and
+#: within this much memory.
+GOAL_WALL_S = 30.0
+GOAL_RATIO = 25.0
+GOAL_MEMORY_MB = 2048.0
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def serial_seconds(controller: str, perturbations: list, model) -> float:
+    """Wall time of the serial simulator (with metrics) over these plants and scenarios."""
+    policy = load_policy(controller)
+    spec = policy.sidecar.regressor
+    start = time.perf_counter()
+    for name in PAPER_SCENARIOS:
+        scenario = load_scenario(name)
+        for p in perturbations:
+            plant = PlantSimulator(p.apply(model), p.saturation_v)
+            run = simulate_closed_loop(plant, policy, spec, scenario,
+                                       delay_samples=p.delay_samples)
+            compute_metrics(run.t_s, run.theta_deg, run.alpha_deg, run.ref_deg, model.dt)
+    return time.perf_counter() - start
+
+
+def throughput_curve(controller: str, model, samples: int) -> list[dict[str, float]]:
+    """Plant-steps per second of the batched loop for each batch size (nominal plants)."""
+    policy = load_policy(controller)
+    spec = policy.sidecar.regressor
+    evaluate = BatchPolicy(policy.onnx_path)
+    ref = reference_samples(load_scenario(PAPER_SCENARIOS[0]), model.dt, samples + spec.max_lead)
+    rows = []
+    for size in tqdm(BATCH_SIZES, desc="batch sizes", unit="size"):
+        plant = BatchPlant([PlantSpec(model)] * size)
+        start = time.perf_counter()
+        simulate_batch(plant, evaluate, spec, ref, samples)
+        wall = time.perf_counter() - start
+        rows.append({"batch": size, "plant_steps_per_s": size * samples / wall,
+                     "us_per_step": wall / samples * 1e6})
+    return rows
+
+
+def main() -> None:
+    """Run the benchmark and write its results file."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--plants", type=int, default=1000)
+    parser.add_argument("--controller", default="S200")
+    parser.add_argument("--serial", type=int, default=12, help="plants run serially")
+    parser.add_argument("--curve-samples", type=int, default=2000)
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args()
+
+    model = load_model_file(paper_model_path())
+    perturbations = sample_perturbations(args.plants, seed=0)
+    total = args.plants * len(PAPER_SCENARIOS)
+    with tqdm(total=total, desc="monte-carlo", unit="run") as bar:
+        start = time.perf_counter()
+        result = run_monte_carlo(args.controller, perturbations, PAPER_SCENARIOS, model,
+                                 progress=lambda done: bar.update(done - bar.n))
+        batched_s = time.perf_counter() - start
+    memory_mb = _peak_rss_mb()
+    serial_s = serial_seconds(args.controller, perturbations[: args.serial], model)
+    serial_full_s = serial_s * args.plants / args.serial
+    samples = sum(
+        int(round(load_scenario(s).duration_s / model.dt)) for s in PAPER_SCENARIOS
+    )
+    curve = throughput_curve(args.controller, model, args.curve_samples)
+    out = {
+        "machine": {"python": platform.python_version(), "processor": platform.processor(),
+                    "cores": len(__import__("os").sched_getaffinity(0))},
+        "controller": args.controller,
+        "plants": args.plants,
+        "scenarios": list(PAPER_SCENARIOS),
+        "samples_per_plant": samples,
+        "monte_carlo_s": batched_s,
+        "plant_steps_per_s": args.plants * samples / batched_s,
+        "peak_memory_mb": memory_mb,
+        "serial_plants": args.serial,
+        "serial_s": serial_s,
+        "serial_scaled_s": serial_full_s,
+        "ratio": serial_full_s / batched_s,
+        "pass_rate": {s: result.pass_rate(s) for s in PAPER_SCENARIOS},
+        "throughput_curve": curve,
+        "goals": {"monte_carlo_s": GOAL_WALL_S, "ratio": GOAL_RATIO,
+                  "peak_memory_mb": GOAL_MEMORY_MB},
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(out, indent=2) + "\n")
+    best = max(row["plant_steps_per_s"] for row in curve)
+    print(f"| Monte-Carlo, {args.plants} plants × 3 scenarios, {args.controller} | "
+          f"{batched_s:.1f} s | goal ≤ {GOAL_WALL_S:g} s |")
+    print(f"| serial simulator, same plants (scaled from {args.serial}) | {serial_full_s:.0f} s | "
+          f"ratio {out['ratio']:.1f}×, goal ≥ {GOAL_RATIO:g}× |")
+    print(f"| peak memory | {memory_mb:.0f} MB | goal ≤ {GOAL_MEMORY_MB:g} MB |")
+    print(f"| best throughput | {best / 1e6:.2f} M plant-steps/s | batch "
+          f"{statistics.mode([r['batch'] for r in curve if r['plant_steps_per_s'] == best])} |")
+    print(f"pass rates: {out['pass_rate']}")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    np.seterr(over="ignore")
+    main()

@@ -1,0 +1,158 @@
+"""Monte-Carlo over sampled plants: one controller, many perturbed plants, all in batches.
+
+:func:`sample_perturbations` draws plants from uniform ranges of the flexible mode's natural
+frequency and damping ratio (moved modally, :func:`perturb_flexible_mode`), the input gain and
+the computation delay. :func:`run_monte_carlo` runs the controller against every plant on
+every scenario with the batched closed loop
+(:func:`rfl_inverse_controller.loop.batched.simulate_batch`), a chunk of plants at a time, and
+scores each run with the tracking metrics (docs/metrics.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rfl_inverse_controller.loop.batched import reference_samples, simulate_batch
+from rfl_inverse_controller.policy.batch import BatchPolicy
+from rfl_inverse_controller.policy.exported import load_policy
+from rfl_msgs_tools.analysis.robustness.errors import RobustnessError
+from rfl_msgs_tools.analysis.robustness.perturbations import Perturbation
+from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
+from rfl_plant_sim.plant.model import PlantModel
+from rfl_reference.scenarios import load_scenario, seconds_to_ns
+from rfl_reference.tracking.metrics import compute_metrics
+
+__all__ = [
+    "DEFAULT_CHUNK",
+    "MonteCarloResult",
+    "UncertaintyRanges",
+    "run_monte_carlo",
+    "sample_perturbations",
+]
+
+#: Plants simulated together by default: wide enough for numpy and torch to pay off, small
+#: enough that a 61 s scenario's traces stay near 400 MB.
+DEFAULT_CHUNK = 256
+
+
+@dataclass(frozen=True)
+class UncertaintyRanges:
+    """Uniform ranges of the sampled plant parameters (factors of the nominal model).
+
+    Attributes
+    ----------
+    freq_scale, damping_scale
+        Flexible-mode natural frequency and damping ratio factors, sampled jointly.
+    input_gain
+        Factor on B.
+    delay_samples
+        Inclusive range of the extra computation delay, samples.
+    """
+
+    freq_scale: tuple[float, float] = (0.85, 1.15)
+    damping_scale: tuple[float, float] = (0.8, 1.2)
+    input_gain: tuple[float, float] = (0.8, 1.2)
+    delay_samples: tuple[int, int] = (0, 2)
+
+
+def sample_perturbations(
+    count: int, seed: int, ranges: UncertaintyRanges | None = None
+) -> list[Perturbation]:
+    """``count`` plants drawn from ``ranges`` with numpy's PCG64 seeded by ``seed``."""
+    if count < 1:
+        raise RobustnessError(f"the number of sampled plants must be >= 1, got {count}")
+    ranges = ranges or UncertaintyRanges()
+    rng = np.random.default_rng(seed)
+    freq = rng.uniform(*ranges.freq_scale, size=count)
+    damping = rng.uniform(*ranges.damping_scale, size=count)
+    gain = rng.uniform(*ranges.input_gain, size=count)
+    low, high = ranges.delay_samples
+    delay = rng.integers(low, high + 1, size=count)
+    return [
+        Perturbation(freq_scale=float(f), damping_scale=float(d), input_gain=float(g),
+                     delay_samples=int(k))
+        for f, d, g, k in zip(freq, damping, gain, delay)
+    ]
+
+
+@dataclass(frozen=True)
+class MonteCarloResult:
+    """Per scenario, the metrics of every sampled plant, in the order of ``perturbations``.
+
+    ``metrics[scenario][i]`` is :meth:`RunMetrics.to_dict` of plant i on that scenario.
+    """
+
+    controller: str
+    perturbations: tuple[Perturbation, ...]
+    metrics: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+
+    def pass_rate(self, scenario: str) -> float:
+        """The fraction of plants that meet the acceptance criteria on ``scenario``."""
+        runs = self.metrics[scenario]
+        return sum(bool(m["meets_criteria"]["all"]) for m in runs) / len(runs)
+
+
+def _plant_specs(model: PlantModel, perturbations: Sequence[Perturbation]) -> list[PlantSpec]:
+    return [
+        PlantSpec(p.apply(model), saturation_v=p.saturation_v, noise_std_deg=p.noise_std_deg,
+                  noise_seed=i if p.noise_std_deg > 0 else None)
+        for i, p in enumerate(perturbations)
+    ]
+
+
+def run_monte_carlo(
+    controller: str,
+    perturbations: Sequence[Perturbation],
+    scenarios: Sequence[str],
+    model: PlantModel,
+    chunk: int = DEFAULT_CHUNK,
+    progress: Callable[[int], None] | None = None,
+) -> MonteCarloResult:
+    """Run ``controller`` against every perturbed plant on every scenario.
+
+    Parameters
+    ----------
+    controller
+        A shipped controller name or a sidecar path.
+    perturbations
+        The plants, e.g. from :func:`sample_perturbations`.
+    scenarios
+        Scenario names of the shipped scenario file.
+    model
+        The nominal model the perturbations apply to.
+    chunk
+        How many plants one batch holds.
+    progress
+        Called with the number of runs (plant × scenario) done after each batch.
+    """
+    if chunk < 1:
+        raise RobustnessError(f"chunk must be >= 1, got {chunk}")
+    policy = load_policy(controller)
+    spec = policy.sidecar.regressor
+    evaluate = BatchPolicy(policy.onnx_path)
+    specs = _plant_specs(model, perturbations)
+    delays = np.array([p.delay_samples for p in perturbations], dtype=np.int64)
+    result = MonteCarloResult(policy.sidecar.name, tuple(perturbations))
+    done = 0
+    for name in scenarios:
+        scenario = load_scenario(name)
+        samples = int(round(seconds_to_ns(scenario.duration_s) / seconds_to_ns(model.dt)))
+        ref = reference_samples(scenario, model.dt, samples + spec.max_lead)
+        runs: list[dict[str, Any]] = []
+        for start in range(0, len(specs), chunk):
+            part = slice(start, start + chunk)
+            record = simulate_batch(BatchPlant(specs[part]), evaluate, spec, ref, samples,
+                                    delays[part])
+            for i in range(record.batch_size or 0):
+                run = compute_metrics(record.t_s, record.theta_deg[i], record.alpha_deg[i],
+                                      record.ref_deg[i], model.dt)
+                runs.append(run.to_dict())
+            done += record.batch_size or 0
+            if progress is not None:
+                progress(done)
+        result.metrics[name] = runs
+    return result
