@@ -4,13 +4,17 @@ and the alpha safety limit. The multi-process versions are in test_faults.py.
 
 from __future__ import annotations
 
+import signal
+import time
+
 import numpy as np
 import pytest
+from node_processes import BIN, Proc
 
 from rfl_inverse_controller.controller_node import ControllerNode
 from rfl_msgs_tools.bag import bag_info, read_run
 from rfl_msgs_tools.cli import main as cli
-from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_SAFETY_STOP
+from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_SAFETY_STOP
 
 pytestmark = pytest.mark.graph
 
@@ -49,3 +53,28 @@ def test_alpha_limit_stops_the_run_safely(tmp_path, capfd):
     assert np.all(np.abs(alpha_rad[:-2]) <= 0.005) and abs(alpha_rad[-2]) > 0.005
     assert run.u_prev_v[-1] == 0.0  # the last step applied the safe voltage
     assert abs(run.u_prev_v[-2]) > 0.01  # while the controller was still driving before it
+
+
+#: How long `rfl hil` may take to end after SIGINT or SIGTERM, s (the run's own bound is 2 s;
+#: the margin is for a loaded 2-core machine, far below the endless run it used to be).
+SIGNAL_END_S = 10.0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_ends_a_long_lockstep_run_with_the_bag_closed(tmp_path, sig):
+    bag = tmp_path / "bag"
+    hil = Proc([str(BIN / "rfl"), "hil", "--controller", "lqr", "--scenario", "step", "--mode",
+                "lockstep", "--duration", "100000", "--out", str(bag)])
+    try:
+        hil.wait_for("in lockstep mode")
+        time.sleep(1.0)  # the graph is stepping as fast as it can
+        hil.p.send_signal(sig)
+        hil.p.wait(timeout=SIGNAL_END_S)
+    finally:
+        code = hil.stop()
+    assert code == EXIT_INTERRUPTED, hil.log
+    assert "(interrupted)" in hil.stdout
+    info = bag_info(bag)  # closed: the standard readers open it
+    samples = info.topics["/rfl/joint_states"]["count"]
+    assert samples > 100
+    assert info.topics["/rfl/voltage"]["count"] >= samples - 1

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import Any
 
 from rfl_msgs_tools.hil import settings
 from rfl_msgs_tools.hil.errors import HilError
@@ -32,6 +33,11 @@ from rfl_msgs_tools.hil.session import (
 from rfl_msgs_tools.hil.summary import WATCHDOG_FAULT, HilSummary, summarize_run
 
 __all__ = ["run_in_process"]
+
+
+def _complete(future: Any) -> None:
+    if not future.done():
+        future.set_result(True)
 
 
 def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None) -> HilSummary:
@@ -49,6 +55,8 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
     HilError
         The graph did not connect, the lock-step stalled, or the plant's watchdog ended it.
     """
+    from rclpy.task import Future
+
     from rfl_inverse_controller.controller_node import ControllerNode
     from rfl_msgs_tools.recorder_node import RecorderNode
     from rfl_plant_sim.common.realtime import drive_plant, freeze_gc
@@ -86,13 +94,16 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
             if on_start is not None:
                 on_start(plan.describe())
         last_k, last_change = -1, t_start
+        # The loop below waits on this future: the plant's end completes it, and so does a stop
+        # signal (a lock-step executor is never idle, so it would not return by itself).
+        run_over = Future()
+        plant.finished_future.add_done_callback(lambda _f: _complete(run_over))
+        session.on_stop(lambda: _complete(run_over))
         if not lockstep:  # real time: the plant's deadline loop (or its timer) drives the run
             drive_plant(session.executor, plant, lambda: session.stopped,
                         busy_wait_s=plant.busy_wait_s)
         while not session.stopped and not plant.finished:
-            session.executor.spin_until_future_complete(
-                plant.finished_future, timeout_sec=SPIN_TIMEOUT_S
-            )
+            session.executor.spin_until_future_complete(run_over, timeout_sec=SPIN_TIMEOUT_S)
             now = time.monotonic()
             if plant.sim.k != last_k:
                 last_k, last_change = plant.sim.k, now

@@ -62,6 +62,7 @@ class GraphSession:
         self._previous: dict[int, Any] = {}
         self._saved_scheduling: Any = None
         self._closers: list[Callable[[], Any]] = []
+        self._stoppers: list[Callable[[], Any]] = []
         self._nodes: list[Any] = []
         self._added: list[Any] = []
 
@@ -72,6 +73,16 @@ class GraphSession:
 
     def _on_signal(self, signum: int, _frame: object) -> None:
         self.stop_signal = signum
+        for stopper in self._stoppers:
+            stopper()
+
+    def on_stop(self, stopper: Callable[[], Any]) -> None:
+        """Call ``stopper`` from the signal handler when SIGINT or SIGTERM arrives.
+
+        The handler runs between two callbacks of the executor; a stopper completes what the
+        run's loop waits for (a future), so that a busy lock-step executor returns at once.
+        """
+        self._stoppers.append(stopper)
 
     def __enter__(self) -> GraphSession:
         """Start the context, catch the signals, take SCHED_FIFO if asked, make the executor."""
