@@ -27,8 +27,8 @@
   <!-- pip-backed rosdep key -->
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- mcap has no rosdep key: install it with pip (requirements.txt pins it) -->
-  <!-- dask and distributed (rfl campaign --workers/--scheduler) have no rosdep key either:
-       pip, as requirements.txt pins them (docs/scale_out.md) -->
+  <!-- dask and distributed (the scale-out of rfl campaign) have no rosdep key either: install
+       them with pip (requirements.txt pins them; docs/scale_out.md) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -4,6 +4,11 @@ Writes ``DIR/<controller>/<scenario>/bag`` per run, ``DIR/campaign.json`` (``run
 ``best_neural``), ``DIR/tables.md`` (the analogues of the paper's Tables 3–8 and its BIBO
 result, with the paper's values beside ours) and ``DIR/figures/<scenario>.png`` (θ and α of
 every controller, the analogues of Figures 5–10). Every number is recomputed from the bags.
+
+By default the runs go one after the other in this process. With ``workers`` or ``scheduler``
+each run is a task of :func:`rfl_msgs_tools.scale.run_tasks` (an ``rfl hil`` process of its own
+on a worker, with a ROS domain of its own: :mod:`rfl_msgs_tools.campaign.hil_tasks`); the bags
+land in the same places and everything after the runs is the same (docs/scale_out.md).
 """
 
 from __future__ import annotations
@@ -11,7 +16,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,10 +29,11 @@ from rfl_msgs_tools.bag import read_run
 from rfl_msgs_tools.hil.options import MODE_LOCKSTEP
 from rfl_msgs_tools.hil.request import HilRequest
 from rfl_msgs_tools.hil.runner import run_hil
+from rfl_msgs_tools.hil.summary import HilSummary
 from rfl_msgs_tools.present.campaign_tables import SCENARIO_TITLES, campaign_tables
 from rfl_msgs_tools.present.markdown import table_markdown
 from rfl_msgs_tools.present.plots import plot_poles, plot_runs
-from rfl_plant_sim.common.files import package_data_dir
+from rfl_plant_sim.common.files import package_data_dir, write_atomic
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_reference.scenarios import PAPER_SCENARIOS
 from rfl_reference.tracking.metrics import compute_metrics
@@ -113,17 +119,103 @@ def _best_neural(runs: Sequence[dict[str, Any]], goal: dict[str, Any]) -> tuple[
                   "controllers, the step run meeting criteria (15)-(17) with the lowest IAE")
 
 
+def _fresh_run_dir(out: Path, controller: str, scenario: str) -> Path:
+    """``out/controller/scenario``, emptied; returns the run's bag path inside it."""
+    run_dir = out / controller / scenario
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True)
+    return run_dir / "bag"
+
+
+def _request(controller: str, scenario: str, bag: Path) -> HilRequest:
+    # The paper's controllers exceed eq. 17 (C6: alpha down to -20.5 deg), and the tables
+    # compare whole runs: the plant's alpha safety stop is off here; the metrics report the
+    # eq. 17 criterion instead.
+    return HilRequest(controller, scenario, MODE_LOCKSTEP, bag, alpha_limit_rad=ALPHA_LIMIT_OFF)
+
+
+def _runs_in_process(out: Path, pairs: Sequence[tuple[str, str]]) -> Iterator[HilSummary]:
+    """Each pair's run in this process, one after the other, as the caller asks for it."""
+    for controller, scenario in pairs:
+        bag = _fresh_run_dir(out, controller, scenario)
+        yield run_hil(_request(controller, scenario, bag))
+
+
+def _runs_as_tasks(
+    out: Path,
+    pairs: Sequence[tuple[str, str]],
+    workers: int | None,
+    scheduler: str | None,
+    show_progress: bool,
+) -> list[HilSummary]:
+    """Every pair's run as a task (:mod:`rfl_msgs_tools.campaign.hil_tasks`), bags written.
+
+    Each request is checked here first, so bad input fails before any task starts. Task ``i``
+    gets ROS domain ``base + i`` (mod 233), the base being ``ROS_DOMAIN_ID`` when set.
+    """
+    from rfl_msgs_tools.campaign.hil_tasks import (
+        HilTask,
+        run_hil_task,
+        task_timeout_s,
+        write_bag,
+    )
+    from rfl_msgs_tools.scale import run_tasks
+    from rfl_msgs_tools.scale.ros_env import base_domain_id, task_ros_env
+
+    base = base_domain_id()
+    bags, tasks = [], []
+    for i, (controller, scenario) in enumerate(pairs):
+        bag = _fresh_run_dir(out, controller, scenario)
+        plan = _request(controller, scenario, bag).resolve()
+        bags.append(bag)
+        tasks.append(HilTask(controller, scenario, ros_env=task_ros_env(base, i),
+                             alpha_limit_rad=ALPHA_LIMIT_OFF,
+                             timeout_s=task_timeout_s(plan.duration_s)))
+    results = run_tasks(tasks, run_hil_task, workers=workers, scheduler=scheduler,
+                        progress=show_progress, names=[t.name for t in tasks],
+                        desc="campaign runs")
+    return [result.hil_summary(write_bag(result, bag)) for result, bag in zip(results, bags)]
+
+
 def run_campaign(
     out: str | Path,
     controllers: Sequence[str],
     scenarios: Sequence[str] = PAPER_SCENARIOS,
     progress: Callable[[str], None] | None = print,
+    workers: int | None = None,
+    scheduler: str | None = None,
 ) -> dict[str, Any]:
     """Run the campaign into ``out`` and write its JSON, tables and figures.
 
     Every run is a lock-step ``rfl hil`` run of the paper model; its metrics and BIBO fit use
     the model's sample period.
+
+    Parameters
+    ----------
+    out
+        The campaign folder.
+    controllers, scenarios
+        Every controller runs every scenario.
+    progress
+        Called with one line per finished run and one at the end; None for silence (and no
+        progress bar over the tasks).
+    workers
+        Run the runs as tasks on a local cluster of this many worker processes.
+    scheduler
+        Run the runs as tasks on the running Dask cluster at this address.
+
+    Raises
+    ------
+    RflError
+        Bad input (checked before any run starts when the runs are tasks), or
+        :class:`~rfl_msgs_tools.scale.errors.TaskError` for a run that failed twice.
     """
+    as_tasks = workers is not None or scheduler is not None
+    if as_tasks:
+        from rfl_msgs_tools.scale.tasks import check_placement
+
+        check_placement(workers, scheduler)
     out = Path(out)
     dt_s = load_model_file(paper_model_path()).dt
     out.mkdir(parents=True, exist_ok=True)
@@ -131,43 +223,40 @@ def run_campaign(
     runs: list[dict[str, Any]] = []
     records: dict[str, list[tuple[str, Any]]] = {s: [] for s in scenarios}
     start = time.perf_counter()
-    total, done = len(controllers) * len(scenarios), 0
-    for controller in controllers:
-        for scenario in scenarios:
-            run_dir = out / controller / scenario
-            if run_dir.exists():
-                shutil.rmtree(run_dir)
-            run_dir.mkdir(parents=True)
-            bag = run_dir / "bag"
-            # The paper's controllers exceed eq. 17 (C6: alpha down to -20.5 deg), and the tables
-            # compare whole runs: the plant's alpha safety stop is off here; the metrics report
-            # the eq. 17 criterion instead.
-            summary = run_hil(HilRequest(controller, scenario, MODE_LOCKSTEP, bag,
-                                         alpha_limit_rad=ALPHA_LIMIT_OFF))
-            record = read_run(bag, require_reference=True)
-            metrics = compute_metrics(record.t_s, record.theta_deg, record.alpha_deg,
-                                      record.ref_deg, dt_s).to_dict()
-            entry: dict[str, Any] = {
-                "controller": controller, "kind": kinds[controller], "scenario": scenario,
-                "bag": str(bag.relative_to(out)), "samples": summary.samples,
-                "wall_s": round(summary.wall_s, 2), "metrics": metrics, "bibo": None,
-            }
-            if scenario == STEP_SCENARIO:
-                try:
-                    ok = np.isfinite(record.ref_deg)
-                    bibo = fit_bibo(record.ref_deg[ok], record.theta_deg[ok], dt_s)
-                    entry["bibo"] = bibo.to_dict()
-                    plot_poles(bibo.poles, run_dir / "poles.png",
-                               title=f"{controller}: closed-loop G(z) poles")
-                except BiboError as exc:
-                    entry["bibo_error"] = str(exc)
-                _add_certificate(entry, controller, record.ref_deg)
-            runs.append(entry)
-            records[scenario].append((controller, record))
-            done += 1
-            if progress:
-                progress(f"[{done}/{total}] {summary.line()}  "
-                         f"({time.perf_counter() - start:.0f} s elapsed)")
+    pairs = [(c, s) for c in controllers for s in scenarios]
+    total, done = len(pairs), 0
+    summaries: Iterator[HilSummary]
+    if as_tasks:
+        summaries = iter(_runs_as_tasks(out, pairs, workers, scheduler, progress is not None))
+    else:
+        summaries = _runs_in_process(out, pairs)
+    for (controller, scenario), summary in zip(pairs, summaries):
+        run_dir = out / controller / scenario
+        bag = run_dir / "bag"
+        record = read_run(bag, require_reference=True)
+        metrics = compute_metrics(record.t_s, record.theta_deg, record.alpha_deg,
+                                  record.ref_deg, dt_s).to_dict()
+        entry: dict[str, Any] = {
+            "controller": controller, "kind": kinds[controller], "scenario": scenario,
+            "bag": str(bag.relative_to(out)), "samples": summary.samples,
+            "wall_s": round(summary.wall_s, 2), "metrics": metrics, "bibo": None,
+        }
+        if scenario == STEP_SCENARIO:
+            try:
+                ok = np.isfinite(record.ref_deg)
+                bibo = fit_bibo(record.ref_deg[ok], record.theta_deg[ok], dt_s)
+                entry["bibo"] = bibo.to_dict()
+                plot_poles(bibo.poles, run_dir / "poles.png",
+                           title=f"{controller}: closed-loop G(z) poles")
+            except BiboError as exc:
+                entry["bibo_error"] = str(exc)
+            _add_certificate(entry, controller, record.ref_deg)
+        runs.append(entry)
+        records[scenario].append((controller, record))
+        done += 1
+        if progress:
+            progress(f"[{done}/{total}] {summary.line()}  "
+                     f"({time.perf_counter() - start:.0f} s elapsed)")
     figures = {}
     for scenario, recs in records.items():
         if recs:
@@ -178,7 +267,7 @@ def run_campaign(
     best, rule = _best_neural(runs, goal)
     paper = load_paper_results()
     tables = campaign_tables(runs, paper)
-    (out / "tables.md").write_text("\n".join(table_markdown(t) for t in tables))
+    write_atomic(out / "tables.md", "\n".join(table_markdown(t) for t in tables))
     result = {
         "controllers": kinds,
         "scenarios": list(scenarios),
@@ -189,7 +278,7 @@ def run_campaign(
         "figures": figures,
         "paper": paper,
     }
-    (out / "campaign.json").write_text(json.dumps(result, indent=2, allow_nan=False) + "\n")
+    write_atomic(out / "campaign.json", json.dumps(result, indent=2, allow_nan=False) + "\n")
     if progress:
         progress(f"campaign: {len(runs)} runs in {time.perf_counter() - start:.0f} s -> "
                  f"{out / 'campaign.json'}")

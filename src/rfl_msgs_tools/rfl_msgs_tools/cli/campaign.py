@@ -22,6 +22,12 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--out", required=True)
     p.add_argument("--controllers", nargs="+", required=True)
     p.add_argument("--scenarios", nargs="+", default=None)
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="run the runs on a local cluster of N worker processes "
+                       "(docs/scale_out.md)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run the runs on the Dask cluster at ADDRESS (tcp://host:8786)")
     p.set_defaults(func=_cmd_campaign)
 
     p = sub.add_parser("report", help="one self-contained HTML page of a campaign folder")
@@ -39,7 +45,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     from rfl_msgs_tools.campaign.campaign import run_campaign
     from rfl_reference.scenarios import PAPER_SCENARIOS
 
-    run_campaign(args.out, args.controllers, args.scenarios or PAPER_SCENARIOS)
+    run_campaign(args.out, args.controllers, args.scenarios or PAPER_SCENARIOS,
+                 workers=args.workers, scheduler=args.scheduler)
     print((Path(args.out) / "tables.md").read_text())
     return EXIT_OK
 

@@ -1,0 +1,58 @@
+"""A campaign run as a task: its rfl hil command, its environment, its bag and summary."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+from rfl_msgs_tools.campaign.hil_tasks import (
+    HilTask,
+    HilTaskResult,
+    hil_command,
+    run_hil_task,
+    task_timeout_s,
+    write_bag,
+)
+from rfl_msgs_tools.cli.main import build_parser
+from rfl_msgs_tools.hil.errors import HilError
+
+SUMMARY = {"bag": "/worker/tmp/bag", "controller": "lqr", "scenario": "step", "mode": "lockstep",
+           "samples": 10, "wall_s": 0.5, "sim_s": 0.02, "theta_rmse_deg": 0.1,
+           "late_commands": 0, "interrupted": False, "fault": None, "watchdog_trips": 0,
+           "non_finite_commands": 0, "stats": {}, "real_time_factor": 0.04}
+
+
+def test_the_command_is_a_lockstep_rfl_hil_without_the_alpha_stop(tmp_path: Path) -> None:
+    task = HilTask("lqr", "step", {"ROS_DOMAIN_ID": "43"}, alpha_limit_rad=0.0)
+    cmd = hil_command(task, tmp_path / "bag", tmp_path / "s.json")
+    assert cmd[:4] == [sys.executable, "-m", "rfl_msgs_tools.cli", "hil"]
+    args = build_parser().parse_args(cmd[3:])
+    assert (args.controller, args.scenario, args.mode) == ("lqr", "step", "lockstep")
+    assert args.alpha_limit == 0.0 and args.out == str(tmp_path / "bag")
+    assert args.summary_json == str(tmp_path / "s.json")
+    assert task.name == "lqr/step"
+
+
+def test_the_result_becomes_the_campaigns_bag_and_summary(tmp_path: Path) -> None:
+    result = HilTaskResult(SUMMARY, {"bag.mcap": b"\x89MCAP", "metadata.yaml": b"a: 1\n"})
+    bag = write_bag(result, tmp_path / "lqr" / "step" / "bag")
+    assert (bag / "bag.mcap").read_bytes() == b"\x89MCAP"
+    summary = result.hil_summary(bag)
+    assert summary.bag == str(bag) and summary.samples == 10 and summary.wall_s == 0.5
+    assert summary.line().endswith(f"-> {bag}")
+    with pytest.raises(FileExistsError):
+        write_bag(result, bag)
+
+
+def test_timeout_grows_with_the_run() -> None:
+    assert task_timeout_s(60.0) > task_timeout_s(20.0) > 20.0
+
+
+def test_a_failing_rfl_hil_is_one_line_naming_the_run() -> None:
+    task = HilTask("no_such_controller", "step", {"ROS_DOMAIN_ID": "43"})
+    with pytest.raises(HilError, match=r"^rfl hil no_such_controller/step exited with 2: "
+                                       r"rfl: error: .*no_such_controller") as info:
+        run_hil_task(task)
+    assert "\n" not in str(info.value)
