@@ -32,7 +32,11 @@ from rfl_inverse_controller.loop.batched import reference_samples, simulate_batc
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.batch import BatchPolicy
 from rfl_inverse_controller.policy.exported import load_policy
-from rfl_msgs_tools.analysis.robustness.monte_carlo import run_monte_carlo, sample_perturbations
+from rfl_msgs_tools.analysis.robustness.monte_carlo import (
+    DEFAULT_CHUNK,
+    run_monte_carlo,
+    sample_perturbations,
+)
 from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
@@ -50,7 +54,10 @@ GOAL_MEMORY_MB = 2048.0
 
 
 def _peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    """The larger peak resident memory of this process and of its largest child (a worker)."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return max(own, child) / 1024.0
 
 
 def serial_seconds(controller: str, perturbations: list, model) -> float:
@@ -85,6 +92,19 @@ def throughput_curve(controller: str, model, samples: int) -> list[dict[str, flo
     return rows
 
 
+def policy_share(controller: str, size: int, calls: int = 200) -> float:
+    """Median µs of one BatchPolicy call on a (size, L) block of regressors."""
+    policy = load_policy(controller)
+    evaluate = BatchPolicy(policy.onnx_path)
+    phi = np.random.default_rng(0).normal(0.0, 10.0, size=(size, len(policy.sidecar.regressor)))
+    times = []
+    for _ in range(calls):
+        start = time.perf_counter()
+        evaluate(phi)
+        times.append(time.perf_counter() - start)
+    return float(np.median(times) * 1e6)
+
+
 def main() -> None:
     """Run the benchmark and write its results file."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -92,6 +112,9 @@ def main() -> None:
     parser.add_argument("--controller", default="S200")
     parser.add_argument("--serial", type=int, default=12, help="plants run serially")
     parser.add_argument("--curve-samples", type=int, default=2000)
+    parser.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="plants per task")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="run the Monte-Carlo's chunks on a local cluster of N workers")
     parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--doc", type=Path, default=DOC)
     args = parser.parse_args()
@@ -99,12 +122,10 @@ def main() -> None:
     load_start = os.getloadavg()
     model = load_model_file(paper_model_path())
     perturbations = sample_perturbations(args.plants, seed=0)
-    total = args.plants * len(PAPER_SCENARIOS)
-    with tqdm(total=total, desc="monte-carlo", unit="run") as bar:
-        start = time.perf_counter()
-        result = run_monte_carlo(args.controller, perturbations, PAPER_SCENARIOS, model,
-                                 progress=lambda done: bar.update(done - bar.n))
-        batched_s = time.perf_counter() - start
+    start = time.perf_counter()
+    result = run_monte_carlo(args.controller, perturbations, PAPER_SCENARIOS, model,
+                             chunk=args.chunk, workers=args.workers, progress=True)
+    batched_s = time.perf_counter() - start
     memory_mb = _peak_rss_mb()
     serial_s = serial_seconds(args.controller, perturbations[: args.serial], model)
     serial_full_s = serial_s * args.plants / args.serial
@@ -112,6 +133,8 @@ def main() -> None:
         int(round(load_scenario(s).duration_s / model.dt)) for s in PAPER_SCENARIOS
     )
     curve = throughput_curve(args.controller, model, args.curve_samples)
+    profile_batch = 1024
+    policy_us = policy_share(args.controller, profile_batch)
     out = {
         "machine": {"python": platform.python_version(), "processor": platform.processor(),
                     "cores": len(os.sched_getaffinity(0))},
@@ -119,6 +142,8 @@ def main() -> None:
         "curve_samples": args.curve_samples,
         "controller": args.controller,
         "plants": args.plants,
+        "workers": args.workers or 1,
+        "chunk": args.chunk,
         "scenarios": list(PAPER_SCENARIOS),
         "samples_per_plant": samples,
         "monte_carlo_s": batched_s,
@@ -130,6 +155,9 @@ def main() -> None:
         "ratio": serial_full_s / batched_s,
         "pass_rate": {s: result.pass_rate(s) for s in PAPER_SCENARIOS},
         "throughput_curve": curve,
+        "profile": {"batch": profile_batch, "policy_us_per_step": policy_us,
+                    "total_us_per_step": next(r["us_per_step"] for r in curve
+                                              if r["batch"] == profile_batch)},
         "goals": {"monte_carlo_s": GOAL_WALL_S, "ratio": GOAL_RATIO,
                   "peak_memory_mb": GOAL_MEMORY_MB},
     }
@@ -151,8 +179,9 @@ def render_markdown(r: dict) -> str:
         "# Monte-Carlo benchmark (`bench/monte_carlo.py`)",
         "",
         f"Generated by `bench/monte_carlo.py --plants {r['plants']} --controller "
-        f"{r['controller']} --serial {r['serial_plants']}`; raw data in "
-        "`bench/results/monte_carlo.json`. Both simulators run in the same process, one after "
+        f"{r['controller']} --serial {r['serial_plants']} --workers {r['workers']} --chunk "
+        f"{r['chunk']}`; raw data in "
+        "`bench/results/monte_carlo.json`. Both simulators run in the same run, one after "
         f"the other, on {r['machine']['cores']} cores (load average at start "
         f"{r['load_average'][0]:.2f}).",
         "",
@@ -163,14 +192,16 @@ def render_markdown(r: dict) -> str:
         "",
         "| measure | value | goal | |",
         "| --- | --- | --- | --- |",
-        f"| Monte-Carlo, batched (`run_monte_carlo`, one process) | {r['monte_carlo_s']:.1f} s | "
+        f"| Monte-Carlo, batched (`run_monte_carlo`, {r['workers']} process(es)) | "
+        f"{r['monte_carlo_s']:.1f} s | "
         f"≤ {goals['monte_carlo_s']:g} s | "
         f"{_verdict(r['monte_carlo_s'] <= goals['monte_carlo_s'])} |",
         f"| serial simulator on the first {r['serial_plants']} plants, scaled | "
         f"{r['serial_scaled_s']:.0f} s | | |",
         f"| ratio serial / batched | {r['ratio']:.1f}× | ≥ {goals['ratio']:g}× | "
         f"{_verdict(r['ratio'] >= goals['ratio'])} |",
-        f"| peak resident memory | {r['peak_memory_mb']:.0f} MB | ≤ {goals['peak_memory_mb']:g} MB "
+        f"| peak resident memory, largest process | {r['peak_memory_mb']:.0f} MB | "
+        f"≤ {goals['peak_memory_mb']:g} MB "
         f"| {_verdict(r['peak_memory_mb'] <= goals['peak_memory_mb'])} |",
         f"| batched throughput | {r['plant_steps_per_s'] / 1e6:.2f} M plant-steps/s | | |",
         "",
@@ -186,6 +217,28 @@ def render_markdown(r: dict) -> str:
     ]
     lines += [f"| {row['batch']} | {row['plant_steps_per_s']:,.0f} | {row['us_per_step']:.0f} |"
               for row in r["throughput_curve"]]
+    prof = r["profile"]
+    steps = r["plants"] * r["samples_per_plant"]
+    core_s = steps * prof["total_us_per_step"] / prof["batch"] / 1e6
+    cores = r["machine"]["cores"]
+    lines += [
+        "",
+        "## Where the time goes",
+        "",
+        f"At a batch of {prof['batch']}, one step of the whole batch takes "
+        f"{prof['total_us_per_step']:.0f} µs, of which the controller's evaluation "
+        f"(`BatchPolicy`, the {r['controller']} network on a ({prof['batch']}, L) block) takes "
+        f"{prof['policy_us_per_step']:.0f} µs "
+        f"({prof['policy_us_per_step'] / prof['total_us_per_step']:.0%}); the plants, the "
+        "windows and the bookkeeping take the rest. That is "
+        f"{prof['total_us_per_step'] / prof['batch'] * 1e3:.0f} ns per plant-step on one core, "
+        f"so the {r['plants']} × {r['samples_per_plant']} plant-steps of the Monte-Carlo take "
+        f"{core_s:.0f} s of one core's time: under {goals['monte_carlo_s']:g} s needs both "
+        f"cores at full use and a per-step cost below "
+        f"{goals['monte_carlo_s'] * cores / steps * 1e9:.0f} ns. The measured run used "
+        f"{r['workers']} worker process(es) at "
+        f"{core_s / (r['monte_carlo_s'] * r['workers']):.0%} of that single-core rate each.",
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -58,3 +58,11 @@ def test_bad_counts_are_refused() -> None:
     with pytest.raises(RobustnessError, match="chunk must be >= 1"):
         run_monte_carlo("lqr", sample_perturbations(1, seed=0), ["step"],
                         load_model_file(paper_model_path()), chunk=0)
+
+
+def test_chunks_on_a_local_cluster_equal_the_run_here() -> None:
+    model = load_model_file(paper_model_path())
+    plants = sample_perturbations(6, seed=2, ranges=UncertaintyRanges())
+    here = run_monte_carlo("lqr", plants, ["step"], model, chunk=2)
+    cluster = run_monte_carlo("lqr", plants, ["step"], model, chunk=2, workers=2)
+    assert cluster.metrics == here.metrics

@@ -73,20 +73,22 @@ def simulate_batch(
         raise ValueError(f"delay_samples must be >= 0, got {delays.min()}")
     core = BatchControllerCore(policy, spec, plant.dt, size)
     plant.reset()
-    out = {name: np.empty((size, samples)) for name in
+    finite_reference = bool(np.isfinite(ref).all())
+    # sample-major while stepping (each sample writes one contiguous row), loop-major at the end
+    out = {name: np.empty((samples, size)) for name in
            ("theta", "alpha", "theta_rate", "alpha_rate", "u_prev", "command")}
     rows = np.arange(size)
     depth = int(delays.max()) + 1
     pending = np.zeros((depth, size))  # ring of computed commands; slot k % depth
     for k in range(samples):
         y, ydot = plant.measure()
-        out["theta"][:, k] = y[:, 0]
-        out["alpha"][:, k] = y[:, 1]
-        out["theta_rate"][:, k] = ydot[:, 0]
-        out["alpha_rate"][:, k] = ydot[:, 1]
-        out["u_prev"][:, k] = plant.u_prev_v
-        u = core.step(y, ydot, plant.u_prev_v, ref[:, k : k + lead + 1])
-        out["command"][:, k] = u
+        out["theta"][k] = y[:, 0]
+        out["alpha"][k] = y[:, 1]
+        out["theta_rate"][k] = ydot[:, 0]
+        out["alpha_rate"][k] = ydot[:, 1]
+        out["u_prev"][k] = plant.u_prev_v
+        u = core.step(y, ydot, plant.u_prev_v, ref[:, k : k + lead + 1], finite_reference)
+        out["command"][k] = u
         if depth > 1:
             pending[k % depth] = u
             late = k - delays
@@ -96,12 +98,12 @@ def simulate_batch(
             progress(k + 1)
     return RunRecord(
         t_s=np.arange(samples) * (seconds_to_ns(plant.dt) / 1e9),
-        theta_deg=out["theta"],
-        alpha_deg=out["alpha"],
-        theta_rate_deg_s=out["theta_rate"],
-        alpha_rate_deg_s=out["alpha_rate"],
-        u_prev_v=out["u_prev"],
-        command_v=out["command"],
+        theta_deg=np.ascontiguousarray(out["theta"].T),
+        alpha_deg=np.ascontiguousarray(out["alpha"].T),
+        theta_rate_deg_s=np.ascontiguousarray(out["theta_rate"].T),
+        alpha_rate_deg_s=np.ascontiguousarray(out["alpha_rate"].T),
+        u_prev_v=np.ascontiguousarray(out["u_prev"].T),
+        command_v=np.ascontiguousarray(out["command"].T),
         ref_deg=ref[:, :samples],
         meta={"source": "offline-batch"},
     )

@@ -146,14 +146,20 @@ class BatchControllerCore:
         ydot_deg_s: FloatArray,
         u_prev_v: FloatArray,
         reference_deg: FloatArray,
+        reference_finite: bool = False,
     ) -> FloatArray:
-        """The voltages u(k) of every loop, (P,), V."""
+        """The voltages u(k) of every loop, (P,), V.
+
+        ``reference_finite`` tells that the caller checked the whole reference beforehand (the
+        batched closed loop does, once), so the preview is not checked again at every sample.
+        """
         good = (
             np.isfinite(y_deg).all(axis=1)
             & np.isfinite(ydot_deg_s).all(axis=1)
             & np.isfinite(u_prev_v)
-            & np.isfinite(reference_deg).all(axis=1)
         )
+        if not reference_finite:
+            good &= np.isfinite(reference_deg).all(axis=1)
         self.window.push(y_deg, ydot_deg_s, u_prev_v, reference_deg, accept=good)
         u = np.asarray(self.policy(self.window.vectors()), dtype=np.float64).reshape(-1)
         fresh = good & np.isfinite(u)

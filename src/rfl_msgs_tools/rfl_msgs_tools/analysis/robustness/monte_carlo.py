@@ -5,12 +5,14 @@ frequency and damping ratio (moved modally, :func:`perturb_flexible_mode`), the 
 the computation delay. :func:`run_monte_carlo` runs the controller against every plant on
 every scenario with the batched closed loop
 (:func:`rfl_inverse_controller.loop.batched.simulate_batch`), a chunk of plants at a time, and
-scores each run with the tracking metrics (docs/metrics.md).
+scores each run with the tracking metrics (docs/metrics.md). The chunks are independent tasks:
+they run here one after the other, or on a Dask cluster (:func:`rfl_msgs_tools.scale.run_tasks`,
+``workers`` or ``scheduler``) with the same results.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,6 +23,7 @@ from rfl_inverse_controller.policy.batch import BatchPolicy
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_msgs_tools.analysis.robustness.errors import RobustnessError
 from rfl_msgs_tools.analysis.robustness.perturbations import Perturbation
+from rfl_msgs_tools.scale import run_tasks
 from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
 from rfl_plant_sim.plant.model import PlantModel
 from rfl_reference.scenarios import load_scenario, seconds_to_ns
@@ -28,8 +31,10 @@ from rfl_reference.tracking.metrics import compute_metrics
 
 __all__ = [
     "DEFAULT_CHUNK",
+    "MonteCarloChunk",
     "MonteCarloResult",
     "UncertaintyRanges",
+    "run_chunk",
     "run_monte_carlo",
     "sample_perturbations",
 ]
@@ -96,11 +101,47 @@ class MonteCarloResult:
         return sum(bool(m["meets_criteria"]["all"]) for m in runs) / len(runs)
 
 
-def _plant_specs(model: PlantModel, perturbations: Sequence[Perturbation]) -> list[PlantSpec]:
-    return [
+@dataclass(frozen=True)
+class MonteCarloChunk:
+    """One task: a controller against a run of consecutive plants on one scenario.
+
+    ``first_index`` is the index of the chunk's first plant among all the sampled plants; a
+    noisy plant's noise seed is its index, so a chunk gives the same runs wherever it runs.
+    """
+
+    controller: str
+    scenario: str
+    model: PlantModel
+    perturbations: tuple[Perturbation, ...]
+    first_index: int
+
+    @property
+    def name(self) -> str:
+        """``scenario plants a-b`` (for progress and errors)."""
+        last = self.first_index + len(self.perturbations) - 1
+        return f"{self.scenario} plants {self.first_index}-{last}"
+
+
+def run_chunk(chunk: MonteCarloChunk) -> list[dict[str, Any]]:
+    """The metrics of every plant of ``chunk`` (:meth:`RunMetrics.to_dict`), in order."""
+    policy = load_policy(chunk.controller)
+    spec = policy.sidecar.regressor
+    model = chunk.model
+    specs = [
         PlantSpec(p.apply(model), saturation_v=p.saturation_v, noise_std_deg=p.noise_std_deg,
-                  noise_seed=i if p.noise_std_deg > 0 else None)
-        for i, p in enumerate(perturbations)
+                  noise_seed=chunk.first_index + i if p.noise_std_deg > 0 else None)
+        for i, p in enumerate(chunk.perturbations)
+    ]
+    delays = np.array([p.delay_samples for p in chunk.perturbations], dtype=np.int64)
+    scenario = load_scenario(chunk.scenario)
+    samples = int(round(seconds_to_ns(scenario.duration_s) / seconds_to_ns(model.dt)))
+    ref = reference_samples(scenario, model.dt, samples + spec.max_lead)
+    record = simulate_batch(BatchPlant(specs), BatchPolicy(policy.onnx_path), spec, ref,
+                            samples, delays)
+    return [
+        compute_metrics(record.t_s, record.theta_deg[i], record.alpha_deg[i], record.ref_deg[i],
+                        model.dt).to_dict()
+        for i in range(len(specs))
     ]
 
 
@@ -110,7 +151,9 @@ def run_monte_carlo(
     scenarios: Sequence[str],
     model: PlantModel,
     chunk: int = DEFAULT_CHUNK,
-    progress: Callable[[int], None] | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = False,
 ) -> MonteCarloResult:
     """Run ``controller`` against every perturbed plant on every scenario.
 
@@ -125,34 +168,28 @@ def run_monte_carlo(
     model
         The nominal model the perturbations apply to.
     chunk
-        How many plants one batch holds.
+        How many plants one batch (one task) holds.
+    workers, scheduler
+        Run the chunks on a local Dask cluster of this many workers, or on the cluster at
+        this address (:func:`rfl_msgs_tools.scale.run_tasks`); neither: here.
     progress
-        Called with the number of runs (plant × scenario) done after each batch.
+        Show a progress bar over the chunks.
     """
     if chunk < 1:
         raise RobustnessError(f"chunk must be >= 1, got {chunk}")
-    policy = load_policy(controller)
-    spec = policy.sidecar.regressor
-    evaluate = BatchPolicy(policy.onnx_path)
-    specs = _plant_specs(model, perturbations)
-    delays = np.array([p.delay_samples for p in perturbations], dtype=np.int64)
-    result = MonteCarloResult(policy.sidecar.name, tuple(perturbations))
-    done = 0
+    sidecar = load_policy(controller).sidecar  # a bad controller fails before any task
+    tasks = [
+        MonteCarloChunk(controller, name, model, tuple(perturbations[start : start + chunk]),
+                        start)
+        for name in scenarios
+        for start in range(0, len(perturbations), chunk)
+    ]
     for name in scenarios:
-        scenario = load_scenario(name)
-        samples = int(round(seconds_to_ns(scenario.duration_s) / seconds_to_ns(model.dt)))
-        ref = reference_samples(scenario, model.dt, samples + spec.max_lead)
-        runs: list[dict[str, Any]] = []
-        for start in range(0, len(specs), chunk):
-            part = slice(start, start + chunk)
-            record = simulate_batch(BatchPlant(specs[part]), evaluate, spec, ref, samples,
-                                    delays[part])
-            for i in range(record.batch_size or 0):
-                run = compute_metrics(record.t_s, record.theta_deg[i], record.alpha_deg[i],
-                                      record.ref_deg[i], model.dt)
-                runs.append(run.to_dict())
-            done += record.batch_size or 0
-            if progress is not None:
-                progress(done)
-        result.metrics[name] = runs
+        load_scenario(name)
+    results = run_tasks(tasks, run_chunk, workers=workers, scheduler=scheduler,
+                        progress=progress, names=[t.name for t in tasks],
+                        desc="monte-carlo chunks")
+    result = MonteCarloResult(sidecar.name, tuple(perturbations))
+    for task, runs in zip(tasks, results):
+        result.metrics.setdefault(task.scenario, []).extend(runs)
     return result
