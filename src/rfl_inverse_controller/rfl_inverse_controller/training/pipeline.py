@@ -21,7 +21,6 @@ from rfl_inverse_controller.training.data import (
     open_loop_record,
     random_step_voltage,
 )
-from rfl_plant_sim.common.files import write_atomic
 from rfl_plant_sim.plant.model import PlantModel
 
 __all__ = ["PAPER_TABLE", "make_paper_dataset", "train_architecture"]
@@ -68,22 +67,22 @@ def train_architecture(
     bar = tqdm(total=config.epochs, desc=arch, unit="epoch", disable=not show_progress,
                dynamic_ncols=True)
 
-    log_lines: list[str] = []
+    with log_path.open("w") as log_file:
 
-    def report(log) -> None:  # type: ignore[no-untyped-def]
-        log_lines.append(json.dumps(log.to_dict()) + "\n")
-        bar.update(1)
-        bar.set_postfix(train=f"{log.train_mse:.3e}", val=f"{log.val_mse:.3e}",
-                        mu=f"{log.mu:.0e}")
-        if progress:
-            progress(log.progress_line(arch))
+        def report(log) -> None:  # type: ignore[no-untyped-def]
+            log_file.write(json.dumps(log.to_dict()) + "\n")
+            log_file.flush()
+            bar.update(1)
+            bar.set_postfix(train=f"{log.train_mse:.3e}", val=f"{log.val_mse:.3e}",
+                            mu=f"{log.mu:.0e}")
+            if progress:
+                progress(log.progress_line(arch))
 
-    try:
-        result = train_lm(X, y, ARCHITECTURES[arch], seed=seed, config=config,
-                          progress=report)
-    finally:
-        bar.close()
-    write_atomic(log_path, "".join(log_lines))
+        try:
+            result = train_lm(X, y, ARCHITECTURES[arch], seed=seed, config=config,
+                              progress=report)
+        finally:
+            bar.close()
     export_onnx(result.weights, out_dir / f"{arch}.onnx", name=arch)
     hidden = ARCHITECTURES[arch]
     sidecar = Sidecar(

@@ -52,7 +52,6 @@ from rfl_inverse_controller.training.preview_data import (
     preview_spec,
 )
 from rfl_inverse_controller.training.settling_bound import settling_bounds
-from rfl_plant_sim.common.files import write_atomic
 from rfl_plant_sim.plant.model import PlantModel
 
 __all__ = ["DEFAULT_PREVIEW_SAMPLES", "PREVIEW_KIND", "preview_name", "train_preview"]
@@ -122,16 +121,15 @@ def train_preview(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     log_path = out_dir / f"{name}.log.jsonl"
-    log_lines: list[str] = []
+    with log_path.open("w") as log_file:
 
-    def report(log) -> None:  # type: ignore[no-untyped-def]
-        log_lines.append(json.dumps(log.to_dict()) + "\n")
-        if progress:
-            progress(log.progress_line(name))
+        def report(log) -> None:  # type: ignore[no-untyped-def]
+            log_file.write(json.dumps(log.to_dict()) + "\n")
+            if progress:
+                progress(log.progress_line(name))
 
-    result = train_lm(data.X, data.y, tuple(hidden), seed=seed, config=config,
-                      progress=report)
-    write_atomic(log_path, "".join(log_lines))
+        result = train_lm(data.X, data.y, tuple(hidden), seed=seed, config=config,
+                          progress=report)
     weights: MlpWeights = result.weights
     spec = preview_spec(preview)
     exact_w, g_h = predictive_inverse_weights(model, horizon)

@@ -70,7 +70,6 @@ from rfl_inverse_controller.training.rollout import (
 )
 from rfl_inverse_controller.training.specialized_recipe import SpecializedError, SpecializedRecipe
 from rfl_inverse_controller.training.warm_start import fit_teacher, teacher_dataset
-from rfl_plant_sim.common.files import write_atomic
 from rfl_plant_sim.plant.limits import SATURATION_V
 from rfl_plant_sim.plant.model import PlantModel
 
@@ -190,36 +189,36 @@ def train_specialized(
     best: tuple[tuple[int, float, float], MlpWeights, dict[str, Any] | None] | None = None
     log_path = out_dir / f"{name}.log.jsonl"
     i = 0
-    log_lines: list[str] = []
-    for stage_index, stage in enumerate(stages):
-        opt = new_optimizer()  # a new loss or gradient: a fresh curvature history
-        previous = None
-        for _ in range(int(stage["rounds"])):
-            i += 1
-            value = float(opt.step(closure).detach())
-            if previous is not None and abs(previous - value) <= STALL_RTOL * max(1.0, value):
-                opt = new_optimizer()  # the line search stalled: drop the history
-            previous = value
-            weights = net.weights()
-            entry: dict[str, Any] = {"round": i, "stage": stage_index + 1, "loss": value,
-                                     **{k: v for k, v in last.items() if k != "total"},
-                                     "wall_s": round(time.perf_counter() - start, 1)}
-            runs = None
-            points: tuple[int, float] = (0, 0.0)
-            if evaluate:
-                points, runs = score(weights)
-                entry["goal_points"] = points[0]
-                entry["worst_settling_s"] = {k: v["settling_time_s"]
-                                             for k, v in runs.items()}
-            log_lines.append(json.dumps(entry) + "\n")
-            say(f"{name} round {i:2d} (stage {stage_index + 1}): loss {value:.5g} "
-                + " ".join(f"{k} {v:.3g}" for k, v in last.items() if k != "total")
-                + (f" | goal points {points[0]}, settling {entry['worst_settling_s']}"
-                   if evaluate else ""))
-            key = (*points, -value)
-            if best is None or key > best[0]:
-                best = (key, weights, runs)
-    write_atomic(log_path, "".join(log_lines))
+    with log_path.open("w") as log_file:
+        for stage_index, stage in enumerate(stages):
+            opt = new_optimizer()  # a new loss or gradient: a fresh curvature history
+            previous = None
+            for _ in range(int(stage["rounds"])):
+                i += 1
+                value = float(opt.step(closure).detach())
+                if previous is not None and abs(previous - value) <= STALL_RTOL * max(1.0, value):
+                    opt = new_optimizer()  # the line search stalled: drop the history
+                previous = value
+                weights = net.weights()
+                entry: dict[str, Any] = {"round": i, "stage": stage_index + 1, "loss": value,
+                                         **{k: v for k, v in last.items() if k != "total"},
+                                         "wall_s": round(time.perf_counter() - start, 1)}
+                runs = None
+                points: tuple[int, float] = (0, 0.0)
+                if evaluate:
+                    points, runs = score(weights)
+                    entry["goal_points"] = points[0]
+                    entry["worst_settling_s"] = {k: v["settling_time_s"]
+                                                 for k, v in runs.items()}
+                log_file.write(json.dumps(entry) + "\n")
+                log_file.flush()
+                say(f"{name} round {i:2d} (stage {stage_index + 1}): loss {value:.5g} "
+                    + " ".join(f"{k} {v:.3g}" for k, v in last.items() if k != "total")
+                    + (f" | goal points {points[0]}, settling {entry['worst_settling_s']}"
+                       if evaluate else ""))
+                key = (*points, -value)
+                if best is None or key > best[0]:
+                    best = (key, weights, runs)
     if best is None:  # every stage has at least one round
         raise SpecializedError("the recipe ran no training round")
     _, weights, runs = best
