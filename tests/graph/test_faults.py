@@ -170,7 +170,9 @@ def test_realtime_controller_killed_mid_run(tmp_path) -> None:
     # "from sample k": sample k is stepped with the safe voltage, so sample k + 1 carries it
     assert int(re.search(r"from sample (\d+)", final_trip).group(1)) + 1 == first_safe
     silent_ms = float(re.search(r"no command for ([\d.]+) ms", final_trip).group(1))
-    assert 50.0 < silent_ms <= 100.0  # the plant's own measure of the silence at the trip
+    # The plant's own measure of the silence at the trip: over 50 ms (its trip condition), which
+    # its log rounds to 0.1 ms, so a trip at 50.04 ms reads "50.0".
+    assert 50.0 <= silent_ms <= 100.0
     print(f"watchdog reaction: {silent_ms:.1f} ms of silence at the trip (plant), "
           f"{reaction_s * 1e3:.0f} ms from the last command to the first safe sample (observer)")
 
