@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from rfl_inverse_controller.loop.batched import reference_samples, simulate_batch
+from rfl_inverse_controller.loop.batched import simulate_batch
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.batch import BatchPolicy
 from rfl_inverse_controller.policy.exported import load_policy
@@ -80,7 +80,7 @@ def throughput_curve(controller: str, model, samples: int) -> list[dict[str, flo
     policy = load_policy(controller)
     spec = policy.sidecar.regressor
     evaluate = BatchPolicy(policy.onnx_path)
-    ref = reference_samples(load_scenario(PAPER_SCENARIOS[0]), model.dt, samples + spec.max_lead)
+    ref = load_scenario(PAPER_SCENARIOS[0]).sample(samples, model.dt, spec.max_lead)
     rows = []
     for size in tqdm(BATCH_SIZES, desc="batch sizes", unit="size"):
         plant = BatchPlant([PlantSpec(model)] * size)
@@ -130,7 +130,7 @@ def main() -> None:
     serial_s = serial_seconds(args.controller, perturbations[: args.serial], model)
     serial_full_s = serial_s * args.plants / args.serial
     samples = sum(
-        int(round(load_scenario(s).duration_s / model.dt)) for s in PAPER_SCENARIOS
+        load_scenario(s).sample_count(model.dt) for s in PAPER_SCENARIOS
     )
     curve = throughput_curve(args.controller, model, args.curve_samples)
     profile_batch = 1024

@@ -112,6 +112,11 @@ class Scenario:
         last = self.segments[-1]
         return last.value_deg(last.duration_ns / NS_PER_S)
 
+    def sample_count(self, dt_s: float, duration_s: float | None = None) -> int:
+        """How many samples of period ``dt_s`` fill ``duration_s`` (default: the scenario)."""
+        duration_ns = self.duration_ns if duration_s is None else seconds_to_ns(duration_s)
+        return int(round(duration_ns / seconds_to_ns(dt_s)))
+
     def sample(self, n_samples: int, dt_s: float, lead: int = 0) -> NDArray[np.float64]:
         """Values at samples ``k = 0 .. n_samples + lead - 1`` with period ``dt_s``, deg."""
         dt_ns = seconds_to_ns(dt_s)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rfl_inverse_controller.loop.batched import reference_samples, simulate_batch
+from rfl_inverse_controller.loop.batched import simulate_batch
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_inverse_controller.policy.numpy_eval import numpy_policy
@@ -32,7 +32,7 @@ def test_every_loop_equals_the_serial_closed_loop(controller: str) -> None:
     ]
     delays = [0, 2, 1]
     samples = 4000
-    ref = reference_samples(scenario, model.dt, samples + spec.max_lead)
+    ref = scenario.sample(samples, model.dt, spec.max_lead)
     batch = simulate_batch(BatchPlant(specs), numpy_policy(policy).batch, spec, ref, samples,
                            delays)
     for i, s in enumerate(specs):

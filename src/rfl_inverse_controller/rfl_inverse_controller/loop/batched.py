@@ -19,17 +19,11 @@ from rfl_inverse_controller.policy.controller_core import BatchControllerCore
 from rfl_inverse_controller.policy.regressor import RegressorSpec
 from rfl_plant_sim.common.records import RunRecord
 from rfl_plant_sim.plant.batch import BatchPlant
-from rfl_reference.scenarios import Scenario, seconds_to_ns
+from rfl_reference.scenarios import seconds_to_ns
 
-__all__ = ["reference_samples", "simulate_batch"]
+__all__ = ["simulate_batch"]
 
 FloatArray = NDArray[np.float64]
-
-
-def reference_samples(scenario: Scenario, dt_s: float, count: int) -> FloatArray:
-    """``theta_ref`` of ``scenario`` at samples ``0 .. count-1``, deg."""
-    dt_ns = seconds_to_ns(dt_s)
-    return np.array([scenario.value_at_ns(k * dt_ns) for k in range(count)], dtype=np.float64)
 
 
 def simulate_batch(

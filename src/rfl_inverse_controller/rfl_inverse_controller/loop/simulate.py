@@ -46,10 +46,9 @@ def simulate_closed_loop(
         round-off, checked at load) instead of onnxruntime; False runs onnxruntime per step.
     """
     dt_ns = seconds_to_ns(plant.dt)
-    duration = scenario.duration_s if duration_s is None else duration_s
-    n = int(round(seconds_to_ns(duration) / dt_ns))
+    n = scenario.sample_count(plant.dt, duration_s)
     lead = spec.max_lead
-    ref_all = np.array([scenario.value_at_ns(k * dt_ns) for k in range(n + lead)])
+    ref_all = scenario.sample(n, plant.dt, lead)
     # the policy's numpy evaluator where its ONNX graph allows (the controller node's default
     # backend ``auto`` does the same), and a loop without per-sample dataclasses
     core = ControllerCore(fast_policy(policy) if fast else policy, spec, plant.dt)

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from rfl_inverse_controller.loop.batched import reference_samples, simulate_batch
+from rfl_inverse_controller.loop.batched import simulate_batch
 from rfl_inverse_controller.policy.batch import BatchPolicy
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_msgs_tools.analysis.robustness.errors import RobustnessError
@@ -26,7 +26,7 @@ from rfl_msgs_tools.analysis.robustness.perturbations import Perturbation
 from rfl_msgs_tools.scale import run_tasks
 from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
 from rfl_plant_sim.plant.model import PlantModel
-from rfl_reference.scenarios import load_scenario, seconds_to_ns
+from rfl_reference.scenarios import load_scenario
 from rfl_reference.tracking.metrics import compute_metrics
 
 __all__ = [
@@ -134,8 +134,8 @@ def run_chunk(chunk: MonteCarloChunk) -> list[dict[str, Any]]:
     ]
     delays = np.array([p.delay_samples for p in chunk.perturbations], dtype=np.int64)
     scenario = load_scenario(chunk.scenario)
-    samples = int(round(seconds_to_ns(scenario.duration_s) / seconds_to_ns(model.dt)))
-    ref = reference_samples(scenario, model.dt, samples + spec.max_lead)
+    samples = scenario.sample_count(model.dt)
+    ref = scenario.sample(samples, model.dt, spec.max_lead)
     record = simulate_batch(BatchPlant(specs), BatchPolicy(policy.onnx_path), spec, ref,
                             samples, delays)
     return [
