@@ -148,12 +148,6 @@ class PlantSimulator:
         theta_rate, alpha_rate = ydot[0].tolist()
         return theta, alpha, theta_rate, alpha_rate, self.u_prev_v
 
-    def saturate(self, command_v: float) -> float:
-        """The voltage the amplifier applies for ``command_v``: clipped, and 0 V if non-finite."""
-        if not math.isfinite(command_v):
-            return 0.0
-        return min(max(float(command_v), -self.saturation_v), self.saturation_v)
-
     def step(self, command_v: float) -> float:
         """Apply ``command_v`` over one sample and advance to ``k + 1``; returns the applied V.
 
