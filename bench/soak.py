@@ -10,8 +10,16 @@ history fills in its first ~200 s), the plant's final line (late commands, watch
 bag's message counts, and the verdict ``flat``: every process grew by less than
 ``--tolerance-mb`` over the second half, by the fitted slope and by its samples.
 
-Not a test (10 minutes of wall clock): ``python bench/soak.py [--minutes 10]`` from the repo
-root with the virtual environment active. ``--minutes 0.5`` is a quick smoke run.
+With ``--flood-hz H`` a hostile publisher (``bench/flood.py``) floods ``/rfl/voltage`` with
+H commands per second of ``FLOOD_V`` for the whole run, and the result adds what the flood
+must not change: the achieved rate of the plant's samples (overall and per 1 s window, from the
+bag's log times) against the nominal 500 Hz, every command of the real controller in the bag
+and none of the flood's, and the plant's count of the commands it refused. ``flood_held`` is
+the verdict: the rate within 1 % overall and in 99 % of the windows, every sample but the
+last answered in the bag, no flood command recorded or applied.
+
+Not a test (10 minutes of wall clock): ``python bench/soak.py [--minutes 10] [--flood-hz 5000]``
+from the repo root with the virtual environment active. ``--minutes 0.5`` is a quick smoke run.
 """
 
 from __future__ import annotations
@@ -47,6 +55,16 @@ POLL_S = 0.5
 KB_PER_MB = 1024.0
 #: Seconds per minute.
 S_PER_MIN = 60.0
+#: The flood's command, V: a value the soak's controller never sends.
+FLOOD_V = 9.99
+#: The flood starts this long after the nodes, s (the run has started by then).
+FLOOD_AFTER_S = 10.0
+#: The rate goal under a flood: within this fraction of the nominal rate.
+RATE_TOLERANCE = 0.01
+#: ... overall and in at least this fraction of the 1 s windows.
+RATE_WINDOWS_WITHIN = 0.99
+#: The nominal sample rate, Hz.
+NOMINAL_RATE_HZ = 500.0
 
 
 def rss_kb(pid: int) -> int | None:
@@ -104,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="allowed growth per process over the second half, MB")
     parser.add_argument("--out", default=None, help="result JSON (default bench/results/...)")
     parser.add_argument("--keep-bag", action="store_true")
+    parser.add_argument("--flood-hz", type=float, default=0.0,
+                        help="flood /rfl/voltage from a second publisher at this rate (0: none)")
     args = parser.parse_args(argv)
     for exe in ("plant_node", "reference_node", "controller_node", "recorder_node"):
         if not (BIN / exe).exists():
@@ -133,6 +153,12 @@ def main(argv: list[str] | None = None) -> int:
                                     "min_subscribers:=3", "shutdown_when_done:=true"), env),
     }
     series: dict[str, list[tuple[float, float]]] = {name: [] for name in procs}
+    if args.flood_hz > 0:  # once the run is under way: an intruder that turns up mid-run
+        time.sleep(FLOOD_AFTER_S)
+        procs["flood"] = Proc("flood", [sys.executable, str(ROOT / "bench" / "flood.py"),
+                                        "--hz", str(args.flood_hz), "--value", str(FLOOD_V)],
+                              env)
+        series["flood"] = []
     t0 = time.monotonic()
     print(f"soak: {args.minutes:g} min real time, RSS every {args.interval:g} s -> {out}",
           flush=True)
@@ -151,8 +177,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"  t={now - t0:6.0f} s  RSS MB: {line}", flush=True)
             time.sleep(min(POLL_S, max(0.0, next_sample - time.monotonic())))
     finally:
-        codes = {name: procs[name].stop()
-                 for name in ("plant", "controller", "reference", "recorder")}
+        codes = {name: procs[name].stop() for name in
+                 ("plant", "controller", "reference", "recorder", "flood") if name in procs}
 
     from rfl_msgs_tools.bag import bag_info
 
@@ -161,6 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         bag_ok = True
     except ValueError as exc:
         counts, bag_ok = {"error": str(exc)}, False
+    flood = flood_report(bag, procs, args.flood_hz) if args.flood_hz > 0 and bag_ok else None
     half = duration_s / 2
     report: dict[str, dict] = {}
     flat = True
@@ -199,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
         "plant_final_line": plant_final,
         "bag_counts": counts,
         "bag_closed": bag_ok,
+        "flood": flood,
         "rss_kb_series": {name: points for name, points in series.items()},
     }
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -210,8 +238,64 @@ def main(argv: list[str] | None = None) -> int:
               f"second half {r['slope_mb_per_min_second_half']:+.3f} MB/min "
               f"({'flat' if r['flat'] else 'GROWING'})")
     print(f"soak: bag {counts}; {plant_final}")
+    if flood is not None:
+        print(f"soak: flood {args.flood_hz:g} Hz: rate {flood['rate_hz']:.2f} Hz "
+              f"({flood['rate_error_pct']:+.3f} %), {flood['windows_within_pct']:.1f} % of 1 s "
+              f"windows within {RATE_TOLERANCE:.0%}; {flood['commands_recorded']} of "
+              f"{flood['samples'] - 1} samples answered in the bag, flood commands recorded "
+              f"{flood['flood_commands_recorded']}, applied {flood['flood_commands_applied']}; "
+              f"{flood['plant_refused_line']} ({'held' if flood['held'] else 'NOT held'})")
     print(f"soak: {'memory flat' if result['flat'] else 'NOT flat'} -> {out}")
-    return EXIT_OK if result["flat"] else EXIT_FAULT
+    held = flood is None or flood["held"]
+    return EXIT_OK if result["flat"] and held else EXIT_FAULT
+
+
+def flood_report(bag: Path, procs: dict[str, Proc], flood_hz: float) -> dict:
+    """What the flood changed: the sample rate from the bag's log times, the commands in the
+    bag (the controller's, and any of the flood's), the plant's refused-command line.
+    """
+    import numpy as np
+
+    from rfl_msgs_tools.bag import read_run
+    from rfl_msgs_tools.bag.reader import iter_messages
+
+    times = np.array([t for _topic, t, _msg in iter_messages(bag, ["/rfl/joint_states"])],
+                     dtype=float)
+    times = (times - times[0]) / 1e9
+    samples = times.size
+    rate = (samples - 1) / times[-1] if samples > 1 else float("nan")
+    edges = np.arange(0.0, np.floor(times[-1]) + 1e-9, 1.0)
+    per_window = np.diff(np.searchsorted(times, edges))  # samples per whole 1 s window
+    within = np.abs(per_window / NOMINAL_RATE_HZ - 1.0) <= RATE_TOLERANCE
+    commands = np.array([msg.data for _t, _ns, msg in iter_messages(bag, ["/rfl/voltage"])],
+                        dtype=float)
+    recorded = int(commands.size)
+    flood_recorded = int(np.count_nonzero(np.isclose(commands, FLOOD_V)))
+    applied = np.asarray(read_run(bag).u_prev_v, dtype=float)  # the plant's applied voltages
+    flood_applied = int(np.count_nonzero(np.isclose(applied, FLOOD_V)))
+    refused = next((line for line in reversed(procs["plant"].lines)
+                    if "refused" in line and "other publishers" in line), None)
+    sent = next((line for line in reversed(procs["flood"].lines) if "flood: sent" in line),
+                None)
+    error = abs(rate / NOMINAL_RATE_HZ - 1.0)
+    windows_pct = 100.0 * float(np.mean(within)) if within.size else 0.0
+    return {
+        "flood_hz": flood_hz,
+        "flood_sent_line": sent,
+        "samples": samples,
+        "rate_hz": rate,
+        "rate_error_pct": 100.0 * (rate / NOMINAL_RATE_HZ - 1.0),
+        "window_rate_hz": {"min": float(per_window.min()), "median": float(np.median(per_window)),
+                           "max": float(per_window.max())} if per_window.size else None,
+        "windows_within_pct": windows_pct,
+        "commands_recorded": recorded,
+        "flood_commands_recorded": flood_recorded,
+        "flood_commands_applied": flood_applied,
+        "plant_refused_line": refused,
+        "held": bool(error <= RATE_TOLERANCE and windows_pct >= 100.0 * RATE_WINDOWS_WITHIN
+                     and recorded >= samples - 1 and flood_recorded == 0
+                     and flood_applied == 0),
+    }
 
 
 if __name__ == "__main__":

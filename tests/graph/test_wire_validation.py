@@ -1,11 +1,13 @@
-"""Spoofed and malformed messages published into a running graph (docs/conventions.md, Limits).
+"""Spoofed and malformed messages published into a running graph (docs/faults.md).
 
 The plant, reference and controller nodes run as processes of their own (the installed
 executables); the test process publishes the bad messages and watches the topics. Each node
-must ignore them, keep its rate, count them, and report the count at shutdown (and the
-controller in its statistics). Before the stamps were checked, one joint state stamped 1e6 s
-made the reference node publish 5e8 samples in one callback (ignoring SIGINT meanwhile), and
-in lock-step it blocked the controller's queue until the plant's watchdog ended the run.
+is bound to the first publisher of each topic it takes, so it must refuse the test's messages
+as a second publisher's, keep its rate, count them, log the publisher once with its node, and
+report the count at shutdown (and the controller in its statistics). One joint state stamped
+1e6 s once made the reference node publish 5e8 samples in one callback (ignoring SIGINT
+meanwhile); the binding refuses it, and behind it the stamp guard refuses such a stamp from the
+bound publisher too (tests/rfl_plant_sim/common/test_stamp_guard.py).
 """
 
 from __future__ import annotations
@@ -146,7 +148,7 @@ def _clean_exit(proc: Proc, code: int | None) -> bool:
 def test_spoofed_messages_into_a_realtime_graph() -> None:
     """A joint state stamped 1e6 s ahead of the plant's clock, one stamped 0 (the plant stamps
     ROS time), one with a single joint, a reference without a position and one 1e6 s ahead: the
-    reference node and the controller ignore and count each, and the graph keeps its 500 Hz.
+    reference node and the controller refuse and count each, and the graph keeps its 500 Hz.
     """
     reference = Proc(node("reference_node", "scenario:=step", "mode:=realtime"))
     controller = Proc(node("controller_node", "controller:=lqr", "mode:=realtime",
@@ -198,20 +200,26 @@ def test_spoofed_messages_into_a_realtime_graph() -> None:
     last_state_ns = max(stamp for _t, stamp in states)
     assert max(stamp for _t, stamp in references) <= last_state_ns + 2 * DT_NS
     assert len(references) <= len(states) + 2
-    # counted, logged once, reported at shutdown and in the controller's statistics
-    assert len(reference.grep("ignoring a bad /rfl/joint_states message")) == 1
-    assert reference.grep("ignored 3 bad messages: /rfl/joint_states 3"), reference.log
-    assert len(controller.grep("ignoring a bad")) == 1
-    assert controller.grep("ignored 5 bad messages: /rfl/joint_states 3, /rfl/reference 2"), \
-        controller.log
-    assert stats["bad_messages"] == {"/rfl/joint_states": 3, "/rfl/reference": 2}, stats
+    # refused, counted, logged once per publisher with its node, reported at shutdown and in
+    # the controller's statistics
+    refusal = "refusing the messages of a second publisher, gid "
+    lines = reference.grep(f"/rfl/joint_states: {refusal}")
+    assert len(lines) == 1 and "(node /rfl_wire_spoofer)" in lines[0], reference.log
+    assert reference.grep("refused 3 messages of other publishers: /rfl/joint_states 3"), \
+        reference.log
+    assert len(controller.grep(refusal)) == 2, controller.log  # one per topic
+    assert controller.grep("refused 5 messages of other publishers: /rfl/joint_states 3, "
+                           "/rfl/reference 2"), controller.log
+    assert stats["bad_messages"] == {}, stats
+    assert {t: b["foreign_messages"] for t, b in stats["publishers"].items()} == {
+        "/rfl/joint_states": 3, "/rfl/reference": 2}, stats
     assert "Traceback" not in "".join(reference.lines + controller.lines + plant.lines)
 
 
 def test_spoofed_stamps_into_a_lockstep_graph() -> None:
     """A joint state and a /clock stamped 1e6 s in the middle of a lock-step run: the run
     completes every sample (the controller's queue does not wait for sample 5e8, the reference
-    node does not publish up to it), and both nodes report the message they ignored.
+    node does not publish up to it), and both nodes report the message they refused.
     """
     reference = Proc(node("reference_node", "scenario:=step", "mode:=lockstep"))
     controller = Proc(node("controller_node", "controller:=lqr", "mode:=lockstep"))
@@ -243,5 +251,6 @@ def test_spoofed_stamps_into_a_lockstep_graph() -> None:
     assert not plant.grep("lock-step watchdog")
     assert _clean_exit(reference, codes["reference"]), reference.log
     assert _clean_exit(controller, codes["controller"]), controller.log
-    assert reference.grep("ignored 1 bad message: /clock 1"), reference.log
-    assert controller.grep("ignored 1 bad message: /rfl/joint_states 1"), controller.log
+    assert reference.grep("refused 1 message of other publishers: /clock 1"), reference.log
+    assert controller.grep("refused 1 message of other publishers: /rfl/joint_states 1"), \
+        controller.log

@@ -90,6 +90,12 @@ from rfl_plant_sim.common.node_main import (
     stamp_to_ns,
 )
 from rfl_plant_sim.common.parameters import ParameterError, ParameterSpec
+from rfl_plant_sim.common.publisher_binding import (
+    PublisherBinding,
+    bound_callback,
+    owner_lookup,
+    refused_summary,
+)
 from rfl_plant_sim.common.qos import (
     RELIABILITIES,
     command_qos,
@@ -195,6 +201,10 @@ class ControllerNode(ManagedNode):
         self.state_stamps = StampGuard(self.dt_ns, first_anywhere=not self.lockstep)
         self.reference_stamps = StampGuard(self.dt_ns, first_anywhere=not self.lockstep)
         self.bad = BadMessages(self.get_logger().warning)
+        # One publisher each: the plant's samples, the reference node's references.
+        self.sources = {topic: PublisherBinding(topic, self.get_logger().warning,
+                                                owner_lookup(self, relative(topic)))
+                        for topic in (JOINT_STATES_TOPIC, REFERENCE_TOPIC)}
         qos = self._init_realtime()
         self.core = ControllerCore(self.evaluate, self.policy.regressor, self.dt_ns / 1e9)
         self.lead = self.core.preview_samples
@@ -202,9 +212,11 @@ class ControllerNode(ManagedNode):
             Float64, relative(VOLTAGE_TOPIC),
             command_qos(str(p("reliability").value), self.lockstep),
         ))
-        self.own(self.create_subscription(JointState, relative(REFERENCE_TOPIC),
-                                          joint_state_callback(self._on_reference, JointState),
-                                          qos, raw=True))
+        self.own(self.create_subscription(
+            JointState, relative(REFERENCE_TOPIC),
+            bound_callback(self.sources[REFERENCE_TOPIC],
+                           joint_state_callback(self._on_reference, JointState)),
+            qos, raw=True))
         self._qos = qos
         self.min_command_subscribers = int(p("min_command_subscribers").value)
         self._state_sub = None
@@ -276,7 +288,8 @@ class ControllerNode(ManagedNode):
         self._handshake = None  # done (its timer cancelled itself)
         self._state_sub = self.own(self.create_subscription(
             JointState, relative(JOINT_STATES_TOPIC),
-            joint_state_callback(self._on_state, JointState),
+            bound_callback(self.sources[JOINT_STATES_TOPIC],
+                           joint_state_callback(self._on_state, JointState)),
             self._qos, raw=True,
         ))
         if self.min_command_subscribers > 1:
@@ -412,6 +425,7 @@ class ControllerNode(ManagedNode):
             "evaluator": type(self.evaluate).__name__,
             "commands_sent": self.commands_sent,
             "bad_messages": self.bad.to_dict(),
+            "publishers": {topic: b.to_dict() for topic, b in self.sources.items()},
             "compute_us": self.compute_hist.to_dict(scale=1e6),
             "policy_us": self.policy_hist.to_dict(scale=1e6),
         }
@@ -475,9 +489,9 @@ class ControllerNode(ManagedNode):
         """Log the fault counts at shutdown (the node's main calls this)."""
         if not self.configured:
             return
-        line = self.bad.summary()
-        if line is not None:
-            self.get_logger().warning(line)
+        for line in (self.bad.summary(), refused_summary(self.sources.values())):
+            if line is not None:
+                self.get_logger().warning(line)
         if self.non_finite_inputs:
             self.get_logger().warning(
                 f"{self.non_finite_inputs} of {self.commands_sent} commands held the last good "

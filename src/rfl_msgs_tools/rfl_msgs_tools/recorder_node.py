@@ -23,6 +23,14 @@ in ``extra_topics``, are subscribed once a publisher appears, with its type from
 a QoS that matches every publisher (rosbag2's rule: reliable and transient-local only when every
 publisher offers them); a bag can hold any standard ROS 2 message type.
 
+One publisher per loop topic
+----------------------------
+Each loop topic is bound to its first publisher (by GID,
+:class:`~rfl_plant_sim.common.publisher_binding.PublisherBinding`): another process publishing
+on it is not recorded but counted, and reported once. The bag then holds the run's own
+commands, samples and references only, however busy the topic is; :meth:`foreign_line` says
+whether another publisher was refused (``rfl hil`` stops a lock-step run on it).
+
 Start-up (``wait_for_commands``)
 --------------------------------
 With ``wait_for_commands`` the recorder subscribes to ``/rfl/joint_states`` only once its
@@ -59,6 +67,7 @@ from rfl_msgs_tools.bag.provenance import run_provenance
 from rfl_msgs_tools.bag.qos import adapt_request_to_offers, profile_from_endpoint
 from rfl_plant_sim.common.node_main import call_when_ready, run_node
 from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
+from rfl_plant_sim.common.publisher_binding import PublisherBinding, bound_callback, owner_lookup
 from rfl_plant_sim.common.qos import RELIABILITIES, command_qos, loop_qos
 from rfl_plant_sim.common.wire import (
     CLOCK_TOPIC,
@@ -215,6 +224,9 @@ class RecorderNode(Node):
             bool(p("wait_for_commands").value)
             and JOINT_STATES_TOPIC in topics and VOLTAGE_TOPIC in topics
         ) else []
+        self.sources: dict[str, PublisherBinding] = {}
+        self._first_foreign: str | None = None
+        self._foreign_listeners: list[Callable[[], None]] = []
         self._subs = {t: self._subscribe(t) for t in topics
                       if t not in self._deferred and t in LOOP_TOPICS}
         if self._deferred:
@@ -281,14 +293,40 @@ class RecorderNode(Node):
             self._discovery_timer.cancel()
 
     def _subscribe(self, topic: str) -> object:
-        """Subscribe to ``topic`` in this node's namespace; it is recorded as ``topic``."""
+        """Subscribe to loop topic ``topic`` in this node's namespace, bound to its first
+        publisher; it is recorded as ``topic``.
+        """
+        source = PublisherBinding(topic, self._on_foreign, owner_lookup(self, relative(topic)))
+        self.sources[topic] = source
         return self.create_subscription(
             _message_class(RFL_TOPIC_TYPES[topic]),
             relative(topic),
-            lambda data, topic=topic: self._on_message(topic, data),
+            bound_callback(source, lambda data, topic=topic: self._on_message(topic, data)),
             self._command_qos if topic == VOLTAGE_TOPIC else self._qos,
             raw=True,
         )
+
+    def _on_foreign(self, line: str) -> None:
+        first = self._first_foreign is None
+        if first:
+            self._first_foreign = line
+        self.get_logger().warning(line)
+        if first:
+            for listener in self._foreign_listeners:
+                listener()
+
+    def on_first_foreign(self, listener: Callable[[], None]) -> None:
+        """Call ``listener()`` when a loop topic first refuses a second publisher."""
+        self._foreign_listeners.append(listener)
+
+    def foreign_line(self) -> str | None:
+        """The report of the first publisher refused on a loop topic, None while there is none."""
+        return self._first_foreign
+
+    @property
+    def foreign_messages(self) -> dict[str, int]:
+        """Messages refused so far, per loop topic (those with any)."""
+        return {t: b.foreign_messages for t, b in self.sources.items() if b.foreign_messages}
 
     def _commands_matched(self) -> bool:
         return self._subs[VOLTAGE_TOPIC].get_publisher_count() >= 1  # type: ignore[attr-defined]
@@ -299,6 +337,8 @@ class RecorderNode(Node):
         recorder takes the controller's commands (with the controller's
         ``min_command_subscribers`` the match is checked from both ends).
         """
+        self.sources[VOLTAGE_TOPIC].bind_sole(  # the controller, when it is the only one
+            self.get_publishers_info_by_topic(relative(VOLTAGE_TOPIC)))
         for topic in self._deferred:
             self._subs[topic] = self._subscribe(topic)
         self._deferred = []
@@ -365,7 +405,9 @@ class RecorderNode(Node):
                 if not self.writer.has_channel(topic):
                     self._note_offers(topic)
             self.writer.close()
-            self.get_logger().info(f"closed {self.writer.path}: {self.writer.counts}")
+            refused = self.foreign_messages
+            self.get_logger().info(f"closed {self.writer.path}: {self.writer.counts}" + (
+                f"; refused from other publishers, not recorded: {refused}" if refused else ""))
 
 
 def main(args: list[str] | None = None) -> None:

@@ -77,6 +77,12 @@ from rfl_plant_sim.common.loop_stats import LoopStats
 from rfl_plant_sim.common.managed_node import MANAGED_PARAMETER, ManagedNode, TransitionRefused
 from rfl_plant_sim.common.node_main import EXECUTOR_PARAMETER, RT_PRIORITY_PARAMETER, run_node
 from rfl_plant_sim.common.parameters import ParameterSpec
+from rfl_plant_sim.common.publisher_binding import (
+    PublisherBinding,
+    bound_callback,
+    owner_lookup,
+    refused_summary,
+)
 from rfl_plant_sim.common.qos import (
     RELIABILITIES,
     command_qos,
@@ -105,6 +111,7 @@ from rfl_plant_sim.plant.profile import load_profile, run_seed
 from rfl_plant_sim.plant.simulator import PlantSample, PlantSimulator
 from rfl_plant_sim.plant.supervisor import (
     CATCH_UP_PERIOD_FRACTION,
+    FAULT_FOREIGN_PUBLISHER,
     LOCKSTEP,
     MODES,
     REALTIME,
@@ -304,6 +311,10 @@ class PlantNode(ManagedNode):
         self.commands_received = 0
         self.late_commands = 0
         self.ignored_commands = 0
+        self.excess_commands = 0
+        self._said_commanders = False
+        self.command_source = PublisherBinding(
+            VOLTAGE_TOPIC, self._on_foreign_command, owner_lookup(self, relative(VOLTAGE_TOPIC)))
         self.fault = None
         self.fault_kind = None
         self.bad = BadMessages(self.get_logger().warning)
@@ -331,7 +342,8 @@ class PlantNode(ManagedNode):
         )
         # Volatile: any controller's publisher matches, rclpy's default QoS included.
         self.sub_voltage = own(self.create_subscription(
-            Float64, relative(VOLTAGE_TOPIC), self._on_voltage, command_qos(reliability, lockstep)
+            Float64, relative(VOLTAGE_TOPIC), bound_callback(self.command_source, self._on_voltage),
+            command_qos(reliability, lockstep)
         ))
         self.pub_diagnostics = own(self.create_publisher(
             DiagnosticArray, relative(DIAGNOSTICS_TOPIC), diagnostics_qos()))
@@ -445,9 +457,17 @@ class PlantNode(ManagedNode):
         ``min_subscribers`` subscriptions, its voltage subscription with a publisher (this
         node's side of that match; docs/conventions.md, Lock-step protocol).
         """
+        commanders = self.sub_voltage.get_publisher_count()
+        if commanders > 1 and not self._said_commanders:  # one controller at a time
+            self._said_commanders = True
+            nodes = ", ".join(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in
+                              self.get_publishers_info_by_topic(relative(VOLTAGE_TOPIC)))
+            self.get_logger().warning(
+                f"waiting to start: {commanders} publishers on {VOLTAGE_TOPIC} ({nodes}); the "
+                "plant takes the commands of one controller")
         return (
             self.pub_state.get_subscription_count() >= self.min_subscribers
-            and self.sub_voltage.get_publisher_count() >= 1
+            and commanders == 1
         )
 
     def _try_autostart(self) -> None:
@@ -482,6 +502,8 @@ class PlantNode(ManagedNode):
         self.started = True
         if self._start_timer is not None:
             self._start_timer.cancel()
+        # One controller: bound now to the sole publisher (else to the first command's).
+        self.command_source.bind_sole(self.get_publishers_info_by_topic(relative(VOLTAGE_TOPIC)))
         self.schedule.start(time.perf_counter())
         if self.mode == REALTIME:
             self.stamp_origin_ns = self.get_clock().now().nanoseconds // self.dt_ns * self.dt_ns
@@ -526,9 +548,9 @@ class PlantNode(ManagedNode):
         if not self.configured:
             return
         self.halt()
-        line = self.bad.summary()
-        if line is not None:
-            self.get_logger().warning(line)
+        for line in (self.bad.summary(), refused_summary([self.command_source])):
+            if line is not None:
+                self.get_logger().warning(line)
 
     # -- stepping ------------------------------------------------------------------------
     def _publish(self, sample: PlantSample) -> None:
@@ -562,6 +584,19 @@ class PlantNode(ManagedNode):
         if fault is not None:
             self.stop_run(fault.reason, kind=fault.kind)
 
+    def _on_foreign_command(self, line: str) -> None:
+        """A second publisher's first command: logged; in lock-step the run ends, since its
+        commands would step the plant (the run would no longer be this controller's).
+        """
+        self.get_logger().warning(line)
+        if self.mode == LOCKSTEP and self.started:
+            source = self.command_source
+            self.stop_run(
+                f"lock-step needs exactly one controller: a second publisher, "
+                f"{source.who(source.first_foreign or b'')}, sent a command on "
+                f"{VOLTAGE_TOPIC} at sample {self.sim.k}; run stopped",
+                kind=FAULT_FOREIGN_PUBLISHER)
+
     def _on_voltage(self, msg: Float64) -> None:
         if not self.started or self.finished:
             self.ignored_commands += 1
@@ -575,6 +610,8 @@ class PlantNode(ManagedNode):
         if self.mode == LOCKSTEP:
             self._advance(decision.voltage_v)
         else:
+            if self.command_fresh:  # one command per sample: the newest replaces this one
+                self.excess_commands += 1
             self.latest_command_v = decision.voltage_v
             self.command_fresh = True
             # The periodic statistics (0.3-0.6 ms of work) go out here, where the period has the
@@ -644,7 +681,12 @@ class PlantNode(ManagedNode):
         """The fault, the supervisor's counters and settings, the saturated commands and the
         bad messages (JSON-ready).
         """
+        source = self.command_source
         return {"fault": self.fault, "fault_kind": self.fault_kind, **self.supervisor.counts(),
+                "foreign_commands": source.foreign_messages,
+                "foreign_command_publishers": source.foreign_publishers,
+                "command_publisher": source.to_dict()["bound_publisher"],
+                "excess_commands": self.excess_commands,
                 "saturated_commands": self.sim.saturated_commands,
                 "bad_messages": self.bad.to_dict()}
 

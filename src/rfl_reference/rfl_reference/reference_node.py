@@ -29,6 +29,12 @@ from rfl_plant_sim.common.bounds import MAX_PREVIEW_SAMPLES, check_dt_s
 from rfl_plant_sim.common.message_checks import joint_state_problem
 from rfl_plant_sim.common.node_main import run_node
 from rfl_plant_sim.common.parameters import ParameterError, ParameterSpec, declare_parameters
+from rfl_plant_sim.common.publisher_binding import (
+    PublisherBinding,
+    bound_callback,
+    owner_lookup,
+    refused_summary,
+)
 from rfl_plant_sim.common.qos import RELIABILITIES, loop_qos, rfl_qos
 from rfl_plant_sim.common.stamp_guard import StampGuard
 from rfl_plant_sim.common.wire import (
@@ -108,11 +114,16 @@ class ReferenceNode(Node):
         self._tick_topic = CLOCK_TOPIC if lockstep else JOINT_STATES_TOPIC
         qos = rfl_qos(lockstep)
         self.pub = self.create_publisher(JointState, relative(REFERENCE_TOPIC), qos)
+        # One publisher of the samples' time: the plant's (a second one is refused, counted).
+        self.tick_source = PublisherBinding(self._tick_topic, self.get_logger().warning,
+                                            owner_lookup(self, relative(self._tick_topic)))
         if lockstep:
-            self.create_subscription(Clock, relative(CLOCK_TOPIC), self._on_clock, qos)
+            self.create_subscription(Clock, relative(CLOCK_TOPIC),
+                                     bound_callback(self.tick_source, self._on_clock), qos)
         else:
             self.create_subscription(
-                JointState, relative(JOINT_STATES_TOPIC), self._on_state,
+                JointState, relative(JOINT_STATES_TOPIC),
+                bound_callback(self.tick_source, self._on_state),
                 loop_qos(str(p("reliability").value), lockstep),
             )
         self.next_index = 0
@@ -157,10 +168,10 @@ class ReferenceNode(Node):
         return index
 
     def close(self) -> None:
-        """Log the bad-message count at shutdown (the node's main calls this)."""
-        line = self.bad.summary()
-        if line is not None:
-            self.get_logger().warning(line)
+        """Log the bad and refused message counts at shutdown (the node's main calls this)."""
+        for line in (self.bad.summary(), refused_summary([self.tick_source])):
+            if line is not None:
+                self.get_logger().warning(line)
 
     def publish_through(self, k: int) -> None:
         """Publish all samples up to ``k + lead + 1`` that were not sent yet."""

@@ -96,10 +96,12 @@ def test_saturation_is_counted_per_window() -> None:
 
 def test_controller_values() -> None:
     stats = {"commands_sent": 7, "compute_us": {"p99": 1200.0},
-             "bad_messages": {"/rfl/reference": 2, "/rfl/joint_states": 1}}
+             "bad_messages": {"/rfl/reference": 2, "/rfl/joint_states": 1},
+             "publishers": {"/rfl/reference": {"foreign_messages": 4},
+                            "/rfl/joint_states": {"foreign_messages": 0}}}
     values = controller_values(stats, non_finite_inputs=0)
     assert values == {"commands_sent": 7, "compute_p99_us": 1200.0, "non_finite_inputs": 0,
-                      "bad_messages": 3}
+                      "bad_messages": 3, "foreign_messages": 4}
     loop, faults = evaluate("rfl_controller", CONTROLLER_CHECKS, values, True, {}, "commanding")
     assert (loop.level, faults.level) == (ERROR, WARN)
 

@@ -279,3 +279,17 @@ def test_realtime_catch_up_after_a_stall_is_slewed(fraction: float) -> None:
 def test_catch_up_fraction_is_checked() -> None:
     with pytest.raises(SupervisorError, match=r"catch_up_period_fraction must be in \[0, 1\]"):
         DeadlineSchedule(DT_NS, 1.5)
+
+
+def test_commands_beyond_the_sanity_bound_are_counted_apart() -> None:
+    """A command of 162 V (the LQR on a 30° step) is only saturated; 1e308 V is counted as out
+    of range, logged once, and applied like any command beyond the limit (the plant clips it).
+    """
+    sup = realtime()
+    assert sup.command(162.0, T0, 0).voltage_v == 162.0
+    assert sup.out_of_range_commands == 0
+    decisions = [sup.command(v, T0, k) for k, v in enumerate((1e308, -2e3, 1e308), start=1)]
+    assert [d.voltage_v for d in decisions] == [1e308, -2e3, 1e308]
+    assert sup.out_of_range_commands == 3 and sup.counts()["out_of_range_commands"] == 3
+    assert "beyond the sanity bound ±1000 V" in decisions[0].log[0].text
+    assert not decisions[1].log and not decisions[2].log

@@ -77,6 +77,7 @@ from rfl_inverse_controller.training.warm_start import (
     project_on_margins,
     teacher_dataset,
     weights_of_exported,
+    widen_inputs,
 )
 from rfl_plant_sim.plant.limits import SATURATION_V
 from rfl_plant_sim.plant.model import PlantModel
@@ -155,11 +156,21 @@ def train_specialized(
     warm_mse: float | None = None
     if robust is not None and robust.get("warm_start_from"):
         source = load_policy(str(robust["warm_start_from"]))
+        start_weights = weights_of_exported(source.onnx_path)
+        if list(start_weights.hidden) != list(recipe.hidden):
+            raise SpecializedError(f"robust.warm_start_from: {source.name} has hidden layers "
+                                   f"{list(start_weights.hidden)}, the recipe {recipe.hidden}")
         if source.regressor.labels != spec.labels:
-            raise SpecializedError(f"robust.warm_start_from: {source.name}'s regressor "
-                                   f"{source.regressor.labels} is not the recipe's {spec.labels}")
-        say(f"warm start: the weights of {source.name}")
-        net = TorchMlp(weights_of_exported(source.onnx_path))
+            try:
+                start_weights = widen_inputs(
+                    start_weights, source.regressor.labels, spec.labels,
+                    [float(recipe.input_half_ranges[t.signal]) for t in spec.terms])
+            except SpecializedError as exc:
+                raise SpecializedError(f"robust.warm_start_from: {source.name}: {exc}") from None
+            say(f"warm start: the weights of {source.name}, zero on the recipe's other inputs")
+        else:
+            say(f"warm start: the weights of {source.name}")
+        net = TorchMlp(start_weights)
         projection = robust.get("margin_projection")
         if projection:
             source_ep = step_episodes(random_pairs(int(warm["episodes"]), rng), ep_cfg["pre_s"],

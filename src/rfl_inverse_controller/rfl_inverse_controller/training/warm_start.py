@@ -31,7 +31,13 @@ from rfl_inverse_controller.training.specialized_recipe import SpecializedError
 from rfl_plant_sim.plant.limits import SATURATION_V
 from rfl_plant_sim.plant.model import PlantModel
 
-__all__ = ["fit_teacher", "project_on_margins", "teacher_dataset", "weights_of_exported"]
+__all__ = [
+    "fit_teacher",
+    "project_on_margins",
+    "teacher_dataset",
+    "weights_of_exported",
+    "widen_inputs",
+]
 
 FloatArray = NDArray[np.float64]
 #: Samples per Adam step of the warm start.
@@ -139,6 +145,33 @@ def weights_of_exported(onnx_path: str | Path) -> MlpWeights:
                       biases=tuple(layer.bias for layer in graph.layers),
                       activations=tuple(acts[layer.activation] for layer in graph.layers),
                       input_min=lo, input_max=lo + 2.0 / s, output_min=b, output_max=b + 2.0 * a)
+
+
+def widen_inputs(weights: MlpWeights, source: Sequence[str], target: Sequence[str],
+                 half_ranges: Sequence[float]) -> MlpWeights:
+    """``weights`` of a network on the regressor labels ``source``, re-laid on the labels
+    ``target`` (a superset): the old inputs keep their weights and ranges, each new input
+    gets zero weights and the ``mapminmax`` range ``±half_ranges[i]`` (its units).
+
+    The widened network computes exactly the old one, so training from it starts at the
+    source controller's closed loop and may then learn to use the new inputs (for example
+    more reference preview).
+    """
+    missing = [label for label in source if label not in target]
+    if missing:
+        raise SpecializedError(f"inputs {missing} of the warm start are not in the recipe's "
+                               f"regressor {list(target)}")
+    if len(half_ranges) != len(target):
+        raise SpecializedError(f"{len(half_ranges)} input ranges for {len(target)} inputs")
+    where = [list(target).index(label) for label in source]
+    first = np.zeros((weights.weights[0].shape[0], len(target)))
+    first[:, where] = weights.weights[0]
+    hi = np.asarray(half_ranges, dtype=float)
+    lo = -hi
+    lo[where], hi[where] = weights.input_min, weights.input_max
+    return MlpWeights(weights=(first, *weights.weights[1:]), biases=weights.biases,
+                      activations=weights.activations, input_min=lo, input_max=hi,
+                      output_min=weights.output_min, output_max=weights.output_max)
 
 
 def project_on_margins(net: TorchMlp, X: FloatArray, Y: FloatArray, penalty: Any,

@@ -44,6 +44,7 @@ from rfl_msgs_tools.hil.node_parameters import (
     RECORDER,
     REFERENCE,
 )
+from rfl_msgs_tools.hil.one_publisher import check_one_publisher, check_sole_commander
 from rfl_msgs_tools.hil.request import HilPlan
 from rfl_msgs_tools.hil.session import (
     DRAIN_TIMEOUT_S,
@@ -51,7 +52,7 @@ from rfl_msgs_tools.hil.session import (
     STALL_TIMEOUT_S,
     GraphSession,
 )
-from rfl_msgs_tools.hil.summary import WATCHDOG_FAULT, HilSummary, summarize_run
+from rfl_msgs_tools.hil.summary import ERROR_FAULTS, HilSummary, summarize_run
 
 __all__ = ["run_in_process"]
 
@@ -167,6 +168,7 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
         freeze_gc()  # no full collection of the start-up objects inside the loop
         t_start = time.monotonic()
         if not session.stopped:
+            check_sole_commander(recorder)
             if managed:
                 transition(plant, ACTIVATE)  # starts now: the peers are connected
             else:
@@ -179,11 +181,13 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
         run_over = Future()
         plant.finished_future.add_done_callback(lambda _f: _complete(run_over))
         session.on_stop(lambda: _complete(run_over))
+        recorder.on_first_foreign(lambda: _complete(run_over))  # a second publisher: below
         if not lockstep:  # real time: the plant's deadline loop (or its timer) drives the run
             drive_plant(session.executor, plant, lambda: session.stopped,
                         busy_wait_s=plant.busy_wait_s)
         while not session.stopped and not plant.finished:
             session.executor.spin_until_future_complete(run_over, timeout_sec=SPIN_TIMEOUT_S)
+            check_one_publisher(recorder, lockstep)
             now = time.monotonic()
             if plant.sim.k != last_k:
                 last_k, last_change = plant.sim.k, now
@@ -197,7 +201,7 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
             else:
                 _check_first_command(plan, plant, now - last_change)
         wall = time.monotonic() - t_start
-        if plant.fault_kind == WATCHDOG_FAULT:
+        if plant.fault_kind in ERROR_FAULTS:
             raise HilError(plant.fault)  # the bag is closed on the way out, readable up to it
         plant.halt()  # after a signal: no sample after it; the recorder takes all before it
         want_volts = plant.sim.k if lockstep else 0
@@ -210,5 +214,6 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
         interrupted = session.stopped
         faults = plant.fault_counts()
         stats = {"plant": plant.loop_summary(final=True),
-                 "controller": ctrl.compute_stats() if ctrl is not None else None}
+                 "controller": ctrl.compute_stats() if ctrl is not None else None,
+                 "recorder_refused": recorder.foreign_messages}
     return summarize_run(plan, wall, late, interrupted, faults, stats)

@@ -46,11 +46,12 @@ from rfl_msgs_tools.hil.node_parameters import (
     REFERENCE,
     node_settings,
 )
+from rfl_msgs_tools.hil.one_publisher import check_one_publisher, check_sole_commander
 from rfl_msgs_tools.hil.options import LAYOUT_MULTI
 from rfl_msgs_tools.hil.request import HilPlan
 from rfl_msgs_tools.hil.scratch import scratch_dir
 from rfl_msgs_tools.hil.session import DRAIN_TIMEOUT_S, STALL_TIMEOUT_S, GraphSession
-from rfl_msgs_tools.hil.summary import WATCHDOG_FAULT, HilSummary, summarize_run
+from rfl_msgs_tools.hil.summary import ERROR_FAULTS, HilSummary, summarize_run
 
 __all__ = ["run_in_processes"]
 
@@ -228,10 +229,13 @@ def run_in_processes(
         while not session.stopped and latest["final"] is None:
             now = time.monotonic()
             count = recorder.counts.get(JOINT_STATES_TOPIC, 0)
+            if count == 0:  # not started: the plant waits while a second node commands
+                check_sole_commander(monitor)
             if count == 0 and now - last_request >= START_RETRY_S:
                 start_pub.publish(String(data="start"))
                 last_request = now
             session.spin_once()
+            check_one_publisher(recorder, lockstep)
             if count != last_count:
                 last_count, last_change = count, now
             elif count > 0 and lockstep and now - last_change > STALL_TIMEOUT_S:
@@ -254,10 +258,11 @@ def run_in_processes(
                 and not session.stopped,
                 CONTROLLER_REPORT_WAIT_S,
             )
-        stats = {"plant": final, "controller": latest["controller"], "layout": LAYOUT_MULTI}
+        stats = {"plant": final, "controller": latest["controller"], "layout": LAYOUT_MULTI,
+                 "recorder_refused": recorder.foreign_messages}
         faults = final.get("faults") or {}
         interrupted = session.stopped
-    if faults.get("fault_kind") == WATCHDOG_FAULT:
+    if faults.get("fault_kind") in ERROR_FAULTS:
         raise HilError(str(faults.get("fault")))
     return summarize_run(plan, t_end - t_start, int(final.get("late_commands", 0)), interrupted,
                          faults, stats)

@@ -14,11 +14,16 @@ from rfl_msgs_tools.bag import bag_info, read_run
 from rfl_msgs_tools.bag.errors import BagError
 from rfl_msgs_tools.hil.request import HilPlan
 from rfl_plant_sim.common.wire import JOINT_STATES_TOPIC
+from rfl_plant_sim.plant.limits import COMMAND_SANITY_V
+from rfl_plant_sim.plant.supervisor import FAULT_FOREIGN_PUBLISHER, FAULT_WATCHDOG
 
-__all__ = ["WATCHDOG_FAULT", "HilSummary", "summarize_run", "write_stats_json"]
+__all__ = ["ERROR_FAULTS", "HilSummary", "summarize_run", "write_stats_json"]
 
-#: The plant's ``fault_kind`` when its controller-silence watchdog ended a lock-step run.
-WATCHDOG_FAULT = "watchdog"
+#: The plant's ``fault_kind``s that end a run as an error, not a result: the lock-step
+#: watchdog (the controller went silent) and a second publisher sending commands.
+ERROR_FAULTS = frozenset({FAULT_WATCHDOG, FAULT_FOREIGN_PUBLISHER})
+
+
 #: The joint states a record needs (:func:`~rfl_msgs_tools.bag.read_run`).
 MIN_RECORD_SAMPLES = 2
 
@@ -47,6 +52,9 @@ class HilSummary:
         The plant's message when its safety supervisor stopped the run, else None.
     watchdog_trips, non_finite_commands
         The plant's fault counters.
+    foreign_commands, out_of_range_commands, excess_commands
+        Commands the plant refused from a second publisher, commands beyond the sanity bound
+        (applied saturated), real-time commands beyond one per sample (dropped).
     stats
         The loop statistics of the plant and the controller.
     """
@@ -64,6 +72,9 @@ class HilSummary:
     fault: str | None = None
     watchdog_trips: int = 0
     non_finite_commands: int = 0
+    foreign_commands: int = 0
+    out_of_range_commands: int = 0
+    excess_commands: int = 0
     stats: dict[str, Any] | None = None
 
     @property
@@ -80,6 +91,12 @@ class HilSummary:
             + (f", watchdog trips {self.watchdog_trips}" if self.watchdog_trips else "")
             + (f", non-finite commands {self.non_finite_commands}"
                if self.non_finite_commands else "")
+            + (f", refused commands of another publisher {self.foreign_commands}"
+               if self.foreign_commands else "")
+            + (f", commands beyond ±{COMMAND_SANITY_V:g} V {self.out_of_range_commands}"
+               if self.out_of_range_commands else "")
+            + (f", commands beyond one per sample {self.excess_commands}"
+               if self.excess_commands else "")
             + (" (interrupted)" if self.interrupted else "")
             + (f" (stopped: {self.fault})" if self.fault else "")
             + f" -> {self.bag}"
@@ -146,6 +163,9 @@ def summarize_run(
         fault=faults.get("fault"),
         watchdog_trips=int(faults.get("watchdog_trips", 0)),
         non_finite_commands=int(faults.get("non_finite_commands", 0)),
+        foreign_commands=int(faults.get("foreign_commands", 0)),
+        out_of_range_commands=int(faults.get("out_of_range_commands", 0)),
+        excess_commands=int(faults.get("excess_commands", 0)),
         stats=stats,
     )
 

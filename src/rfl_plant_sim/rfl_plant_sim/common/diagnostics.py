@@ -92,6 +92,11 @@ PLANT_CHECKS: tuple[Check, ...] = (
     Check("loop", "late_commands_pct", "ticks that found no command, last window, %",
           0.1, 5.0, realtime_only=True),
     Check("faults", "non_finite_commands", "non-finite commands ignored (count)", 0.0),
+    Check("faults", "out_of_range_commands", "commands beyond the sanity bound "
+          "(`COMMAND_SANITY_V`, docs/faults.md), applied saturated (count)", 0.0),
+    Check("faults", "foreign_commands", "commands from a second publisher, refused (count)", 0.0),
+    Check("faults", "excess_commands", "real time: commands beyond one per sample, the newest "
+          "kept (count; a late command and its successor make one)"),
     Check("faults", "saturated_commands", "commands clipped to ±saturation_v (count)"),
     Check("faults", "saturated_pct", "commands clipped to ±saturation_v, % of the steps since "
           "the previous diagnostics (a large step saturates for a while: WARN, not a fault)",
@@ -110,6 +115,8 @@ CONTROLLER_CHECKS: tuple[Check, ...] = (
           "p99, µs", 500.0, 1000.0, realtime_only=True),
     Check("faults", "non_finite_inputs", "samples answered with the held output (count)", 0.0),
     Check("faults", "bad_messages", "messages from the wire ignored (count, every topic)", 0.0),
+    Check("faults", "foreign_messages", "samples and references from a second publisher, "
+          "refused (count)", 0.0),
 )
 
 
@@ -231,6 +238,9 @@ def plant_values(
         "late_commands_pct": (100.0 * int(window.get("late_commands") or 0) / samples
                               if samples else None),
         "non_finite_commands": faults.get("non_finite_commands"),
+        "out_of_range_commands": faults.get("out_of_range_commands"),
+        "foreign_commands": faults.get("foreign_commands"),
+        "excess_commands": faults.get("excess_commands"),
         "saturated_pct": saturated.window_pct,
         "saturated_commands": saturated.total,
         "watchdog_trips": faults.get("watchdog_trips"),
@@ -248,6 +258,8 @@ def controller_values(stats: Mapping[str, Any], non_finite_inputs: int) -> dict[
         "compute_p99_us": _get(stats, "compute_us", "p99"),
         "non_finite_inputs": non_finite_inputs,
         "bad_messages": sum(int(n) for n in bad.values()),
+        "foreign_messages": sum(int(b.get("foreign_messages", 0))
+                                for b in (stats.get("publishers") or {}).values()),
     }
 
 

@@ -42,11 +42,12 @@ from typing import Any
 
 from rfl_plant_sim.common.errors import RflError
 from rfl_plant_sim.common.wire import NS_PER_S
-from rfl_plant_sim.plant.limits import ALPHA_LIMIT_RAD
+from rfl_plant_sim.plant.limits import ALPHA_LIMIT_RAD, COMMAND_SANITY_V
 
 __all__ = [
     "CATCH_UP_PERIOD_FRACTION",
     "FAULT_ALPHA_LIMIT",
+    "FAULT_FOREIGN_PUBLISHER",
     "FAULT_WATCHDOG",
     "LOCKSTEP",
     "MAX_CATCH_UP_PERIODS",
@@ -77,6 +78,8 @@ MAX_LOGGED_TRIPS = 10
 FAULT_WATCHDOG = "watchdog"
 #: ``Fault.kind`` of a run stopped by the alpha limit.
 FAULT_ALPHA_LIMIT = "alpha_limit"
+#: ``Fault.kind`` of a lock-step run stopped because a second publisher sent commands.
+FAULT_FOREIGN_PUBLISHER = "foreign_publisher"
 #: The lock-step watchdog is checked this many times per ``watchdog_s`` ...
 LOCKSTEP_CHECKS_PER_WATCHDOG = 5
 #: ... but at most this often, s ...
@@ -193,6 +196,7 @@ class PlantSupervisor:
         self.set_safe_voltage_v(safe_voltage_v)
         self.set_alpha_limit_rad(alpha_limit_rad)
         self.non_finite_commands = 0
+        self.out_of_range_commands = 0
         self.watchdog_trips = 0
         self.watchdog_samples = 0
         self.watchdog_active = False
@@ -306,10 +310,18 @@ class PlantSupervisor:
         self._ticks_without_command = 0
         self.last_good_command_v = value_v
         log = ()
+        if abs(value_v) > COMMAND_SANITY_V:  # applied saturated, like any command beyond it
+            self.out_of_range_commands += 1
+            if self.out_of_range_commands == 1:
+                log = (LogLine(WARNING, (
+                    f"command {value_v:g} V at sample {k} is beyond the sanity bound "
+                    f"±{COMMAND_SANITY_V:g} V: not a controller at saturation (applied "
+                    "saturated; further ones are counted)"
+                )),)
         if self.watchdog_active:
             self.watchdog_active = False
             if self.watchdog_trips <= MAX_LOGGED_TRIPS:
-                log = (LogLine(INFO, (
+                log += (LogLine(INFO, (
                     f"commands resumed at sample {k} after {self.watchdog_samples} "
                     f"samples at the safe voltage (trip {self.watchdog_trips})"
                 )),)
@@ -414,6 +426,7 @@ class PlantSupervisor:
         """The fault counters and settings (JSON-ready; ``watchdog_s`` None when off)."""
         return {
             "non_finite_commands": self.non_finite_commands,
+            "out_of_range_commands": self.out_of_range_commands,
             "watchdog_trips": self.watchdog_trips, "watchdog_samples": self.watchdog_samples,
             "watchdog_s": self.watchdog_s if math.isfinite(self.watchdog_s) else None,
             "safe_voltage_v": self.safe_voltage_v, "alpha_limit_rad": self.alpha_limit_rad,

@@ -1,0 +1,178 @@
+"""One publisher per loop topic: bind to the first one heard, count and name the others.
+
+A loop topic (the commands, the reference, the samples, the simulated clock) has exactly one
+rightful publisher in a run. Any other process on the domain can publish on it too, and DDS
+delivers its messages like the rightful ones. :class:`PublisherBinding` tells them apart by
+the publisher's GID, which rclpy hands a subscription callback that takes a second argument
+(``MessageInfo["publisher_gid"]``): the first publisher whose message is admitted becomes the
+topic's publisher for the rest of the run, and the messages of every other are refused and
+counted. The first message of each other publisher is reported once, with its GID and, where
+the graph still knows it, the node that owns it.
+
+A message whose info carries no GID (an RMW without one) is admitted: it cannot be told
+apart. docs/faults.md describes how the nodes use this.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
+
+__all__ = [
+    "PublisherBinding",
+    "bound_callback",
+    "format_gid",
+    "owner_lookup",
+    "refused_summary",
+]
+
+
+#: Bytes of a GID that identify a publisher (what ``MessageInfo["publisher_gid"]`` holds).
+GID_BYTES = 16
+#: What the graph names the node of an endpoint it knows before it knows the node.
+UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
+
+
+def format_gid(data: bytes | bytearray | list[int]) -> str:
+    """A GID as ``ros2 topic info -v`` prints it: hex bytes joined by dots."""
+    return ".".join(f"{b:02x}" for b in bytes(data))
+
+
+def _gid_of(info: Mapping[str, Any] | None) -> bytes | None:
+    gid = None if info is None else info.get("publisher_gid")
+    if not gid:
+        return None
+    data = gid.get("data") if isinstance(gid, Mapping) else None
+    return bytes(data)[:GID_BYTES] if data else None
+
+
+class PublisherBinding:
+    """The rightful publisher of one topic and the count of messages from any other.
+
+    Parameters
+    ----------
+    topic
+        The topic's name, for the messages.
+    report
+        Called once per other publisher with one line saying who was refused.
+    owner_of
+        Optional: the node (``/namespace/name``) that owns a GID, or None when the graph does
+        not know it (a node's ``get_publishers_info_by_topic`` gives it).
+    """
+
+    def __init__(self, topic: str, report: Callable[[str], None],
+                 owner_of: Callable[[bytes], str | None] | None = None) -> None:
+        self.topic = topic
+        self._report = report
+        self._owner_of = owner_of
+        self.bound: bytes | None = None
+        self.foreign_messages = 0
+        self._foreign: dict[bytes, int] = {}
+
+    def bind_sole(self, endpoints: Sequence[Any]) -> bool:
+        """Bind to the topic's publisher before any message, when the graph lists exactly one
+        (``get_publishers_info_by_topic``); True when bound. With none or several the first
+        message binds.
+        """
+        if self.bound is None and len(endpoints) == 1:
+            self.bound = bytes(endpoints[0].endpoint_gid)[:GID_BYTES]
+        return self.bound is not None
+
+    def admit(self, info: Mapping[str, Any] | None) -> bool:
+        """True for a message of the bound publisher (the first admitted one binds)."""
+        gid = _gid_of(info)
+        if gid is None or gid == self.bound:
+            return True
+        if self.bound is None:
+            self.bound = gid
+            return True
+        self.foreign_messages += 1
+        seen = self._foreign.get(gid)
+        self._foreign[gid] = (seen or 0) + 1
+        if seen is None:
+            self._report(self.describe_foreign(gid))
+        return False
+
+    def describe_foreign(self, gid: bytes) -> str:
+        """One line about a refused publisher: who it is, and who the topic is bound to."""
+        return (f"{self.topic}: refusing the messages of a second publisher, {self.who(gid)}; "
+                f"the topic is bound to its first publisher, gid "
+                f"{format_gid(self.bound or b'')} (counted)")
+
+    def who(self, gid: bytes) -> str:
+        """``gid 01.0f... (node /ns/name)``, the node where the graph still knows it."""
+        owner = self._owner_of(gid) if self._owner_of is not None else None
+        return f"gid {format_gid(gid)}" + (f" (node {owner})" if owner else "")
+
+    @property
+    def first_foreign(self) -> bytes | None:
+        """The GID of the first refused publisher, if any."""
+        return next(iter(self._foreign), None)
+
+    @property
+    def foreign_publishers(self) -> int:
+        """Distinct publishers whose messages were refused."""
+        return len(self._foreign)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: the bound GID, the refused messages and publishers."""
+        return {"bound_publisher": None if self.bound is None else format_gid(self.bound),
+                "foreign_messages": self.foreign_messages,
+                "foreign_publishers": self.foreign_publishers}
+
+
+def owner_lookup(node: Any, topic: str) -> Callable[[bytes], str | None]:
+    """``owner_of`` for :class:`PublisherBinding`: the node publishing ``topic`` with a GID,
+    from ``node.get_publishers_info_by_topic`` (None when the graph no longer lists it).
+    """
+
+    def owner_of(gid: bytes) -> str | None:
+        try:
+            infos = node.get_publishers_info_by_topic(topic)
+        except Exception:  # noqa: BLE001 - a name for a log line is not worth a crash
+            return None
+        for info in infos:
+            if bytes(info.endpoint_gid)[: len(gid)] == gid:
+                if info.node_name == UNKNOWN_NODE_NAME:  # the endpoint is known, not its node yet
+                    return None
+                ns = info.node_namespace.rstrip("/")
+                return f"{ns}/{info.node_name}"
+        return None
+
+    return owner_of
+
+
+def bound_callback(binding: PublisherBinding, callback: Callable[[Any], None]
+                   ) -> Callable[..., None]:
+    """A subscription callback taking the message info: ``callback(msg)`` for the messages of
+    ``binding``'s publisher, the others refused and counted.
+
+    rclpy hands such a callback ``(msg, info)``, except its EventsExecutor (rclpy 9.1), which
+    hands it the one tuple ``(msg, info)``. The callback takes both: its signature says two
+    arguments, which is how rclpy decides to pass the info at all.
+    """
+
+    def on_message(*args: Any) -> None:
+        msg, info = args if len(args) == 2 else args[0]
+        if binding.admit(info):
+            callback(msg)
+
+    on_message.__signature__ = _MESSAGE_AND_INFO  # type: ignore[attr-defined]
+    return on_message
+
+
+_MESSAGE_AND_INFO = inspect.Signature([
+    inspect.Parameter("msg", inspect.Parameter.POSITIONAL_ONLY),
+    inspect.Parameter("info", inspect.Parameter.POSITIONAL_ONLY),
+])
+
+
+def refused_summary(bindings: Iterable[PublisherBinding]) -> str | None:
+    """``refused 3 messages of other publishers: /rfl/joint_states 3``; None for none."""
+    counts = {b.topic: b.foreign_messages for b in bindings if b.foreign_messages}
+    if not counts:
+        return None
+    total = sum(counts.values())
+    parts = ", ".join(f"{topic} {n}" for topic, n in sorted(counts.items()))
+    return f"refused {total} message{'s' if total != 1 else ''} of other publishers: {parts}"

@@ -1,0 +1,170 @@
+"""One publisher per loop topic, through `rfl hil` (docs/faults.md).
+
+A second process on the run's domain publishes on /rfl/voltage or /rfl/reference while a run
+goes on. In lock-step the run must stop with one clear line naming the intruder (its commands
+would otherwise step the plant: another run, silently), the bag closed and readable. In real
+time the plant must refuse and count the intruder's commands: none of them reaches the plant
+or the bag, and the run goes on with its own controller.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+from node_processes import finish_rfl, start_rfl
+
+from rfl_msgs_tools.bag import bag_info, read_run
+from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT
+
+pytestmark = pytest.mark.graph
+
+#: The intruder's command, V: a value no shipped controller sends on the step scenario.
+INTRUDER_V = 7.77
+#: Its period, s.
+INTRUDER_PERIOD_S = 0.002
+#: It starts once it has seen this many of the plant's samples: the run is under way.
+START_AFTER_SAMPLES = 50
+
+
+class Intruder:
+    """A node of its own context that publishes on ``topic`` every period once the run is
+    under way, until closed; its publisher exists from the start (``from_start``) or turns
+    up when it starts publishing.
+    """
+
+    def __init__(self, topic: str, from_start: bool = False) -> None:
+        import rclpy
+        from rclpy.qos import qos_profile_sensor_data
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64
+
+        from rfl_plant_sim.common.qos import rfl_qos
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("rfl_intruder", context=self.context)
+        self.seen_samples = 0
+        self.sent = 0
+        qos = rfl_qos(True)
+        # best effort: matches the plant's publisher in both modes
+        self.node.create_subscription(JointState, "/rfl/joint_states", self._on_state,
+                                      qos_profile_sensor_data)
+        if topic == "/rfl/voltage":
+            self._publisher_args = (Float64, topic, 10)
+            self.message = Float64(data=INTRUDER_V)
+        else:
+            self._publisher_args = (JointState, topic, qos)
+            self.message = JointState()
+            self.message.position = [0.5]
+        self.pub = self.node.create_publisher(*self._publisher_args) if from_start else None
+        self._running = True
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _on_state(self, _msg) -> None:
+        self.seen_samples += 1
+
+    def _run(self) -> None:
+        import rclpy
+
+        executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        executor.add_node(self.node)
+        next_t = time.monotonic()
+        while self._running:
+            executor.spin_once(timeout_sec=INTRUDER_PERIOD_S / 4)
+            now = time.monotonic()
+            if self.seen_samples >= START_AFTER_SAMPLES and now >= next_t:
+                if self.pub is None:  # it turns up in the middle of the run
+                    self.pub = self.node.create_publisher(*self._publisher_args)
+                self.pub.publish(self.message)
+                self.sent += 1
+                next_t = now + INTRUDER_PERIOD_S
+        executor.shutdown()
+
+    def close(self) -> None:
+        import rclpy
+
+        self._running = False
+        self._thread.join(5.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def localhost(monkeypatch):
+    """The intruder discovers on the host only, as `rfl hil` does by default."""
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+def _run_with_intruder(topic: str, args: list[str], timeout_s: float,
+                       from_start: bool = False):
+    intruder = Intruder(topic, from_start) if from_start else None
+    proc = start_rfl(["hil", "--controller", "lqr", "--scenario", "step", *args])
+    intruder = intruder or Intruder(topic)
+    try:
+        result = finish_rfl(proc, timeout_s)
+    finally:
+        intruder.close()
+    return result, intruder
+
+
+@pytest.mark.parametrize("layout", ["single", "multi"])
+@pytest.mark.parametrize("topic", ["/rfl/voltage", "/rfl/reference"])
+def test_a_second_publisher_stops_a_lockstep_run(tmp_path, localhost, topic, layout):
+    bag = tmp_path / "bag"
+    result, intruder = _run_with_intruder(
+        topic, ["--mode", "lockstep", "--layout", layout, "--duration", "60", "--out", bag], 90)
+    assert intruder.sent > 0
+    assert result.returncode == EXIT_BAD_INPUT, result.stderr[-3000:]
+    assert "Traceback" not in result.stderr
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith("rfl: error: lock-step needs exactly one "), last
+    assert topic in last and " gid 01." in last and "run stopped" in last, last
+    assert "(node " not in last or "(node /rfl_intruder)" in last, last  # once the graph knows
+    samples = bag_info(bag).topics["/rfl/joint_states"]["count"]  # closed and readable
+    assert 0 < samples < 30_000  # stopped long before the 60 s
+    run = read_run(bag)
+    assert not np.any(np.isclose(run.command_v, INTRUDER_V))  # none of its commands recorded
+
+
+@pytest.mark.parametrize("layout", ["single", "multi"])
+def test_a_run_does_not_start_beside_a_second_commanding_node(tmp_path, localhost, layout):
+    bag = tmp_path / "bag"
+    result, intruder = _run_with_intruder(
+        "/rfl/voltage", ["--layout", layout, "--out", bag], 60, from_start=True)
+    assert result.returncode == EXIT_BAD_INPUT, result.stderr[-3000:]
+    last = result.stderr.strip().splitlines()[-1]
+    refused = ("rfl: error: 2 publishers on /rfl/voltage (/rfl_controller, /rfl_intruder): "
+               "a run takes the commands of one controller; stop the other or use another "
+               "ROS_DOMAIN_ID")
+    # Discovery may show the intruder only after the start (it then commands mid-run): the
+    # run stops at its first command instead, as in the test above.
+    assert last == refused or last.startswith("rfl: error: lock-step needs exactly one "), last
+    if last == refused:
+        assert intruder.sent == 0  # the run never started
+
+
+def test_a_second_controller_is_refused_in_real_time(tmp_path, localhost):
+    bag = tmp_path / "bag"
+    summary = tmp_path / "summary.json"
+    result, intruder = _run_with_intruder(
+        "/rfl/voltage", ["--mode", "realtime", "--duration", "4", "--out", bag,
+                         "--summary-json", summary], 60)
+    assert result.returncode == 0, result.stderr[-3000:]
+    data = json.loads(summary.read_text())
+    assert intruder.sent > 500
+    # the plant refused every command it got from the intruder and took none of them
+    assert 0 < data["foreign_commands"] <= intruder.sent, data
+    assert data["stats"]["plant"]["faults"]["foreign_command_publishers"] == 1
+    assert data["stats"]["recorder_refused"]["/rfl/voltage"] > 0
+    run = read_run(bag)
+    assert not np.any(np.isclose(run.command_v, INTRUDER_V))
+    assert not np.any(np.isclose(run.u_prev_v, INTRUDER_V))  # applied voltages
+    # every sample but the last has its controller's command
+    assert bag_info(bag).topics["/rfl/voltage"]["count"] >= run.n_samples - 2
+    assert "refusing the messages of a second publisher" in result.stderr
+    assert "refused commands of another publisher" in result.stdout
