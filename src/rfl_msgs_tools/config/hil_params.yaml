@@ -111,6 +111,9 @@ rfl_reference:
     # Reliability of the /rfl/joint_states subscription in real time (must accept the plant's
     # publisher: best_effort accepts both). One of: 'reliable', 'best_effort'.
     reliability: reliable
+    # Executor of the node's process: events (rclpy EventsExecutor, faster) | single. One of:
+    # 'events', 'single'.
+    executor: events
 
 rfl_controller:
   ros__parameters:
@@ -200,6 +203,9 @@ rfl_recorder:
     # costs lock-step a third of its throughput; rfl hil uses it in lockstep). One of: 'node',
     # 'clock_topic'.
     clock_source: node
+    # Executor of the node's process: events (rclpy EventsExecutor, faster) | single. One of:
+    # 'events', 'single'.
+    executor: events
 
 rfl_player:
   ros__parameters:

@@ -51,3 +51,6 @@ rfl_recorder:
     # costs lock-step a third of its throughput; rfl hil uses it in lockstep). One of: 'node',
     # 'clock_topic'.
     clock_source: node
+    # Executor of the node's process: events (rclpy EventsExecutor, faster) | single. One of:
+    # 'events', 'single'.
+    executor: events

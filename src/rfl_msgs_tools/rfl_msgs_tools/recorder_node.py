@@ -65,7 +65,7 @@ from rclpy.node import Node
 from rfl_msgs_tools.bag import COMPRESSIONS, RFL_TOPIC_TYPES, BagError, BagWriter
 from rfl_msgs_tools.bag.provenance import run_provenance
 from rfl_msgs_tools.bag.qos import adapt_request_to_offers, profile_from_endpoint
-from rfl_plant_sim.common.node_main import call_when_ready, run_node
+from rfl_plant_sim.common.node_main import EXECUTOR_PARAMETER, call_when_ready, run_node
 from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
 from rfl_plant_sim.common.publisher_binding import PublisherBinding, bound_callback, owner_lookup
 from rfl_plant_sim.common.qos import RELIABILITIES, command_qos, loop_qos
@@ -167,6 +167,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "source, which costs lock-step a third of its throughput; rfl hil uses it in lockstep)",
         choices=CLOCK_SOURCES,
     ),
+    EXECUTOR_PARAMETER,
 )
 #: :meth:`RecorderNode.drain` stops when no message arrived for this long, s ...
 DRAIN_QUIET_S = 0.2

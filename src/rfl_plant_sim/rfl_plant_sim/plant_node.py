@@ -451,11 +451,12 @@ class PlantNode(ManagedNode):
 
     # -- start and stop ------------------------------------------------------------------
     def peers_ready(self) -> bool:
-        """True when enough subscribers listen and a controller's commands can arrive.
+        """True when enough subscribers listen and one controller's commands can arrive.
 
         Both counts are matches of this node's own endpoints: its joint_states publisher with
-        ``min_subscribers`` subscriptions, its voltage subscription with a publisher (this
-        node's side of that match; docs/conventions.md, Lock-step protocol).
+        ``min_subscribers`` subscriptions, its voltage subscription with exactly one publisher
+        (this node's side of that match; docs/conventions.md, Lock-step protocol). With
+        several the plant waits and says so once: it takes the commands of one controller.
         """
         commanders = self.sub_voltage.get_publisher_count()
         if commanders > 1 and not self._said_commanders:  # one controller at a time

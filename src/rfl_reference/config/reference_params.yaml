@@ -23,3 +23,6 @@ rfl_reference:
     # Reliability of the /rfl/joint_states subscription in real time (must accept the plant's
     # publisher: best_effort accepts both). One of: 'reliable', 'best_effort'.
     reliability: reliable
+    # Executor of the node's process: events (rclpy EventsExecutor, faster) | single. One of:
+    # 'events', 'single'.
+    executor: events

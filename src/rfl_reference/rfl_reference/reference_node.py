@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 from rfl_plant_sim.common.bad_messages import BadMessages
 from rfl_plant_sim.common.bounds import MAX_PREVIEW_SAMPLES, check_dt_s
 from rfl_plant_sim.common.message_checks import joint_state_problem
-from rfl_plant_sim.common.node_main import run_node
+from rfl_plant_sim.common.node_main import EXECUTOR_PARAMETER, run_node
 from rfl_plant_sim.common.parameters import ParameterError, ParameterSpec, declare_parameters
 from rfl_plant_sim.common.publisher_binding import (
     PublisherBinding,
@@ -87,6 +87,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "plant's publisher: best_effort accepts both)",
         choices=RELIABILITIES,
     ),
+    EXECUTOR_PARAMETER,
 )
 
 

@@ -1,0 +1,332 @@
+#!/usr/bin/env python3
+"""Where the microseconds of a lock-step sample go, and the floor rclpy sets here.
+
+Three measurements, side by side in one run (one process, rclpy's EventsExecutor, as
+``rfl hil`` runs lock-step by default):
+
+1. **The graph**: ``rfl hil`` lock-step runs of the LQR on the step scenario (plant,
+   reference, controller and recorder), µs per sample from the run's wall time, median of
+   ``--rounds``.
+2. **The same run under cProfile**: the time of each part of a sample, by where it is spent:
+   the rclpy executor's own C++ (taking messages, waking, dispatching), publishing
+   (serialisation and the DDS write), and the Python of each node (plant stepping and
+   supervision, controller regressor and policy, reference, recorder and its MCAP writer,
+   the wire checks, rclpy's Python). The profiler slows Python down, so the shares are quoted
+   against the unprofiled time per sample.
+3. **The floor**: a graph of the same shape whose callbacks do nothing but answer, with the
+   same message types, raw subscriptions where the real graph has them and the same QoS:
+   per sample 4 publishes and 8 deliveries (joint states to the controller and the recorder,
+   /clock to the reference node and the recorder, the reference to the controller and the
+   recorder, the command to the plant and the recorder). No Python work can make the real
+   graph faster than this; a two-node ping-pong gives the cost of one publish and delivery.
+
+Writes ``bench/results/lockstep_profile.json``; ``docs/benchmarks_lockstep.md`` quotes it.
+``python bench/lockstep_profile.py [--seconds 20] [--rounds 3]`` from the repo root with the
+virtual environment active.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import datetime as dt
+import json
+import os
+import platform
+import pstats
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+#: The real-time factor goal of a lock-step run in one process.
+GOAL_X_REAL_TIME = 20.0
+#: The sample period, s.
+DT_S = 0.002
+#: Where a profiled function's own time goes, by the first matching part of its file path
+#: (the rest is "other Python").
+PARTS = (
+    ("plant (stepping, supervision, publishing)", ("rfl_plant_sim/plant", "plant_node.py")),
+    ("controller (regressor, policy, publishing)", ("rfl_inverse_controller/",)),
+    ("reference node", ("rfl_reference/",)),
+    ("recorder and its MCAP writer", ("recorder_node.py", "rfl_msgs_tools/bag/", "mcap/")),
+    ("wire checks and shared helpers", ("rfl_plant_sim/common/",)),
+    ("rclpy's Python", ("rclpy/",)),
+    ("launcher (rfl hil)", ("rfl_msgs_tools/hil/",)),
+)
+
+
+def run_graph(seconds: float, work: Path, tag: str, profile: cProfile.Profile | None = None
+              ) -> dict:
+    """One ``rfl hil`` lock-step run; its samples and wall time (optionally profiled)."""
+    from rfl_msgs_tools.hil.request import HilRequest
+    from rfl_msgs_tools.hil.runner import run_hil
+
+    bag = work / tag
+    request = HilRequest("lqr", "step", "lockstep", bag, duration_s=seconds)
+    if profile is not None:
+        profile.enable()
+    summary = run_hil(request)
+    if profile is not None:
+        profile.disable()
+    shutil.rmtree(bag, ignore_errors=True)
+    return {"samples": summary.samples, "wall_s": summary.wall_s,
+            "us_per_sample": summary.wall_s / summary.samples * 1e6,
+            "x_real_time": summary.real_time_factor}
+
+
+def attribute(profile: cProfile.Profile, samples: int) -> dict[str, float]:
+    """Own time per sample (µs) of each part, from a profile of ``samples`` samples."""
+    stats = pstats.Stats(profile)
+    parts: dict[str, float] = {name: 0.0 for name, _ in PARTS}
+    parts.update({"rclpy executor C++ (take, wake, dispatch)": 0.0,
+                  "publish (serialise, DDS write)": 0.0, "other Python": 0.0,
+                  "other C (numpy, onnx, builtins)": 0.0})
+    for (path, _line, func), (_cc, _nc, tottime, _ct, _callers) in stats.stats.items():
+        us = tottime / samples * 1e6
+        if path == "~":  # a builtin: C code called from Python
+            if "spin" in func:
+                parts["rclpy executor C++ (take, wake, dispatch)"] += us
+            elif "publish" in func:
+                parts["publish (serialise, DDS write)"] += us
+            else:
+                parts["other C (numpy, onnx, builtins)"] += us
+            continue
+        for name, needles in PARTS:
+            if any(n in path for n in needles):
+                parts[name] += us
+                break
+        else:
+            parts["other Python"] += us
+    return parts
+
+
+def floor_graph(samples: int) -> dict:
+    """The graph's shape with callbacks that only answer: µs per sample."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from rfl_plant_sim.common.qos import command_qos, loop_qos
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    qos, cmd_qos = loop_qos("reliable", True), command_qos("reliable", True)
+    make = lambda name: rclpy.create_node(name, context=context)  # noqa: E731
+    plant, ref, ctrl, rec = (make(n) for n in ("fl_plant", "fl_ref", "fl_ctrl", "fl_rec"))
+    state_pub = plant.create_publisher(JointState, "/fl/joint_states", qos)
+    clock_pub = plant.create_publisher(Clock, "/fl/clock", qos)
+    ref_pub = ref.create_publisher(JointState, "/fl/reference", qos)
+    volt_pub = ctrl.create_publisher(Float64, "/fl/voltage", cmd_qos)
+    state, clock, reference, volt = JointState(), Clock(), JointState(), Float64()
+    state.position = [0.0, 0.0]
+    state.velocity = [0.0, 0.0]
+    state.effort = [0.0, 0.0]
+    reference.position = [0.0]
+    count = {"k": 0, "state": False, "ref": False}
+    done = rclpy.task.Future()
+
+    def step() -> None:
+        count["k"] += 1
+        if count["k"] >= samples:
+            done.set_result(True)
+            return
+        clock_pub.publish(clock)
+        state_pub.publish(state)
+
+    def on_volt(_raw: bytes) -> None:
+        step()
+
+    def answer() -> None:
+        if count["state"] and count["ref"]:
+            count["state"] = count["ref"] = False
+            volt_pub.publish(volt)
+
+    def on_state(_raw: bytes) -> None:
+        count["state"] = True
+        answer()
+
+    def on_ref(_raw: bytes) -> None:
+        count["ref"] = True
+        answer()
+
+    plant.create_subscription(Float64, "/fl/voltage", on_volt, cmd_qos, raw=True)
+    ref.create_subscription(Clock, "/fl/clock", lambda _m: ref_pub.publish(reference), qos)
+    ctrl.create_subscription(JointState, "/fl/joint_states", on_state, qos, raw=True)
+    ctrl.create_subscription(JointState, "/fl/reference", on_ref, qos, raw=True)
+    for topic, kind, q in (("/fl/joint_states", JointState, qos), ("/fl/clock", Clock, qos),
+                           ("/fl/reference", JointState, qos), ("/fl/voltage", Float64, cmd_qos)):
+        rec.create_subscription(kind, topic, lambda _raw: None, q, raw=True)
+    executor = EventsExecutor(context=context)
+    for node in (plant, ref, ctrl, rec):
+        executor.add_node(node)
+    deadline = time.monotonic() + 10.0
+    while state_pub.get_subscription_count() < 2 or volt_pub.get_subscription_count() < 2 or \
+            clock_pub.get_subscription_count() < 2 or ref_pub.get_subscription_count() < 2:
+        executor.spin_once(timeout_sec=0.01)
+        if time.monotonic() > deadline:
+            raise RuntimeError("the floor graph did not connect")
+    t0 = time.perf_counter()
+    step()
+    executor.spin_until_future_complete(done, timeout_sec=600.0)
+    wall = time.perf_counter() - t0
+    executor.shutdown()
+    rclpy.try_shutdown(context=context)
+    return {"samples": count["k"], "us_per_sample": wall / count["k"] * 1e6}
+
+
+def ping_pong(messages: int) -> dict:
+    """Two nodes bouncing one Float64: µs per publish and delivery."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from std_msgs.msg import Float64
+
+    from rfl_plant_sim.common.qos import command_qos
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    qos = command_qos("reliable", True)
+    a, b = (rclpy.create_node(n, context=context) for n in ("pp_a", "pp_b"))
+    pub_a = a.create_publisher(Float64, "/pp/ab", qos)
+    pub_b = b.create_publisher(Float64, "/pp/ba", qos)
+    msg = Float64()
+    count = {"n": 0}
+    done = rclpy.task.Future()
+
+    def bounce(pub):  # noqa: ANN001, ANN202
+        def on(_raw: bytes) -> None:
+            count["n"] += 1
+            if count["n"] >= messages:
+                if not done.done():
+                    done.set_result(True)
+                return
+            pub.publish(msg)
+        return on
+
+    b.create_subscription(Float64, "/pp/ab", bounce(pub_b), qos, raw=True)
+    a.create_subscription(Float64, "/pp/ba", bounce(pub_a), qos, raw=True)
+    executor = EventsExecutor(context=context)
+    executor.add_node(a)
+    executor.add_node(b)
+    while pub_a.get_subscription_count() < 1 or pub_b.get_subscription_count() < 1:
+        executor.spin_once(timeout_sec=0.01)
+    t0 = time.perf_counter()
+    pub_a.publish(msg)
+    executor.spin_until_future_complete(done, timeout_sec=600.0)
+    wall = time.perf_counter() - t0
+    executor.shutdown()
+    rclpy.try_shutdown(context=context)
+    return {"messages": count["n"], "us_per_message": wall / count["n"] * 1e6}
+
+
+def render_doc(result: dict, out: Path) -> str:
+    """docs/benchmarks_lockstep.md from a result."""
+    m = result["machine"]
+    goal_us = result["goal_us_per_sample"]
+    rows = sorted(result["parts_us_per_sample_scaled"].items(), key=lambda kv: -kv[1])
+    lines = [
+        "# Lock-step profile (`bench/lockstep_profile.py`)",
+        "",
+        f"Generated by `bench/lockstep_profile.py --seconds {result['seconds']:g} --rounds "
+        f"{result['rounds']}`; raw data in `{out.relative_to(ROOT)}`. One process, rclpy's "
+        f"EventsExecutor, {m['cpus']} cores, Python {m['python']}, load average "
+        f"{m['load_avg_start'][0]:.2f} at start and {m['load_avg_end'][0]:.2f} at the end. "
+        "The three measurements alternate, round by round, and the medians are quoted.",
+        "",
+        "| measurement | µs per sample | × real time |",
+        "| --- | ---: | ---: |",
+        f"| `rfl hil` lock-step, LQR on the step (plant, reference, controller, recorder) | "
+        f"{result['graph_us_per_sample']:.1f} | {result['graph_x_real_time']:.1f} |",
+        f"| the floor: the same graph, callbacks that only answer (4 publishes, 8 deliveries) "
+        f"| {result['floor_us_per_sample']:.1f} | {result['floor_x_real_time']:.1f} |",
+        f"| the goal, ≥ {result['goal_x_real_time']:g}× real time | {goal_us:.0f} | "
+        f"{result['goal_x_real_time']:g} |",
+        "",
+        f"One publish and its delivery between two nodes (a Float64 ping-pong): "
+        f"{result['ping_pong_us_per_message']:.1f} µs.",
+        "",
+        "## Where a sample's time goes",
+        "",
+        "Own time per sample under cProfile, scaled to the unprofiled time per sample (the "
+        f"profiler's slow-down spread evenly; profiled {result['profiled_us_per_sample']:.0f} "
+        "µs per sample).",
+        "",
+        "| part | µs per sample |",
+        "| --- | ---: |",
+        *[f"| {name} | {us:.1f} |" for name, us in rows],
+        f"| **total** | **{sum(v for _, v in rows):.1f}** |",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=20.0, help="simulated time per run")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--out", default=str(ROOT / "bench" / "results" /
+                                              "lockstep_profile.json"))
+    parser.add_argument("--doc", default=str(ROOT / "docs" / "benchmarks_lockstep.md"))
+    args = parser.parse_args(argv)
+    from rfl_msgs_tools.bench.ros_env import LOCAL_DISCOVERY, random_domain_id
+
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random_domain_id()))
+    os.environ.update(LOCAL_DISCOVERY)
+    samples = int(round(args.seconds / DT_S))
+    work = Path(tempfile.mkdtemp(prefix="rfl_lockstep_profile_"))
+    load_start = os.getloadavg()
+    graph, floor, pong = [], [], []
+    for i in range(args.rounds):  # interleaved, so a load change hits all three alike
+        print(f"round {i + 1}/{args.rounds}: graph, floor, ping-pong", flush=True)
+        graph.append(run_graph(args.seconds, work, f"g{i}"))
+        floor.append(floor_graph(samples))
+        pong.append(ping_pong(2 * samples))
+    profile = cProfile.Profile()
+    print("profiled graph run", flush=True)
+    profiled = run_graph(args.seconds, work, "profiled", profile)
+    shutil.rmtree(work, ignore_errors=True)
+    parts = attribute(profile, profiled["samples"])
+    graph_us = statistics.median(r["us_per_sample"] for r in graph)
+    floor_us = statistics.median(r["us_per_sample"] for r in floor)
+    pong_us = statistics.median(r["us_per_message"] for r in pong)
+    profiled_total = sum(parts.values())
+    scale = graph_us / profiled_total  # the profiler's slow-down, spread evenly
+    result = {
+        "benchmark": "lockstep_profile",
+        "utc": dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ"),
+        "machine": {"python": platform.python_version(), "platform": platform.platform(),
+                    "cpus": os.cpu_count(), "load_avg_start": load_start,
+                    "load_avg_end": os.getloadavg()},
+        "seconds": args.seconds, "rounds": args.rounds,
+        "graph_us_per_sample": graph_us,
+        "graph_x_real_time": DT_S * 1e6 / graph_us,
+        "floor_us_per_sample": floor_us,
+        "floor_x_real_time": DT_S * 1e6 / floor_us,
+        "ping_pong_us_per_message": pong_us,
+        "goal_x_real_time": GOAL_X_REAL_TIME,
+        "goal_us_per_sample": DT_S * 1e6 / GOAL_X_REAL_TIME,
+        "profiled_us_per_sample": profiled["us_per_sample"],
+        "parts_us_per_sample_profiled": parts,
+        "parts_us_per_sample_scaled": {k: v * scale for k, v in parts.items()},
+        "runs": {"graph": graph, "floor": floor, "ping_pong": pong},
+    }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    Path(args.doc).write_text(render_doc(result, out), encoding="utf-8")
+    print(f"graph {graph_us:.1f} µs/sample ({result['graph_x_real_time']:.1f}× real time); "
+          f"floor {floor_us:.1f} µs/sample ({result['floor_x_real_time']:.1f}×); one publish + "
+          f"delivery {pong_us:.1f} µs; goal {result['goal_us_per_sample']:.0f} µs/sample")
+    for name, us in sorted(result["parts_us_per_sample_scaled"].items(), key=lambda kv: -kv[1]):
+        print(f"  {us:7.1f} µs  {name}")
+    print(f"-> {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
