@@ -40,10 +40,10 @@ def format_gid(data: bytes | bytearray | list[int]) -> str:
 
 
 def _gid_of(info: Mapping[str, Any] | None) -> bytes | None:
-    gid = None if info is None else info.get("publisher_gid")
-    if not gid:
+    try:
+        data = info["publisher_gid"]["data"]  # type: ignore[index]
+    except (TypeError, KeyError):  # no info, no GID
         return None
-    data = gid.get("data") if isinstance(gid, Mapping) else None
     return bytes(data)[:GID_BYTES] if data else None
 
 
@@ -67,6 +67,7 @@ class PublisherBinding:
         self._report = report
         self._owner_of = owner_of
         self.bound: bytes | None = None
+        self._bound_raw: object = None  # the bound GID as the message info holds it
         self.foreign_messages = 0
         self._foreign: dict[bytes, int] = {}
 
@@ -81,11 +82,18 @@ class PublisherBinding:
 
     def admit(self, info: Mapping[str, Any] | None) -> bool:
         """True for a message of the bound publisher (the first admitted one binds)."""
+        try:  # the common case first, at every sample: the bound publisher's GID as rclpy has it
+            if info["publisher_gid"]["data"] == self._bound_raw:  # type: ignore[index]
+                return True
+        except (TypeError, KeyError):
+            return True  # no GID: cannot be told apart
         gid = _gid_of(info)
-        if gid is None or gid == self.bound:
+        if gid is None:
             return True
         if self.bound is None:
             self.bound = gid
+        if gid == self.bound:
+            self._bound_raw = info["publisher_gid"]["data"]  # type: ignore[index]
             return True
         self.foreign_messages += 1
         seen = self._foreign.get(gid)
