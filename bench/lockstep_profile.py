@@ -301,21 +301,6 @@ def render_doc(result: dict, out: Path) -> str:
     return "\n".join(lines)
 
 
-def host_gflops() -> float:
-    """The host's speed for the record: the best of three float64 2000×2000 matmuls, GFLOP/s
-    (this 2-core machine has measured 73–166 on different days).
-    """
-    import numpy as np
-
-    a = np.random.default_rng(0).random((2000, 2000))
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        a @ a
-        best = min(best, time.perf_counter() - t0)
-    return 2 * 2000**3 / best / 1e9
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="simulated time per run")
@@ -324,6 +309,7 @@ def main(argv: list[str] | None = None) -> int:
                                               "lockstep_profile.json"))
     parser.add_argument("--doc", default=str(ROOT / "docs" / "benchmarks_lockstep.md"))
     args = parser.parse_args(argv)
+    from rfl_msgs_tools.bench.machine import matmul_gflops
     from rfl_msgs_tools.bench.ros_env import LOCAL_DISCOVERY, random_domain_id
 
     os.environ.setdefault("ROS_DOMAIN_ID", str(random_domain_id()))
@@ -352,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
         "utc": dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ"),
         "machine": {"python": platform.python_version(), "platform": platform.platform(),
                     "cpus": os.cpu_count(), "load_avg_start": load_start,
-                    "load_avg_end": os.getloadavg(), "matmul_gflops": host_gflops()},
+                    "load_avg_end": os.getloadavg(), "matmul_gflops": matmul_gflops()},
         "seconds": args.seconds, "rounds": args.rounds,
         "graph_us_per_sample": graph_us,
         "graph_x_real_time": DT_S * 1e6 / graph_us,

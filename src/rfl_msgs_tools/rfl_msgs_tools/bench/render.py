@@ -44,7 +44,8 @@ def _realtime_section(results: dict[str, Any]) -> list[str]:
         "`bench/results.json`. Re-run on an idle machine for absolute numbers: figures taken "
         "under load are only good for the side-by-side ratios.",
         "",
-        f"- machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {m['platform']}",
+        f"- machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {m['platform']}"
+        + (f"; float64 matmul {m['matmul_gflops']:g} GFLOP/s" if m.get("matmul_gflops") else ""),
         "- packages: " + ", ".join(f"{k} {v}" for k, v in m["packages"].items()),
         f"- load average at start {m['load_average']}, at end {m.get('load_average_end')}"
         f" ({m['time']})",
