@@ -8,7 +8,6 @@ The node mains treat SIGTERM like SIGINT (they close what they recorded).
 
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import subprocess
@@ -18,6 +17,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from rfl_msgs_tools.hil.namespace import namespace_arguments
+from rfl_plant_sim.common.parent_death import set_parent_death_signal
 
 __all__ = [
     "CHILD_STOP_TIMEOUT_S",
@@ -29,9 +29,6 @@ __all__ = [
 
 #: How long a child process gets to exit after SIGINT before it is killed, s.
 CHILD_STOP_TIMEOUT_S = 10.0
-#: Linux ``prctl`` option: the signal a child gets when the thread that started it ends.
-_PR_SET_PDEATHSIG = 1
-_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
 
 
 #: The pid of the process that forked last, recorded just before the fork (the child compares
@@ -51,14 +48,15 @@ def _end_with_parent() -> None:  # pragma: no cover - runs in the child between 
     """SIGTERM this child when the thread that started it ends (a killed parent); exit now
     when the parent is already gone.
     """
-    _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)  # type: ignore[union-attr]
+    set_parent_death_signal(signal.SIGTERM)
     if os.getppid() != _forking_pid:
         os._exit(1)
 
 
 #: ``preexec_fn`` of a child that must not outlive the thread that started it (Linux; None
 #: elsewhere).
-END_WITH_PARENT: Callable[[], None] | None = _end_with_parent if _LIBC is not None else None
+END_WITH_PARENT: Callable[[], None] | None = (
+    _end_with_parent if sys.platform.startswith("linux") else None)
 
 
 def spawn_node_module(

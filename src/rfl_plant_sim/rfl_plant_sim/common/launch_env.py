@@ -4,14 +4,17 @@
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the user set a range, a free ROS domain
 unless the user set ``ROS_DOMAIN_ID``, and one log line that names both (join the graph from
 another shell with that ``ROS_DOMAIN_ID``). The ``ros2 launch`` process holds the domain's lock
-until it exits. ``launch`` is imported only when the actions are built.
+until it exits, and names itself in ``RFL_LAUNCHER_PID`` so its nodes end with it
+(:mod:`rfl_plant_sim.common.parent_death`). ``launch`` is imported only when the actions are built.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from typing import Any
 
+from rfl_plant_sim.common.parent_death import LAUNCHER_VARIABLE
 from rfl_plant_sim.common.ros_env import DOMAIN_VARIABLE, RosIsolation, isolate
 
 __all__ = ["isolation_actions"]
@@ -40,5 +43,6 @@ def isolation_actions(environ: Mapping[str, str] | None = None) -> list[Any]:
     line = isolation.line()
     if isolation.claim.picked:
         line += f"; other shells join it with {DOMAIN_VARIABLE}={isolation.domain}"
-    return [*(SetEnvironmentVariable(name, value) for name, value in isolation.env.items()),
+    env = {**isolation.env, LAUNCHER_VARIABLE: str(os.getpid())}  # the nodes end with it
+    return [*(SetEnvironmentVariable(name, value) for name, value in env.items()),
             LogInfo(msg=line)]

@@ -26,6 +26,7 @@ from rfl_plant_sim.common.errors import RflError
 from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_OK
 from rfl_plant_sim.common.files import package_data_dir
 from rfl_plant_sim.common.parameters import ParameterSpec
+from rfl_plant_sim.common.parent_death import end_with_launcher
 from rfl_plant_sim.common.realtime import (
     DEFAULT_BUSY_WAIT_S,
     EXECUTORS,
@@ -276,6 +277,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None
     args
         The process's command line (``--ros-args ...``), or None for ``sys.argv``.
     """
+    end_with_launcher()  # started by a launch file: do not outlive it
     init_rclpy(args)
     life = NodeLifecycle().install()
     node = None
