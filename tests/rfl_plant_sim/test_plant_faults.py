@@ -237,3 +237,23 @@ def test_realtime_catch_up_after_a_stall_is_slewed(context, monkeypatch, fractio
         assert plant.loop_summary()["deadline_resyncs"] == 1
     finally:
         plant.destroy_node()
+
+
+def test_realtime_takes_one_command_per_sample_and_counts_the_rest(context, clock) -> None:
+    """A flooding controller: of the commands between two ticks the newest is applied, the
+    others are dropped and counted (excess_commands), and the run summary carries the count.
+    """
+    plant = make_plant(context, mode="realtime")
+    try:
+        plant.start()
+        for k in range(20):
+            for value in (0.1, 0.2, 0.3 + k * 0.01):  # three commands in one period
+                command(plant, value)
+            clock.t += 0.002
+            plant.on_deadline()
+        assert plant.excess_commands == 40  # two of every three
+        assert plant.published[-1][2] == pytest.approx(0.3 + 19 * 0.01)  # the newest applied
+        assert plant.fault_counts()["excess_commands"] == 40
+        assert plant.late_commands == 0
+    finally:
+        plant.destroy_node()
