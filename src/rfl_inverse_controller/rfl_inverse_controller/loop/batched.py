@@ -15,14 +15,16 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from rfl_inverse_controller.policy.batch import BatchPolicy
 from rfl_inverse_controller.policy.controller_core import BatchControllerCore
 from rfl_inverse_controller.policy.regressor import RegressorSpec
 from rfl_plant_sim.common.bounds import check_delay_samples
 from rfl_plant_sim.common.records import RunRecord
-from rfl_plant_sim.plant.batch import BatchPlant
-from rfl_reference.scenarios import seconds_to_ns
+from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
+from rfl_reference.scenarios import load_scenario, seconds_to_ns
+from rfl_reference.tracking.metrics import RunMetrics, compute_metrics
 
-__all__ = ["simulate_batch"]
+__all__ = ["scenario_metrics", "simulate_batch"]
 
 FloatArray = NDArray[np.float64]
 
@@ -103,3 +105,30 @@ def simulate_batch(
         ref_deg=ref[:, :samples],
         meta={"source": "offline-batch"},
     )
+
+
+def scenario_metrics(policy: BatchPolicy, spec: RegressorSpec, plants: Sequence[PlantSpec],
+                     scenario: str, dt_s: float) -> list[RunMetrics]:
+    """Every plant of ``plants`` through the shipped ``scenario`` under one exported controller
+    (``policy`` on the regressor ``spec``), in one batch; the tracking metrics of each run, in
+    order. The robust evaluation and the robust training score controllers with it.
+
+    Parameters
+    ----------
+    policy
+        The controller's batched evaluator.
+    spec
+        Its regressor.
+    plants
+        The plants (:meth:`~rfl_plant_sim.plant.profile.PlantProfile.plant_spec`).
+    scenario
+        A scenario name of the shipped scenario file.
+    dt_s
+        The sample period, s.
+    """
+    reference = load_scenario(scenario)
+    samples = reference.sample_count(dt_s)
+    ref = reference.sample(samples, dt_s, spec.max_lead)
+    record = simulate_batch(BatchPlant(list(plants)), policy, spec, ref, samples)
+    return [compute_metrics(record.t_s, record.theta_deg[i], record.alpha_deg[i],
+                            record.ref_deg[i], dt_s) for i in range(len(plants))]

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rfl_inverse_controller.loop.batched import simulate_batch
+from rfl_inverse_controller.loop.batched import scenario_metrics
 from rfl_inverse_controller.loop.linearise import build_linear_loop
 from rfl_inverse_controller.loop.margins import loop_margins
 from rfl_inverse_controller.policy.batch import BatchPolicy
@@ -41,12 +41,10 @@ from rfl_inverse_controller.training.rollout import (
     RolloutPlants,
     initial_state,
 )
-from rfl_plant_sim.plant.batch import BatchPlant
 from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.plant.profile import PlantProfile, load_profile
-from rfl_reference.scenarios import PAPER_SCENARIOS, load_scenario
+from rfl_reference.scenarios import PAPER_SCENARIOS
 from rfl_reference.tracking.criteria import MARGIN_GOAL, ROBUST_GOAL
-from rfl_reference.tracking.metrics import compute_metrics
 
 __all__ = ["RobustRows", "build_rows", "margin_check", "robust_score", "rollout_plants"]
 
@@ -174,13 +172,7 @@ def robust_score(policy: Any, spec: RegressorSpec, model: PlantModel,
     met = in_goal = plateaus = 0
     worst = 0.0
     for name in scenarios:
-        scenario = load_scenario(name)
-        samples = scenario.sample_count(model.dt)
-        ref = scenario.sample(samples, model.dt, spec.max_lead)
-        record = simulate_batch(BatchPlant(specs), batch, spec, ref, samples)
-        for i in range(len(specs)):
-            m = compute_metrics(record.t_s, record.theta_deg[i], record.alpha_deg[i],
-                                record.ref_deg[i], model.dt)
+        for m in scenario_metrics(batch, spec, specs, name, model.dt):
             met += bool(m.meets_criteria["all"])
             for step in m.steps:
                 plateaus += 1

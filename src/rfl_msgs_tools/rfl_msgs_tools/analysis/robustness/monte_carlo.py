@@ -19,16 +19,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from rfl_inverse_controller.loop.batched import simulate_batch
+from rfl_inverse_controller.loop.batched import scenario_metrics
 from rfl_inverse_controller.policy.batch import BatchPolicy
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_msgs_tools.analysis.robustness.errors import RobustnessError
 from rfl_msgs_tools.scale import run_tasks
-from rfl_plant_sim.plant.batch import BatchPlant
 from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.plant.profile import PlantProfile
 from rfl_reference.scenarios import load_scenario
-from rfl_reference.tracking.metrics import compute_metrics
 
 __all__ = [
     "DEFAULT_CHUNK",
@@ -135,16 +133,8 @@ def run_chunk(chunk: MonteCarloChunk) -> list[dict[str, Any]]:
     model = chunk.model
     specs = [p.plant_spec(model, noise_seed=seed)
              for p, seed in zip(chunk.profiles, chunk.noise_seeds)]
-    scenario = load_scenario(chunk.scenario)
-    samples = scenario.sample_count(model.dt)
-    ref = scenario.sample(samples, model.dt, spec.max_lead)
-    record = simulate_batch(BatchPlant(specs), BatchPolicy(policy.onnx_path), spec, ref,
-                            samples)
-    return [
-        compute_metrics(record.t_s, record.theta_deg[i], record.alpha_deg[i], record.ref_deg[i],
-                        model.dt).to_dict()
-        for i in range(len(specs))
-    ]
+    return [m.to_dict() for m in scenario_metrics(BatchPolicy(policy.onnx_path), spec, specs,
+                                                  chunk.scenario, model.dt)]
 
 
 def run_monte_carlo(
