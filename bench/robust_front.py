@@ -147,6 +147,11 @@ def render(result: dict, out: Path, figure: Path) -> str:
         "",
         f"![front]({figure.relative_to(ROOT / 'docs')})",
         "",
+        "Why P50 and the LQR family stop near 91–94 % and which plants they miss: "
+        "docs/robustness.md,",
+        '"The front, and what the bound says" (the LP settling bound of '
+        "`bench/settling_bound_u.py`).",
+        "",
     ]
     return "\n".join(lines)
 
