@@ -67,7 +67,12 @@ from rfl_msgs_tools.bag.provenance import run_provenance
 from rfl_msgs_tools.bag.qos import adapt_request_to_offers, profile_from_endpoint
 from rfl_plant_sim.common.node_main import EXECUTOR_PARAMETER, call_when_ready, run_node
 from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
-from rfl_plant_sim.common.publisher_binding import PublisherBinding, bound_callback, owner_lookup
+from rfl_plant_sim.common.publisher_binding import (
+    PublisherBinding,
+    bound_callback,
+    owner_lookup,
+    refused_summary,
+)
 from rfl_plant_sim.common.qos import RELIABILITIES, command_qos, loop_qos
 from rfl_plant_sim.common.wire import (
     CLOCK_TOPIC,
@@ -406,9 +411,9 @@ class RecorderNode(Node):
                 if not self.writer.has_channel(topic):
                     self._note_offers(topic)
             self.writer.close()
-            refused = self.foreign_messages
+            refused = refused_summary(self.sources.values())
             self.get_logger().info(f"closed {self.writer.path}: {self.writer.counts}" + (
-                f"; refused from other publishers, not recorded: {refused}" if refused else ""))
+                f"; {refused}, not recorded" if refused else ""))
 
 
 def main(args: list[str] | None = None) -> None:
