@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import types
 from pathlib import Path
@@ -116,9 +117,10 @@ def test_the_launch_files_set_the_variables_before_their_nodes(base, monkeypatch
     held = launch_env._HELD[0]
     try:
         domain = held.domain
-        assert out[:2] == [("set", "ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
-                           ("set", "ROS_DOMAIN_ID", str(domain))]
-        assert out[2][0] == "log" and out[2][1].endswith(
+        assert out[:3] == [("set", "ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
+                           ("set", "ROS_DOMAIN_ID", str(domain)),
+                           ("set", "RFL_LAUNCHER_PID", str(os.getpid()))]  # nodes end with it
+        assert out[3][0] == "log" and out[3][1].endswith(
             f"; other shells join it with ROS_DOMAIN_ID={domain}")
         assert held.claim.lock.held  # kept until the launch process exits
     finally:
