@@ -4,7 +4,8 @@ A loop topic (the commands, the reference, the samples, the simulated clock) has
 rightful publisher in a run. Any other process on the domain can publish on it too, and DDS
 delivers its messages like the rightful ones. :class:`PublisherBinding` tells them apart by
 the publisher's GID, which rclpy hands a subscription callback that takes a second argument
-(``MessageInfo["publisher_gid"]``): the first publisher whose message is admitted becomes the
+(``MessageInfo["publisher_gid"]``): the sole publisher the graph lists when the node binds
+(:meth:`PublisherBinding.bind_sole`), else the first whose message is admitted, becomes the
 topic's publisher for the rest of the run, and the messages of every other are refused and
 counted. The first message of each other publisher is reported once, with its GID and, where
 the graph still knows it, the node that owns it.
