@@ -138,13 +138,15 @@ def test_a_run_does_not_start_beside_a_second_commanding_node(tmp_path, localhos
         "/rfl/voltage", ["--layout", layout, "--out", bag], 60, from_start=True)
     assert result.returncode == EXIT_BAD_INPUT, result.stderr[-3000:]
     last = result.stderr.strip().splitlines()[-1]
-    refused = ("rfl: error: 2 publishers on /rfl/voltage (/rfl_controller, /rfl_intruder): "
-               "a run takes the commands of one controller; stop the other or use another "
-               "ROS_DOMAIN_ID")
+    # The graph may list a node before its name: "a node not named yet" stands for it.
+    refused = (last.startswith("rfl: error: 2 publishers on /rfl/voltage (")
+               and ("/rfl_intruder" in last or "a node not named yet" in last)
+               and last.endswith("): a run takes the commands of one controller; stop the "
+                                 "other or use another ROS_DOMAIN_ID"))
     # Discovery may show the intruder only after the start (it then commands mid-run): the
     # run stops at its first command instead, as in the test above.
-    assert last == refused or last.startswith("rfl: error: lock-step needs exactly one "), last
-    if last == refused:
+    assert refused or last.startswith("rfl: error: lock-step needs exactly one "), last
+    if refused:
         assert intruder.sent == 0  # the run never started
 
 

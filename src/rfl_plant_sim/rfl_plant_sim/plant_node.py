@@ -80,6 +80,7 @@ from rfl_plant_sim.common.parameters import ParameterSpec
 from rfl_plant_sim.common.publisher_binding import (
     PublisherBinding,
     bound_callback,
+    endpoint_nodes,
     owner_lookup,
     refused_summary,
 )
@@ -461,8 +462,7 @@ class PlantNode(ManagedNode):
         commanders = self.sub_voltage.get_publisher_count()
         if commanders > 1 and not self._said_commanders:  # one controller at a time
             self._said_commanders = True
-            nodes = ", ".join(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in
-                              self.get_publishers_info_by_topic(relative(VOLTAGE_TOPIC)))
+            nodes = endpoint_nodes(self.get_publishers_info_by_topic(relative(VOLTAGE_TOPIC)))
             self.get_logger().warning(
                 f"waiting to start: {commanders} publishers on {VOLTAGE_TOPIC} ({nodes}); the "
                 "plant takes the commands of one controller")

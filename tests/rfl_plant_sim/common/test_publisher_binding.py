@@ -59,3 +59,15 @@ def test_bound_callback_takes_both_calling_conventions() -> None:
     callback("c", _info(B))
     callback(("d", _info(B)))
     assert got == ["a", "b"] and binding.foreign_messages == 2
+
+
+def test_endpoint_nodes_names_a_node_the_graph_has_not_named_yet() -> None:
+    import types
+
+    from rfl_plant_sim.common.publisher_binding import endpoint_nodes
+
+    infos = [types.SimpleNamespace(node_name="rfl_intruder", node_namespace="/"),
+             types.SimpleNamespace(node_name="_NODE_NAME_UNKNOWN_",
+                                   node_namespace="_NODE_NAMESPACE_UNKNOWN_"),
+             types.SimpleNamespace(node_name="rfl_controller", node_namespace="/rig1")]
+    assert endpoint_nodes(infos) == "/rfl_intruder, /rig1/rfl_controller, a node not named yet"

@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from rfl_msgs_tools.hil.errors import HilError
+from rfl_plant_sim.common.publisher_binding import endpoint_nodes
 from rfl_plant_sim.common.wire import VOLTAGE_TOPIC, relative
 
 __all__ = ["check_one_publisher", "check_sole_commander"]
@@ -21,9 +22,8 @@ def check_sole_commander(node: Any) -> None:
     """
     infos = node.get_publishers_info_by_topic(relative(VOLTAGE_TOPIC))
     if len(infos) > 1:
-        nodes = ", ".join(sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                                 for i in infos))
-        raise HilError(f"{len(infos)} publishers on {VOLTAGE_TOPIC} ({nodes}): a run takes "
+        raise HilError(f"{len(infos)} publishers on {VOLTAGE_TOPIC} ({endpoint_nodes(infos)}): "
+                       "a run takes "
                        "the commands of one controller; stop the other or use another "
                        "ROS_DOMAIN_ID")
 

@@ -23,6 +23,7 @@ from typing import Any
 __all__ = [
     "PublisherBinding",
     "bound_callback",
+    "endpoint_nodes",
     "format_gid",
     "owner_lookup",
     "refused_summary",
@@ -38,6 +39,15 @@ UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
 def format_gid(data: bytes | bytearray | list[int]) -> str:
     """A GID as ``ros2 topic info -v`` prints it: hex bytes joined by dots."""
     return ".".join(f"{b:02x}" for b in bytes(data))
+
+
+def endpoint_nodes(infos: Iterable[Any]) -> str:
+    """``/ns/a, /b`` for topic endpoints (``get_publishers_info_by_topic``), sorted; a node the
+    graph lists before it knows its name is "a node not named yet".
+    """
+    return ", ".join(sorted(
+        "a node not named yet" if i.node_name == UNKNOWN_NODE_NAME
+        else f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos))
 
 
 def _gid_of(info: Mapping[str, Any] | None) -> bytes | None:
