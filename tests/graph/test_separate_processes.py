@@ -18,6 +18,7 @@ from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_msgs_tools.bag import bag_info, read_run
 from rfl_msgs_tools.hil.scratch import scratch_dir
+from rfl_plant_sim.common.node_main import TEARDOWN_DEADLINE_S
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
@@ -126,8 +127,11 @@ def test_rfl_hil_multi_process_layout_lockstep_equals_offline(tmp_path, managed)
         assert_allclose(getattr(run, field), getattr(offline, field), rtol=0, atol=1e-9)
 
 
-#: How long the node processes of a launcher killed with SIGKILL may outlive it, s.
-ORPHAN_S = 2.0
+#: How long the node processes of a launcher killed with SIGKILL may outlive it, s: they get
+#: SIGTERM at once (measured 0.04-0.14 s to exit), but a node whose Fast DDS teardown hangs
+#: exits only at its teardown deadline (docs/faults.md), so the bound is that deadline and a
+#: margin. Without the parent-death signal they ran on for good.
+ORPHAN_S = TEARDOWN_DEADLINE_S + 3.0
 
 
 def test_kill_9_of_a_multi_layout_launcher_takes_its_node_processes(tmp_path) -> None:
