@@ -5,14 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rfl_inverse_controller.loop.batched import simulate_batch
+from rfl_inverse_controller.loop.batched import scenario_metrics, simulate_batch
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.batch import BatchPolicy
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_inverse_controller.policy.numpy_eval import numpy_policy
 from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
+from rfl_reference.tracking.metrics import compute_metrics
 
 FIELDS = ("t_s", "theta_deg", "alpha_deg", "theta_rate_deg_s", "alpha_rate_deg_s", "u_prev_v",
           "command_v", "ref_deg")
@@ -69,3 +71,25 @@ def test_reference_shape_is_checked() -> None:
     spec = load_policy("lqr").sidecar.regressor
     with pytest.raises(ValueError, match="reference_deg must have shape"):
         simulate_batch(BatchPlant([PlantSpec(model)]), lambda x: x[:, 0], spec, np.zeros(3), 5)
+
+
+def test_scenario_metrics_are_the_metrics_of_the_recorded_loops() -> None:
+    """scenario_metrics records only theta and alpha; its metrics are those of the full
+    record of simulate_batch, plant by plant.
+    """
+    model = load_model_file(paper_model_path())
+    policy = load_policy("P50")
+    spec = policy.sidecar.regressor
+    specs = [PlantSpec(model), PlantSpec(model, noise_seed=3, theta_noise_std_deg=0.02,
+                                         alpha_noise_std_deg=0.02, input_delay_samples=1)]
+    scenario = load_scenario("step")
+    samples = scenario.sample_count(model.dt)
+    ref = scenario.sample(samples, model.dt, spec.max_lead)
+    batch = BatchPolicy(policy.onnx_path)
+    record = simulate_batch(BatchPlant(specs), batch, spec, ref, samples)
+    got = scenario_metrics(batch, spec, specs, "step", model.dt)
+    assert len(got) == 2
+    for i, m in enumerate(got):
+        want = compute_metrics(record.t_s, record.theta_deg[i], record.alpha_deg[i],
+                               record.ref_deg[i], model.dt)
+        assert m.to_dict() == want.to_dict(), i  # the same loops, so the same numbers

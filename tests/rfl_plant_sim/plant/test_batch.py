@@ -134,6 +134,18 @@ def test_a_batch_of_every_effect_follows_the_rule(model) -> None:
     _run_against_reference(_specs(model) + _effects(model))
 
 
+def test_a_batch_where_every_plant_is_noisy_and_quantised_follows_the_rule(model) -> None:
+    """The whole-batch paths of noise and quantisation (no plant left out), with and
+    without the other effects.
+    """
+    sensors = {"theta_quantization_deg": 360 / 4096, "alpha_quantization_deg": 0.0005,
+               "theta_noise_std_deg": 0.01, "alpha_noise_std_deg": 0.03}
+    specs = [PlantSpec(model, noise_seed=i, **sensors) for i in range(3)]
+    _run_against_reference(specs)
+    _run_against_reference(specs + [PlantSpec(model, noise_seed=9, input_delay_samples=2,
+                                              **sensors)])
+
+
 def test_batch_equals_its_plants_one_by_one(model) -> None:
     specs = _specs(model) + _effects(model)
     batch = BatchPlant(specs)

@@ -24,9 +24,15 @@ from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
 from rfl_reference.scenarios import load_scenario, seconds_to_ns
 from rfl_reference.tracking.metrics import RunMetrics, compute_metrics
 
-__all__ = ["scenario_metrics", "simulate_batch"]
+__all__ = ["SIGNALS", "scenario_metrics", "simulate_batch"]
 
 FloatArray = NDArray[np.float64]
+
+
+#: Loops whose records :func:`scenario_metrics` turns loop-major at a time (bounds the copy).
+METRICS_BLOCK = 64
+#: The signals a closed loop records, per sample, in :class:`RunRecord`'s order.
+SIGNALS = ("theta", "alpha", "theta_rate", "alpha_rate", "u_prev", "command")
 
 
 def simulate_batch(
@@ -57,7 +63,25 @@ def simulate_batch(
     progress
         Called with the number of samples done, every few thousand samples.
     """
-    size, lead = plant.size, spec.max_lead
+    ref = _reference(reference_deg, plant.size, samples, spec.max_lead)
+    out = _run(plant, policy, spec, ref, samples, delay_samples, progress, SIGNALS)
+    # sample-major while stepping (each sample writes one contiguous row), loop-major here
+    rows = {name: np.ascontiguousarray(out[name].T) for name in SIGNALS}
+    return RunRecord(
+        t_s=np.arange(samples) * (seconds_to_ns(plant.dt) / 1e9),
+        theta_deg=rows["theta"],
+        alpha_deg=rows["alpha"],
+        theta_rate_deg_s=rows["theta_rate"],
+        alpha_rate_deg_s=rows["alpha_rate"],
+        u_prev_v=rows["u_prev"],
+        command_v=rows["command"],
+        ref_deg=ref[:, :samples],
+        meta={"source": "offline-batch"},
+    )
+
+
+def _reference(reference_deg: FloatArray, size: int, samples: int, lead: int) -> FloatArray:
+    """The (size, samples + lead) reference of every loop (a shared one broadcast)."""
     ref = np.asarray(reference_deg, dtype=np.float64)
     if ref.ndim == 1:
         ref = np.broadcast_to(ref, (size, ref.size))
@@ -65,6 +89,21 @@ def simulate_batch(
         raise ValueError(
             f"reference_deg must have shape {(size, samples + lead)}, got {ref.shape}"
         )
+    return ref
+
+
+def _run(
+    plant: BatchPlant,
+    policy: Callable[[FloatArray], FloatArray],
+    spec: RegressorSpec,
+    ref: FloatArray,
+    samples: int,
+    delay_samples: Sequence[int] | NDArray[np.int64] | int,
+    progress: Callable[[int], None] | None,
+    keep: Sequence[str],
+) -> dict[str, FloatArray]:
+    """The closed loops of the module docstring; the ``keep`` signals, each (samples, P)."""
+    size, lead = plant.size, spec.max_lead
     delays = np.broadcast_to(np.asarray(delay_samples, dtype=np.int64), (size,))
     if np.any(delays < 0):
         raise ValueError(f"delay_samples must be >= 0, got {delays.min()}")
@@ -72,21 +111,28 @@ def simulate_batch(
     core = BatchControllerCore(policy, spec, plant.dt, size)
     plant.reset()
     finite_reference = bool(np.isfinite(ref).all())
-    # sample-major while stepping (each sample writes one contiguous row), loop-major at the end
-    out = {name: np.empty((samples, size)) for name in
-           ("theta", "alpha", "theta_rate", "alpha_rate", "u_prev", "command")}
+    out = {name: np.empty((samples, size)) for name in keep}
+    theta, alpha = out.get("theta"), out.get("alpha")
+    theta_rate, alpha_rate = out.get("theta_rate"), out.get("alpha_rate")
+    u_prev, command = out.get("u_prev"), out.get("command")
     rows = np.arange(size)
     depth = int(delays.max()) + 1
     pending = np.zeros((depth, size))  # ring of computed commands; slot k % depth
     for k in range(samples):
         y, ydot = plant.measure()
-        out["theta"][k] = y[:, 0]
-        out["alpha"][k] = y[:, 1]
-        out["theta_rate"][k] = ydot[:, 0]
-        out["alpha_rate"][k] = ydot[:, 1]
-        out["u_prev"][k] = plant.u_prev_v
+        if theta is not None:
+            theta[k] = y[:, 0]
+        if alpha is not None:
+            alpha[k] = y[:, 1]
+        if theta_rate is not None:
+            theta_rate[k] = ydot[:, 0]
+        if alpha_rate is not None:
+            alpha_rate[k] = ydot[:, 1]
+        if u_prev is not None:
+            u_prev[k] = plant.u_prev_v
         u = core.step(y, ydot, plant.u_prev_v, ref[:, k : k + lead + 1], finite_reference)
-        out["command"][k] = u
+        if command is not None:
+            command[k] = u
         if depth > 1:
             pending[k % depth] = u
             late = k - delays
@@ -94,17 +140,7 @@ def simulate_batch(
         plant.step(u)
         if progress is not None and (k + 1) % 4096 == 0:
             progress(k + 1)
-    return RunRecord(
-        t_s=np.arange(samples) * (seconds_to_ns(plant.dt) / 1e9),
-        theta_deg=np.ascontiguousarray(out["theta"].T),
-        alpha_deg=np.ascontiguousarray(out["alpha"].T),
-        theta_rate_deg_s=np.ascontiguousarray(out["theta_rate"].T),
-        alpha_rate_deg_s=np.ascontiguousarray(out["alpha_rate"].T),
-        u_prev_v=np.ascontiguousarray(out["u_prev"].T),
-        command_v=np.ascontiguousarray(out["command"].T),
-        ref_deg=ref[:, :samples],
-        meta={"source": "offline-batch"},
-    )
+    return out
 
 
 def scenario_metrics(policy: BatchPolicy, spec: RegressorSpec, plants: Sequence[PlantSpec],
@@ -129,6 +165,15 @@ def scenario_metrics(policy: BatchPolicy, spec: RegressorSpec, plants: Sequence[
     reference = load_scenario(scenario)
     samples = reference.sample_count(dt_s)
     ref = reference.sample(samples, dt_s, spec.max_lead)
-    record = simulate_batch(BatchPlant(list(plants)), policy, spec, ref, samples)
-    return [compute_metrics(record.t_s, record.theta_deg[i], record.alpha_deg[i],
-                            record.ref_deg[i], dt_s) for i in range(len(plants))]
+    plant = BatchPlant(list(plants))
+    # only what the metrics read: a third of simulate_batch's memory
+    out = _run(plant, policy, spec, _reference(ref, plant.size, samples, spec.max_lead),
+               samples, 0, None, ("theta", "alpha"))
+    t_s = np.arange(samples) * (seconds_to_ns(dt_s) / 1e9)
+    metrics: list[RunMetrics] = []
+    for start in range(0, plant.size, METRICS_BLOCK):  # loop-major rows, a block at a time
+        theta = np.ascontiguousarray(out["theta"][:, start : start + METRICS_BLOCK].T)
+        alpha = np.ascontiguousarray(out["alpha"][:, start : start + METRICS_BLOCK].T)
+        metrics.extend(compute_metrics(t_s, th, al, ref[:samples], dt_s)
+                       for th, al in zip(theta, alpha))
+    return metrics

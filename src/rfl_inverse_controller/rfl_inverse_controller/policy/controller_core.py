@@ -153,16 +153,26 @@ class BatchControllerCore:
         ``reference_finite`` tells that the caller checked the whole reference beforehand (the
         batched closed loop does, once), so the preview is not checked again at every sample.
         """
-        good = (
-            np.isfinite(y_deg).all(axis=1)
-            & np.isfinite(ydot_deg_s).all(axis=1)
-            & np.isfinite(u_prev_v)
-        )
+        # a sum is finite only when every term is: one reduction per input in the common case
+        sums = y_deg.sum() + ydot_deg_s.sum() + u_prev_v.sum()
         if not reference_finite:
-            good &= np.isfinite(reference_deg).all(axis=1)
+            sums += reference_deg.sum()
+        if math.isfinite(sums):
+            good = None
+        else:  # find the loops with a bad sample (or a finite sum that overflowed)
+            good = (
+                np.isfinite(y_deg).all(axis=1)
+                & np.isfinite(ydot_deg_s).all(axis=1)
+                & np.isfinite(u_prev_v)
+            )
+            if not reference_finite:
+                good &= np.isfinite(reference_deg).all(axis=1)
         self.window.push(y_deg, ydot_deg_s, u_prev_v, reference_deg, accept=good)
         u = np.asarray(self.policy(self.window.vectors()), dtype=np.float64).reshape(-1)
-        fresh = good & np.isfinite(u)
-        self.non_finite_events += ~fresh
-        self.last_output_v = np.where(fresh, u, self.last_output_v)
+        if good is None and math.isfinite(u.sum()):
+            self.last_output_v = u
+        else:
+            fresh = np.isfinite(u) if good is None else good & np.isfinite(u)
+            self.non_finite_events += ~fresh
+            self.last_output_v = np.where(fresh, u, self.last_output_v)
         return self.last_output_v.copy()

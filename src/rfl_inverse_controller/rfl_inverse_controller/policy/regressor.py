@@ -250,6 +250,7 @@ class BatchRegressorWindow:
         self._flat = np.array(flat, dtype=np.intp)
         self._e_int = np.zeros(self.size)
         self.counts = np.zeros(self.size, dtype=np.int64)
+        self._all_started = False  # every loop has had a sample: its history shifts
         self._current = np.zeros((self.size, n_sig))
         self._first_row = self._buf[0]
 
@@ -258,6 +259,7 @@ class BatchRegressorWindow:
         self._buf[:] = 0.0
         self._e_int[:] = 0.0
         self.counts[:] = 0
+        self._all_started = False
 
     def _check_preview(self, width: int) -> None:
         if width != self._lead + 1:
@@ -340,7 +342,7 @@ class BatchRegressorWindow:
         current[:, 5] = ref[:, 0]
         current[:, 6] = self._e_int
         hist = self._hist
-        if every and bool(np.all(self.counts > 0)):
+        if every and self._all_started:
             if self._depth > 1:
                 hist[:, :, 1:] = hist[:, :, :-1]
             hist[:, :, 0] = current
@@ -355,12 +357,19 @@ class BatchRegressorWindow:
             if first.any():
                 hist[first] = current[first, :, None]
         if self._preview_at.size:
-            self._preview[take] = ref[take][:, self._preview_at]
+            if every and ref.strides[0] == 0:  # one reference broadcast to every loop
+                self._preview[:] = ref[0, self._preview_at]
+            elif every:
+                self._preview[:] = np.take(ref, self._preview_at, axis=1)
+            else:
+                self._preview[take] = ref[take][:, self._preview_at]
         self.counts[take] += 1
+        if not self._all_started:
+            self._all_started = bool(np.all(self.counts > 0))
 
     def vectors(self) -> FloatArray:
         """phi(k) of every loop, (P, L), in the spec's order and units."""
-        return self._buf[:, self._flat]
+        return np.take(self._buf, self._flat, axis=1)  # C order, unlike _buf[:, _flat]
 
     def vector_one(self) -> FloatArray:
         """phi(k) of the first loop, (L,) (the one loop of :meth:`push_one`)."""

@@ -255,12 +255,14 @@ class BatchPlant:
         self._depth_in = int(self.input_delay_samples.max()) + 1
         self._depth_meas = int(self.measurement_delay_samples.max()) + 1
         self._noisy = np.flatnonzero(np.any(self.noise_std_deg > 0, axis=1))
+        self._all_noisy = self._noisy.size == self.size
         # one scale where both channels have it: exactly the draws of the single-std plant
         self._noise_scale = {
             int(i): (float(s[0]) if s[0] == s[1] else s.copy())
             for i, s in ((i, self.noise_std_deg[i]) for i in self._noisy)
         }
         self._quantized = np.flatnonzero(np.any(self.quantization_deg > 0, axis=1))
+        self._all_quantized = self._quantized.size == self.size
         q = self.quantization_deg[self._quantized]
         self._q_on = q > 0
         self._q_safe = np.where(self._q_on, q, 1.0)
@@ -276,8 +278,8 @@ class BatchPlant:
         self.non_finite_commands = np.zeros(self.size, dtype=np.int64)
         self.saturated_commands = np.zeros(self.size, dtype=np.int64)
         self._rngs = {int(i): np.random.default_rng(self.plants[i].noise_seed) for i in self._noisy}
-        self._noise = np.zeros((self._noisy.size, 0, 2))
-        self._noise_at = 0
+        self._noise = np.empty((self._noisy.size, NOISE_BLOCK, 2))  # plant-major blocks
+        self._noise_at = NOISE_BLOCK  # drawn at the first measurement
         self._v_line = np.zeros((self.size, self._depth_in))
         if self._depth_meas > 1:  # every slot holds sample 0 until overwritten
             y, ydot = self._true_measurement()
@@ -290,25 +292,21 @@ class BatchPlant:
         """
         x = self.x
         u = self._u_eff if self._effects else self.u_prev_v
-        if self.size == 1:  # the same products as the einsums, without their overhead
+        if self.size == 1:  # the products of the rule, without the batch's overhead
             c = self._C[0]
             y = (c @ x[0])[None]
             ydot = (c @ (self._A[0] @ x[0] + self._b[0] * u[0]))[None]
-        else:
-            y = np.einsum("pij,pj->pi", self._C, x)
-            xdot = np.einsum("pij,pj->pi", self._A, x) + self._b * u[:, None]
-            ydot = np.einsum("pij,pj->pi", self._C, xdot)
-        return y, ydot
+            return y, ydot
+        y = np.einsum("pij,pj->pi", self._C, x)
+        xdot = np.einsum("pij,pj->pi", self._A, x) + self._b * u[:, None]
+        return y, np.einsum("pij,pj->pi", self._C, xdot)
 
     def _next_noise(self) -> FloatArray:
-        if self._noise_at >= self._noise.shape[1]:
-            self._noise = np.stack(
-                [
-                    self._rngs[int(i)].normal(0.0, self._noise_scale[int(i)],
-                                              size=(NOISE_BLOCK, 2))
-                    for i in self._noisy
-                ]
-            )
+        if self._noise_at >= NOISE_BLOCK:
+            # scale x standard normal is bit for bit what normal(0, scale) draws, in place
+            for block, i in zip(self._noise, self._noisy):
+                self._rngs[int(i)].standard_normal(out=block)
+                block *= self._noise_scale[int(i)]
             self._noise_at = 0
         draw = self._noise[:, self._noise_at]
         self._noise_at += 1
@@ -333,9 +331,14 @@ class BatchPlant:
             ydot = self._ydot_line[self._rows, slot]
         else:
             y, ydot = self._true_measurement()
-        if self._noisy.size:
+        if self._all_noisy:
+            y = y + self._next_noise()
+        elif self._noisy.size:
             y[self._noisy] += self._next_noise()
-        if self._quantized.size:
+        if self._all_quantized:
+            q = self._q_safe
+            y = np.where(self._q_on, np.round(y / q) * q, y)
+        elif self._quantized.size:
             q, raw = self._q_safe, y[self._quantized]
             y[self._quantized] = np.where(self._q_on, np.round(raw / q) * q, raw)
         return y, ydot
@@ -360,10 +363,14 @@ class BatchPlant:
             applied_one = self.step_one(float(np.asarray(command_v).reshape(-1)[0]))
             return np.array([applied_one])
         u = np.asarray(command_v, dtype=np.float64)
-        applied = self.saturate(u)
         finite = np.isfinite(u)
-        self.non_finite_commands += ~finite
-        self.saturated_commands += finite & (applied != u)
+        if finite.all():  # the common case: clip only
+            applied = np.clip(u, -self.saturation_v, self.saturation_v)
+            self.saturated_commands += applied != u
+        else:
+            applied = self.saturate(u)
+            self.non_finite_commands += ~finite
+            self.saturated_commands += finite & (applied != u)
         if self._effects:
             return self._advance(applied)
         self.x = np.einsum("pij,pj->pi", self._Ad, self.x) + self._bd * applied[:, None]
