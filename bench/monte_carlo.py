@@ -2,7 +2,8 @@
 
 Usage::
 
-    .venv/bin/python bench/monte_carlo.py [--plants 1000] [--controller S200] [--serial 12]
+    .venv/bin/python bench/monte_carlo.py [--plants 1000] [--controller S200] [--serial 12] \
+        [--workers 2]
 
 1. The Monte-Carlo: ``--plants`` plants drawn from the ``uncertain`` plant profile (seed 0,
    no corners), the three paper scenarios, one controller, batched (``run_monte_carlo``),
@@ -10,8 +11,8 @@ Usage::
    Wall time and peak resident memory.
 2. The serial simulator (``simulate_closed_loop``) on the first ``--serial`` of the same
    plants and scenarios, in the same run; its time per plant is scaled to ``--plants``.
-3. Throughput (plant-steps per second) of the batched loop against the batch size, on the
-   step scenario for ``--curve-samples`` samples.
+3. Throughput (plant-steps per second) of the Monte-Carlo's batched run against the batch
+   size, on the step scenario.
 
 Writes ``bench/results/monte_carlo.json`` and ``docs/benchmarks_monte_carlo.md``.
 """
@@ -29,7 +30,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from rfl_inverse_controller.loop.batched import simulate_batch
+from rfl_inverse_controller.loop.batched import scenario_metrics
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.batch import BatchPolicy
 from rfl_inverse_controller.policy.exported import load_policy
@@ -38,7 +39,7 @@ from rfl_msgs_tools.analysis.robustness.monte_carlo import (
     run_monte_carlo,
     sample_plants,
 )
-from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
+from rfl_msgs_tools.bench.machine import matmul_gflops
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.profile import load_profile
 from rfl_plant_sim.plant.simulator import PlantSimulator
@@ -76,17 +77,20 @@ def serial_seconds(controller: str, plants, count: int, model) -> float:
     return time.perf_counter() - start
 
 
-def throughput_curve(controller: str, model, samples: int) -> list[dict[str, float]]:
-    """Plant-steps per second of the batched loop for each batch size (nominal plants)."""
+def throughput_curve(controller: str, plants, model) -> list[dict[str, float]]:
+    """Plant-steps per second of the Monte-Carlo's own batched run (``scenario_metrics``, the
+    step scenario, metrics included) for each batch size, on the first plants of ``plants``.
+    """
     policy = load_policy(controller)
     spec = policy.sidecar.regressor
     evaluate = BatchPolicy(policy.onnx_path)
-    ref = load_scenario(PAPER_SCENARIOS[0]).sample(samples, model.dt, spec.max_lead)
+    samples = load_scenario(PAPER_SCENARIOS[0]).sample_count(model.dt)
+    specs = [p.plant_spec(model, noise_seed=seed)
+             for p, seed in zip(plants.profiles, plants.noise_seeds)]
     rows = []
     for size in tqdm(BATCH_SIZES, desc="batch sizes", unit="size"):
-        plant = BatchPlant([PlantSpec(model)] * size)
         start = time.perf_counter()
-        simulate_batch(plant, evaluate, spec, ref, samples)
+        scenario_metrics(evaluate, spec, specs[:size], PAPER_SCENARIOS[0], model.dt)
         wall = time.perf_counter() - start
         rows.append({"batch": size, "plant_steps_per_s": size * samples / wall,
                      "us_per_step": wall / samples * 1e6})
@@ -112,7 +116,6 @@ def main() -> None:
     parser.add_argument("--plants", type=int, default=1000)
     parser.add_argument("--controller", default="S200")
     parser.add_argument("--serial", type=int, default=12, help="plants run serially")
-    parser.add_argument("--curve-samples", type=int, default=2000)
     parser.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="plants per task")
     parser.add_argument("--workers", type=int, default=None,
                         help="run the Monte-Carlo's chunks on a local cluster of N workers")
@@ -121,6 +124,7 @@ def main() -> None:
     args = parser.parse_args()
 
     load_start = os.getloadavg()
+    gflops = matmul_gflops()
     model = load_model_file(paper_model_path())
     plants = sample_plants(load_profile("uncertain"), args.plants, seed=0, corners=False)
     start = time.perf_counter()
@@ -133,14 +137,15 @@ def main() -> None:
     samples = sum(
         load_scenario(s).sample_count(model.dt) for s in PAPER_SCENARIOS
     )
-    curve = throughput_curve(args.controller, model, args.curve_samples)
+    curve_plants = sample_plants(load_profile("uncertain"), max(BATCH_SIZES), seed=0,
+                                 corners=False)
+    curve = throughput_curve(args.controller, curve_plants, model)
     profile_batch = 1024
     policy_us = policy_share(args.controller, profile_batch)
     out = {
         "machine": {"python": platform.python_version(), "processor": platform.processor(),
-                    "cores": len(os.sched_getaffinity(0))},
+                    "cores": len(os.sched_getaffinity(0)), "matmul_gflops": gflops},
         "load_average": list(load_start),
-        "curve_samples": args.curve_samples,
         "controller": args.controller,
         "plants": args.plants,
         "workers": args.workers or 1,
@@ -184,7 +189,8 @@ def render_markdown(r: dict) -> str:
         f"{r['chunk']}`; raw data in "
         "`bench/results/monte_carlo.json`. Both simulators run in the same run, one after "
         f"the other, on {r['machine']['cores']} cores (load average at start "
-        f"{r['load_average'][0]:.2f}).",
+        f"{r['load_average'][0]:.2f}; a float64 2000² matmul at "
+        f"{r['machine']['matmul_gflops']:g} GFLOP/s, `bench.machine.matmul_gflops`).",
         "",
         f"{r['plants']} plants drawn from the `uncertain` plant profile (flexible-mode "
         "frequency ×[0.85, 1.15] and damping ×[0.8, 1.2], input gain ×[0.8, 1.2], 0–2 samples "
@@ -212,7 +218,8 @@ def render_markdown(r: dict) -> str:
         "",
         "## Throughput against batch size",
         "",
-        f"Nominal plants, step scenario, {r['curve_samples']} samples.",
+        "The Monte-Carlo's own batched run (`scenario_metrics`: the loop, then the metrics) "
+        "on the first plants of the same draw, step scenario (10000 samples).",
         "",
         "| batch | plant-steps/s | µs per step of the whole batch |",
         "| ---: | ---: | ---: |",

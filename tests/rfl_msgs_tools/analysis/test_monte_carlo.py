@@ -10,7 +10,11 @@ from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_msgs_tools.analysis.robustness.distribution import summarise, worst_of
 from rfl_msgs_tools.analysis.robustness.errors import RobustnessError
-from rfl_msgs_tools.analysis.robustness.monte_carlo import run_monte_carlo, sample_plants
+from rfl_msgs_tools.analysis.robustness.monte_carlo import (
+    even_chunk,
+    run_monte_carlo,
+    sample_plants,
+)
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.profile import load_profile
 from rfl_plant_sim.plant.simulator import PlantSimulator
@@ -95,3 +99,21 @@ def test_chunks_on_a_local_cluster_equal_the_run_here() -> None:
     here = run_monte_carlo("lqr", plants, ["step"], MODEL, chunk=2)
     cluster = run_monte_carlo("lqr", plants, ["step"], MODEL, chunk=2, workers=2)
     assert cluster.metrics == here.metrics
+
+
+def test_chunks_are_as_equal_as_can_be() -> None:
+    assert even_chunk(1016, 1024) == 1016
+    assert even_chunk(1100, 1024) == 550
+    assert even_chunk(20, 3) == 3 and even_chunk(7, 1) == 1 and even_chunk(5, 2) == 2
+
+
+def test_results_keep_the_plant_order_whatever_the_chunks() -> None:
+    """Tasks run longest first; the metrics still come back per scenario in plant order."""
+    plants = sample_plants(UNCERTAIN, 3, seed=4, corners=False)
+    scenarios = ["step", "variable_periodic_step"]
+    whole = run_monte_carlo("lqr", plants, scenarios, MODEL, chunk=3)
+    split = run_monte_carlo("lqr", plants, scenarios, MODEL, chunk=2)
+    for name in scenarios:
+        assert [m["iae"] for m in split.metrics[name]] == \
+            pytest.approx([m["iae"] for m in whole.metrics[name]], abs=1e-9)
+    assert len({m["iae"] for m in whole.metrics["step"]}) == 3  # three different plants

@@ -38,9 +38,11 @@ __all__ = [
     "sample_plants",
 ]
 
-#: Plants simulated together by default: wide enough for numpy and torch to pay off, small
-#: enough that a 61 s scenario's traces stay near 400 MB.
-DEFAULT_CHUNK = 256
+#: Plants simulated together at most, by default. Each sample costs numpy and torch about the
+#: same number of calls whatever the batch, so wide batches pay: S200 over uncertain plants
+#: took 1409 ns per plant-step in batches of 256 and 836 ns in batches of 1024 (measured
+#: side by side). A 61 s scenario's two recorded signals then take 500 MB.
+DEFAULT_CHUNK = 1024
 
 
 @dataclass(frozen=True)
@@ -172,16 +174,31 @@ def run_monte_carlo(
     sidecar = load_policy(controller).sidecar  # a bad controller fails before any task
     for name in scenarios:
         load_scenario(name)
+    size = even_chunk(len(plants), chunk)
     tasks = [
-        MonteCarloChunk(controller, name, model, plants.profiles[start : start + chunk],
-                        plants.noise_seeds[start : start + chunk], start)
+        MonteCarloChunk(controller, name, model, plants.profiles[start : start + size],
+                        plants.noise_seeds[start : start + size], start)
         for name in scenarios
-        for start in range(0, len(plants), chunk)
+        for start in range(0, len(plants), size)
     ]
-    results = run_tasks(tasks, run_chunk, workers=workers, scheduler=scheduler,
-                        progress=progress, names=[t.name for t in tasks],
-                        desc=f"monte-carlo {sidecar.name}")
+    # the longest first: the workers then finish together (longest-processing-time order)
+    samples = {name: load_scenario(name).sample_count(model.dt) for name in scenarios}
+    order = sorted(range(len(tasks)),
+                   key=lambda i: -samples[tasks[i].scenario] * len(tasks[i].profiles))
+    results = run_tasks([tasks[i] for i in order], run_chunk, workers=workers,
+                        scheduler=scheduler, progress=progress,
+                        names=[tasks[i].name for i in order], desc=f"monte-carlo {sidecar.name}")
+    by_task = dict(zip(order, results))
     result = MonteCarloResult(sidecar.name, plants)
-    for task, runs in zip(tasks, results):
-        result.metrics.setdefault(task.scenario, []).extend(runs)
+    for i, task in enumerate(tasks):
+        result.metrics.setdefault(task.scenario, []).extend(by_task[i])
     return result
+
+
+def even_chunk(count: int, chunk: int) -> int:
+    """The size of ``ceil(count / chunk)`` chunks as equal as can be: 1016 plants in chunks
+    of at most 1024 are one chunk, 1100 are two of 550 (not 1024 and 76, whose batch would
+    pay the per-sample cost of a large one).
+    """
+    pieces = -(-count // chunk)
+    return -(-count // pieces)
