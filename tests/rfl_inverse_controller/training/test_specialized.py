@@ -152,6 +152,9 @@ def test_shipped_recipe_loads() -> None:
     ("episodes: {post_s: 1.5}\n", r"post_s \(1.5\) must exceed"),
     ("lbfgs: {stages: [{rounds: 2, leak: 0.1}]}\n", r"stages\[0\]: unknown field 'leak'"),
     ("preview_offsets: [0, 12, 12]\n", "preview_offsets"),
+    ("lbfgs: {stages: [{rounds: 2, adam: {steps: 0, lr: 0.001}}]}\n",
+     r"stages\[0\].adam needs steps >= 1 and lr > 0"),
+    ("lbfgs: {stages: [{rounds: 2, adam: {steps: 5}}]}\n", r"stages\[0\].adam needs"),
 ])
 def test_bad_recipe_fields_are_named(tmp_path: Path, text: str, message: str) -> None:
     bad = tmp_path / "bad.yaml"
@@ -177,6 +180,7 @@ def test_short_training_run_lowers_the_loss_and_exports_what_it_trained(tmp_path
     log = [json.loads(line) for line in (tmp_path / "Stiny.log.jsonl").read_text().splitlines()]
     assert [(e["round"], e["stage"]) for e in log] == [(1, 1), (2, 2), (3, 2)]
     assert log[-1]["loss"] < log[0]["loss"]
+    assert recipe.stages()[0]["adam"] is None
     # the exported ONNX is the trained network: the graph's controller reproduces its loop
     policy = OnnxPolicy(path)
     assert policy.regressor == specialized_spec((0, 25, 50))
@@ -219,3 +223,21 @@ def test_shipped_s200_sidecar_matches_its_onnx(shipped_runs: dict) -> None:
         recorded = side["metrics"]["scenarios"][name]
         assert recorded["settling_time_s"] == pytest.approx(m["settling_time_s"], abs=1e-9)
         assert recorded["iae"] == pytest.approx(m["iae"], rel=1e-9)
+
+
+def test_adam_stages_take_their_steps_per_round_and_lower_the_loss(tmp_path: Path) -> None:
+    recipe = dataclasses.replace(
+        SpecializedRecipe(), name="Sadam", preview_offsets=(0, 25), hidden=(4,),
+        warm_start={"teacher": "P50", "episodes": 4, "adam_steps": 30, "adam_lr": 3e-3,
+                    "lbfgs_samples": 1000, "lbfgs_rounds": 1},
+        episodes={"pre_s": 0.2, "post_s": 2.0, "step_sizes_deg": [20], "start_levels_deg": [0],
+                  "level_limit_deg": 22.0, "extra_pairs_deg": []},
+        lbfgs={"max_iter": 4, "history": 10,
+               "stages": [{"rounds": 3, "adam": {"steps": 4, "lr": 1e-3}}]})
+    assert recipe.stages()[0]["adam"] == {"steps": 4, "lr": 1e-3}
+    path = train_specialized(MODEL, tmp_path, recipe, evaluate=False)
+    log = [json.loads(line) for line in (tmp_path / "Sadam.log.jsonl").read_text().splitlines()]
+    assert [e["round"] for e in log] == [1, 2, 3]
+    # each round reports the loss before its last step: Adam lowers it round by round
+    assert log[0]["loss"] > log[1]["loss"] > log[2]["loss"]
+    assert json.loads(path.read_text())["kind"] == CLOSED_LOOP_KIND

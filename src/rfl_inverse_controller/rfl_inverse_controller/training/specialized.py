@@ -206,12 +206,14 @@ def train_specialized(
     stages = recipe.stages()
 
     def new_optimizer():  # type: ignore[no-untyped-def]
+        if stage["adam"] is not None:
+            return torch.optim.Adam(net.params, lr=stage["adam"]["lr"])
         return lbfgs_optimizer(net.params, max_iter=int(cfg["max_iter"]),
                                history=int(cfg["history"]))
 
-    opt = new_optimizer()
     last: dict[str, Any] = {}
     stage: dict[str, Any] = stages[0]
+    opt = new_optimizer()
 
     def closure():  # type: ignore[no-untyped-def]
         opt.zero_grad()
@@ -273,7 +275,11 @@ def train_specialized(
             previous = None
             for _ in range(int(stage["rounds"])):
                 i += 1
-                value = float(opt.step(closure).detach())
+                if stage["adam"] is None:
+                    value = float(opt.step(closure).detach())
+                else:  # the loss before the round's last step, as L-BFGS reports its first
+                    for _step in range(stage["adam"]["steps"]):
+                        value = float(opt.step(closure).detach())
                 if previous is not None and abs(previous - value) <= STALL_RTOL * max(1.0, value):
                     opt = new_optimizer()  # the line search stalled: drop the history
                 previous = value

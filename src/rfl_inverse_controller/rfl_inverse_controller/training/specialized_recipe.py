@@ -133,21 +133,33 @@ class SpecializedRecipe:
         """The closed-loop training stages: ``lbfgs.stages`` (each ``rounds``, optional
         ``saturation_leak`` and ``loss`` overrides merged onto ``loss``), or one stage of
         ``lbfgs.rounds`` rounds.
+
+        A stage with ``adam: {steps, lr}`` takes that many Adam steps per round instead of one
+        L-BFGS round: Adam does not need the line search that stalls where the loss has kinks
+        (a saturated command, a plateau entering its band).
         """
         raw = self.lbfgs.get("stages") or [{"rounds": self.lbfgs.get("rounds", 0)}]
         out = []
         for j, st in enumerate(raw):
             if not isinstance(st, Mapping) or not int(st.get("rounds", 0)) >= 1:
                 raise SpecializedError(f"lbfgs.stages[{j}] needs rounds >= 1")
-            unknown = sorted(set(st) - {"rounds", "saturation_leak", "loss"})
+            unknown = sorted(set(st) - {"rounds", "saturation_leak", "loss", "adam"})
             if unknown:
                 raise SpecializedError(f"lbfgs.stages[{j}]: unknown field '{unknown[0]}'")
+            adam = st.get("adam")
+            if adam is not None and not (
+                    isinstance(adam, Mapping) and int(adam.get("steps", 0)) >= 1
+                    and float(adam.get("lr", 0.0)) > 0.0):
+                raise SpecializedError(
+                    f"lbfgs.stages[{j}].adam needs steps >= 1 and lr > 0, got {adam!r}")
             loss = {**self.loss, **dict(st.get("loss") or {})}
             if "weights" in (st.get("loss") or {}):
                 loss["weights"] = {**self.loss["weights"], **st["loss"]["weights"]}
             out.append({"rounds": int(st["rounds"]),
                         "saturation_leak": float(st.get("saturation_leak", 0.0)),
-                        "loss": loss})
+                        "loss": loss,
+                        "adam": None if adam is None else {"steps": int(adam["steps"]),
+                                                           "lr": float(adam["lr"])}})
         return out
 
     @property
