@@ -26,6 +26,11 @@ def test_bench_writes_results_and_table(tmp_path) -> None:
     assert all(r["max_abs_diff_v"] < 1e-9 for r in data["inference"])
     assert data["offline"][0]["x_real_time_numpy"] > 0
     assert data["platform"]["periods"] > 100
+    # the floor ran the same 1 s: every sample answered, timed and received by the recorder
+    floor = data["realtime_floor"]
+    assert floor["samples"] == 500 and floor["round_trip_ms"]["n"] == 500
+    assert floor["recorder_samples"] == 500 and floor["missing_commands"] == 0
+    assert 0 < floor["round_trip_ms"]["p50"] <= floor["round_trip_ms"]["max"]
     text = docs.read_text()
     for heading in ("(a) Real time", "(b) Lock-step", "(c) Offline", "(d) Controller inference"):
         assert heading in text

@@ -10,6 +10,8 @@ round_trip_p99_ms
     99th percentile of the round trip plant -> controller -> plant, ms.
 late_pct
     Late commands, percent of samples.
+recorder_period_dev_p99_ms
+    99th percentile of the deviation of the recorder's log times from the period, ms.
 lockstep_x_real_time
     Lock-step throughput through the whole graph, times real time (at least).
 compute_p50_us
@@ -27,6 +29,7 @@ GOALS: dict[str, float] = {
     "period_dev_p99_ms": 0.25,
     "round_trip_p99_ms": 0.5,
     "late_pct": 0.1,
+    "recorder_period_dev_p99_ms": 0.3,
     "lockstep_x_real_time": 10.0,
     "compute_p50_us": 50.0,
     "offline_x_real_time": 100.0,

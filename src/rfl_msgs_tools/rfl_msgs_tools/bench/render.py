@@ -35,6 +35,7 @@ def verdict(value: Any, goal: float, higher_better: bool = False) -> str:
 
 def _realtime_section(results: dict[str, Any]) -> list[str]:
     m, rt, settings = results["machine"], results.get("realtime", {}), results["settings"]
+    floor = results.get("realtime_floor") or {}
     rate_error = rt.get("rate_error_pct")
     rate_error_abs = abs(rate_error) if rate_error is not None else None
     return [
@@ -57,30 +58,47 @@ def _realtime_section(results: dict[str, Any]) -> list[str]:
         + (f", SCHED_FIFO {settings['rt_priority']}"
            if settings["rt_priority"] else ", no SCHED_FIFO") + ").",
         "",
-        "| metric | measured | goal | |",
-        "| --- | --- | --- | --- |",
+        "The floor is the same loop with callbacks that only answer, measured right after "
+        "in the same run (`rfl_msgs_tools.bench.echo_floor`): the bare plant on the same "
+        "deadline loop, a controller that answers at once, a recorder that only notes the "
+        "arrival times. The graph cannot beat it.",
+        "",
+        "| metric | measured | floor | goal | |",
+        "| --- | --- | --- | --- | --- |",
         f"| achieved rate (plant) | {fmt(rt.get('rate_hz'), 6)} Hz "
-        f"({fmt(rate_error)} %) | within {GOALS['rate_error_pct']:g} % | "
+        f"({fmt(rate_error)} %) | {fmt(floor.get('rate_hz'), 6)} Hz | "
+        f"within {GOALS['rate_error_pct']:g} % | "
         f"{verdict(rate_error_abs, GOALS['rate_error_pct'])} |",
         f"| plant period deviation p50 / p99 / max | {fmt(rt.get('period_dev_p50_ms'))} / "
         f"{fmt(rt.get('period_dev_p99_ms'))} / {fmt(rt.get('period_dev_max_ms'))} ms | "
+        f"{_three(floor.get('period_dev_ms'))} ms | "
         f"p99 ≤ {GOALS['period_dev_p99_ms']:g} ms | "
         f"{verdict(rt.get('period_dev_p99_ms'), GOALS['period_dev_p99_ms'])} |",
         f"| round trip p50 / p99 / max | {fmt(rt.get('round_trip_p50_ms'))} / "
         f"{fmt(rt.get('round_trip_p99_ms'))} / {fmt(rt.get('round_trip_max_ms'))} ms | "
+        f"{_three(floor.get('round_trip_ms'))} ms | "
         f"p99 ≤ {GOALS['round_trip_p99_ms']:g} ms | "
         f"{verdict(rt.get('round_trip_p99_ms'), GOALS['round_trip_p99_ms'])} |",
         f"| late commands | {fmt(rt.get('late_pct'))} % (missing "
-        f"{fmt(rt.get('missing_commands'))}) | ≤ {GOALS['late_pct']:g} % | "
-        f"{verdict(rt.get('late_pct'), GOALS['late_pct'])} |",
+        f"{fmt(rt.get('missing_commands'))}) | {fmt(floor.get('late_pct'))} % | "
+        f"≤ {GOALS['late_pct']:g} % | {verdict(rt.get('late_pct'), GOALS['late_pct'])} |",
         f"| controller compute p50 (callback / policy step) | {fmt(rt.get('compute_p50_us'))}"
-        f" / {fmt(rt.get('policy_p50_us'))} µs | ≤ {GOALS['compute_p50_us']:g} µs | "
+        f" / {fmt(rt.get('policy_p50_us'))} µs | | ≤ {GOALS['compute_p50_us']:g} µs | "
         f"{verdict(rt.get('compute_p50_us'), GOALS['compute_p50_us'])} |",
         f"| recorder log times: rate, period deviation p99 | {fmt(rt.get('bag_rate_hz'), 6)} Hz,"
-        f" {fmt(rt.get('bag_period_dev_p99_ms'))} ms | 500 ± 5 Hz, ≤ 0.5 ms | |",
-        f"| /rfl/voltage per sample (bag) | {fmt(rt.get('voltage_per_sample'), 5)} | ≥ 0.98 | |",
+        f" {fmt(rt.get('bag_period_dev_p99_ms'))} ms | "
+        f"{fmt((floor.get('recorder_period_dev_ms') or {}).get('p99'))} ms | "
+        f"≤ {GOALS['recorder_period_dev_p99_ms']:g} ms | "
+        f"{verdict(rt.get('bag_period_dev_p99_ms'), GOALS['recorder_period_dev_p99_ms'])} |",
+        f"| /rfl/voltage per sample (bag) | {fmt(rt.get('voltage_per_sample'), 5)} | | ≥ 0.98 | |",
         "",
     ]
+
+
+def _three(d: dict[str, Any] | None) -> str:
+    """``p50 / p99 / max`` of a summary, ``–`` where there is none."""
+    d = d or {}
+    return f"{fmt(d.get('p50'))} / {fmt(d.get('p99'))} / {fmt(d.get('max'))}"
 
 
 def _compare_section(results: dict[str, Any]) -> list[str]:
@@ -184,9 +202,11 @@ def render_markdown(results: dict[str, Any]) -> str:
 def summary_line(results: dict[str, Any], out_dir: str | Path) -> str:
     """The line ``rfl bench`` prints at the end."""
     rt, ls = results["realtime"], results["lockstep"]
+    floor = (results.get("realtime_floor") or {}).get("round_trip_ms") or {}
     return (
         f"real time: {rt['rate_hz']} Hz, period dev p99 {rt['period_dev_p99_ms']} ms, round trip "
-        f"p99 {rt['round_trip_p99_ms']} ms, late {rt['late_pct']} %; lock-step "
+        f"p99 {rt['round_trip_p99_ms']} ms (floor {floor.get('p99')}), late {rt['late_pct']} %; "
+        "lock-step "
         f"{ls['x_real_time']}x; offline {results['offline'][0]['x_real_time_numpy']}x; "
         f"-> {Path(out_dir) / 'results.json'}"
     )

@@ -7,7 +7,9 @@ One run measures
     (publishing sample k to receiving u(k)), late and missing commands, the controller's compute
     time, and the recorder's view (joint_states log times: rate, period deviation; voltages per
     sample). With ``--compare`` also the loop variants (layout, executor, tick source, QoS,
-    SCHED_FIFO), interleaved round by round so that they see the same machine load;
+    SCHED_FIFO), interleaved round by round so that they see the same machine load; and, in
+    the same run, the floor of these numbers: the graph's shape with callbacks that only
+    answer (:mod:`rfl_msgs_tools.bench.echo_floor`);
 (b) lock-step throughput through the whole graph (plant, reference, controller, recorder), in
     samples per second and x real time;
 (c) offline simulation speed (``simulate_closed_loop``), x real time, numpy evaluator vs
@@ -32,6 +34,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from rfl_msgs_tools.bench.echo_floor import bench_echo_floor
 from rfl_msgs_tools.bench.goals import GOALS
 from rfl_msgs_tools.bench.graph import (
     BENCH_CONTROLLER,
@@ -154,6 +157,9 @@ def run_bench(
         rt = measure_hil(MODE_REALTIME, realtime_s, main, work, "rt")
         results["realtime"] = {"options": main.__dict__, **realtime_row("rfl hil defaults", rt),
                                "stats": rt["stats"], "bag": rt["bag"]}
+        progress(f"(a) the floor: the graph's shape with callbacks that only answer, "
+                 f"{realtime_s:g} s at 500 Hz")
+        results["realtime_floor"] = bench_echo_floor(realtime_s)
         if compare:
             variants = realtime_variants(rt_priority or DEFAULT_RT_PRIORITY, compare_all_fifo)
             rows: dict[str, list[dict[str, Any]]] = {name: [] for name, _ in variants}
