@@ -34,6 +34,10 @@ def square(x: int) -> int:
     return x * x
 
 
+def malloc_trim(_: int) -> str | None:
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_")
+
+
 def fail_first_time(arg: tuple[str, int]) -> int:
     """Fails on its first attempt (leaves a marker file), returns ``x`` on the next."""
     marker, x = arg
@@ -83,6 +87,17 @@ def test_embedded_cluster_equals_serial_keeps_order_and_shuts_down() -> None:
     while any(psutil.pid_exists(p) for p in pids) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not any(psutil.pid_exists(p) for p in pids), "worker processes outlived the run"
+
+
+def test_embedded_workers_keep_glibc_malloc_defaults(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Dask would start them with MALLOC_TRIM_THRESHOLD_=65536 (2x slower batched loop)."""
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    assert run_tasks([0], malloc_trim, workers=1, progress=False) == [None]
+    # a plain LocalCluster does set it: the setting above is what removes it
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address="127.0.0.1:0") as plain:
+        assert run_tasks([0], malloc_trim, scheduler=plain.scheduler_address,
+                         progress=False) == ["65536"]
 
 
 def test_running_cluster_equals_serial_in_task_order(cluster: LocalCluster) -> None:

@@ -49,10 +49,12 @@ class BatchPolicy:
 
     Built from the one reader of the exported graph
     (:func:`~rfl_inverse_controller.policy.onnx_graph.read_layered_graph`). The input
-    normalisation is folded into the first layer, and the layers run on torch where it is
-    installed (its vectorised ``exp`` makes the sigmoid layers several times faster than
-    numpy's on wide batches), else on numpy. The voltages agree with the single-vector
-    evaluator to round-off (about 1e-13 V), not bit for bit.
+    normalisation is folded into the first layer. The layers' products run in numpy (BLAS),
+    their activations in place on torch where it is installed (its vectorised ``exp`` makes
+    the sigmoid layers several times faster than numpy's on wide batches), else in numpy.
+    Measured on a (1024, 16) block of S200: 315 µs against 378 µs with torch's ``addmm`` for the
+    products too. The voltages agree with the single-vector evaluator to round-off (about
+    1e-13 V), not bit for bit.
     """
 
     def __init__(self, onnx_path: str | Path) -> None:
@@ -70,36 +72,27 @@ class BatchPolicy:
         self.activations = tuple(layer.activation for layer in graph.layers)
         self.output_affine = graph.output_affine
         self._torch = _torch()
-        convert = self._torch.from_numpy if self._torch is not None else np.asarray
-        self._weights_t = [convert(np.ascontiguousarray(w.T)) for w in weights]
-        self._biases = [convert(np.ascontiguousarray(b)) for b in biases]
+        self._weights_t = [np.ascontiguousarray(w.T) for w in weights]
+        self._biases = [np.ascontiguousarray(b) for b in biases]
 
     def __call__(self, X: FloatArray) -> FloatArray:
         """Voltages (V), (P,), for a (P, L) block of regressors in the sidecar's units."""
         torch = self._torch
-        if torch is None:
-            h = np.asarray(X, dtype=np.float64)
-            for w, b, act in zip(self._weights_t, self._biases, self.activations):
-                h = h @ w + b
-                if act == "Sigmoid":
+        h = np.asarray(X, dtype=np.float64)
+        for w, b, act in zip(self._weights_t, self._biases, self.activations):
+            h = h @ w
+            h += b
+            if act == "Sigmoid":
+                if torch is not None:
+                    torch.sigmoid_(torch.from_numpy(h))
+                else:
                     with np.errstate(over="ignore"):
                         h = 1.0 / (1.0 + np.exp(-h))
-                elif act == "Tanh":
-                    h = np.tanh(h)
-                elif act == "Relu":
-                    h = np.maximum(h, 0.0)
-            y = h[:, 0]
-        else:
-            h = torch.from_numpy(np.ascontiguousarray(X, dtype=np.float64))
-            for w, b, act in zip(self._weights_t, self._biases, self.activations):
-                h = torch.addmm(b, h, w)
-                if act == "Sigmoid":
-                    h = torch.sigmoid(h)
-                elif act == "Tanh":
-                    h = torch.tanh(h)
-                elif act == "Relu":
-                    h = torch.relu(h)
-            y = h[:, 0].numpy()
+            elif act == "Tanh":
+                np.tanh(h, out=h)
+            elif act == "Relu":
+                np.maximum(h, 0.0, out=h)
+        y = h[:, 0]
         for op, value in self.output_affine:
             y = y * value if op == "Mul" else y + value
         return y

@@ -47,6 +47,13 @@ CONNECT_TIMEOUT_S = 30.0
 #: Where an embedded cluster listens: this host only, on free ports (its scheduler and the
 #: HTTP server that Dask always starts).
 LOCAL_HOST = "127.0.0.1"
+#: The Dask setting an embedded cluster's workers start without. Dask sets glibc's
+#: ``MALLOC_TRIM_THRESHOLD_`` to 64 KiB for its workers, which also fixes glibc's mmap
+#: threshold: every numpy temporary over 128 KiB is then mapped and unmapped afresh. The
+#: batched loop makes a dozen of those per sample (a 1000-plant batch's hidden layers are
+#: 256 KiB), and ran 2x slower in such a worker than in a plain process (measured, 32 s
+#: against 15 s for 1000 plants on variable_periodic_step).
+MALLOC_TRIM_SETTING = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
 #: Characters of a task's ``repr`` that name it when no names are given.
 NAME_CHARS = 60
 
@@ -222,10 +229,12 @@ def _run_on_cluster(tasks: list[T], fn: Callable[[T], R], labels: list[str],
                     workers: int | None, scheduler: str | None, progress: bool, retries: int,
                     desc: str) -> list[R]:
     """The tasks as Dask futures on an embedded local cluster or a running one."""
+    import dask
     from distributed import LocalCluster, as_completed
 
     with contextlib.ExitStack() as stack:
         if workers is not None:
+            stack.enter_context(dask.config.set({MALLOC_TRIM_SETTING: None}))  # None: unset
             cluster = stack.enter_context(LocalCluster(
                 n_workers=int(workers), threads_per_worker=1, processes=True,
                 host=LOCAL_HOST, dashboard_address=f"{LOCAL_HOST}:0",

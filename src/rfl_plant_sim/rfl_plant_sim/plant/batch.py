@@ -278,7 +278,7 @@ class BatchPlant:
         self.non_finite_commands = np.zeros(self.size, dtype=np.int64)
         self.saturated_commands = np.zeros(self.size, dtype=np.int64)
         self._rngs = {int(i): np.random.default_rng(self.plants[i].noise_seed) for i in self._noisy}
-        self._noise = np.empty((self._noisy.size, NOISE_BLOCK, 2))  # plant-major blocks
+        self._noise = np.empty((NOISE_BLOCK, self._noisy.size, 2))  # sample-major
         self._noise_at = NOISE_BLOCK  # drawn at the first measurement
         self._v_line = np.zeros((self.size, self._depth_in))
         if self._depth_meas > 1:  # every slot holds sample 0 until overwritten
@@ -304,11 +304,13 @@ class BatchPlant:
     def _next_noise(self) -> FloatArray:
         if self._noise_at >= NOISE_BLOCK:
             # scale x standard normal is bit for bit what normal(0, scale) draws, in place
-            for block, i in zip(self._noise, self._noisy):
+            for j, i in enumerate(self._noisy):
+                block = np.empty((NOISE_BLOCK, 2))
                 self._rngs[int(i)].standard_normal(out=block)
                 block *= self._noise_scale[int(i)]
+                self._noise[:, j] = block
             self._noise_at = 0
-        draw = self._noise[:, self._noise_at]
+        draw = self._noise[self._noise_at]
         self._noise_at += 1
         return draw
 
