@@ -23,7 +23,7 @@ from rfl_inverse_controller.policy.onnx_export import INPUT_NAME, IR_VERSION, OP
 from rfl_inverse_controller.policy.regressor import PAPER_REGRESSOR
 
 N_IN = len(PAPER_REGRESSOR)
-SHIPPED_MODELS = 10
+SHIPPED_MODELS = 11
 
 
 def _controller(

@@ -101,3 +101,34 @@ def test_margin_projection_needs_a_start() -> None:
     with pytest.raises(SpecializedError, match="margin_projection needs robust.warm_start_from"):
         SpecializedRecipe(robust={**ROBUST, "margin_projection": {"rounds": 1, "weight": 1.0,
                                                                    "samples": 10}})
+
+
+# --- the shipped robust controller ------------------------------------------------------------
+
+
+def test_shipped_r200_is_what_the_shipped_recipe_trains() -> None:
+    from rfl_inverse_controller.policy.exported import models_dir
+    from rfl_inverse_controller.training.specialized_recipe import load_specialized_recipe
+    from rfl_plant_sim.common.files import package_data_dir
+
+    recipe = load_specialized_recipe(package_data_dir("rfl_inverse_controller", "config")
+                                     / "robust.yaml")
+    side = json.loads((models_dir() / "R200.json").read_text())
+    assert recipe.name == "R200" and side["kind"] == "mlp_specialized"
+    assert side["training"]["recipe"] == json.loads(json.dumps(recipe.to_dict()))
+    assert side["training"]["preview_samples"] == 200
+
+
+def test_shipped_r200_holds_on_every_corner_with_its_margins() -> None:
+    """What chose R200's round, recomputed from the shipped ONNX: every corner run of U meets
+    the criteria, and the nominal loop keeps 6 dB / 45 deg at every level of the recipe.
+    """
+    from rfl_inverse_controller.policy.exported import load_policy
+    from rfl_inverse_controller.training.robust import margin_check, robust_score
+
+    policy = load_policy("R200")
+    over = robust_score(policy, policy.regressor, MODEL, load_profile("uncertain").corners())
+    assert over["criteria_met"] == over["runs"] == 48
+    assert over["plateaus_in_goal"] >= 296  # P50's count on the same corners
+    margins = margin_check(policy, policy.regressor, MODEL, [-20, -10, 0, 10, 20])
+    assert margins["meets"] and margins["gain_margin_db"] > 20.0

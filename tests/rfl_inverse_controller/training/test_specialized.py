@@ -235,8 +235,14 @@ def test_adam_stages_take_their_steps_per_round_and_lower_the_loss(tmp_path: Pat
         lbfgs={"max_iter": 4, "history": 10,
                "stages": [{"rounds": 3, "adam": {"steps": 4, "lr": 1e-3}}]})
     assert recipe.stages()[0]["adam"] == {"steps": 4, "lr": 1e-3}
-    path = train_specialized(MODEL, tmp_path, recipe, evaluate=False)
+    path = train_specialized(MODEL, tmp_path, recipe, evaluate=False,
+                             rounds_dir=tmp_path / "rounds")
     log = [json.loads(line) for line in (tmp_path / "Sadam.log.jsonl").read_text().splitlines()]
+    # every round's network is kept; the last round's is the one it trained last
+    kept = sorted(p.name for p in (tmp_path / "rounds").glob("*.onnx"))
+    assert kept == ["Sadam_r01.onnx", "Sadam_r02.onnx", "Sadam_r03.onnx"]
+    assert load_policy(str(tmp_path / "rounds" / "Sadam_r03.json")).regressor == \
+        specialized_spec((0, 25))
     assert [e["round"] for e in log] == [1, 2, 3]
     # each round reports the loss before its last step: Adam lowers it round by round
     assert log[0]["loss"] > log[1]["loss"] > log[2]["loss"]

@@ -15,8 +15,9 @@ plant model in torch.
    the mean squared voltage error.
 2. **Closed-loop training** (:func:`rollout`, :func:`closed_loop_loss`): a fixed set of step
    episodes (:func:`step_episodes`), each starting at rest on r0 with the equilibrium voltage,
-   r0 held ``pre_s`` then r1 for ``post_s``; L-BFGS on a loss made of the IAE and squared hinge
-   penalties on what the goal measures: outside ``band_margin`` x the ±2 % band after
+   r0 held ``pre_s`` then r1 for ``post_s``; L-BFGS (or, per stage, Adam) on a loss made of
+   the IAE and squared hinge penalties on what the goal measures: outside ``band_margin`` x
+   the ±2 % band after
    ``settle_after_s``, leaving ``band_margin`` x ``band_before_deg`` of r0 before the step (the
    previous plateau must stay settled), overshoot beyond ``overshoot_free_pct``, and the mean
    error of the last second. The plant's saturation is a hard clamp in the rollout. For the
@@ -129,8 +130,12 @@ def train_specialized(
     progress: Callable[[str], None] | None = None,
     evaluate: bool = True,
     num_threads: int = 1,
+    rounds_dir: str | Path | None = None,
 ) -> Path:
     """Warm-start, train in closed loop and write ``DIR/NAME.onnx``, ``.json``, ``.log.jsonl``.
+
+    With ``rounds_dir`` every round's network is exported there too, as ``NAME_rNN.onnx`` and
+    its sidecar: the trained family, e.g. for a front between nominal and robust settling.
 
     With the default ``num_threads=1`` a run is bit-for-bit repeatable: the shipped recipe
     reproduces the shipped ``S200.onnx`` byte for byte (measured); more torch threads change
@@ -284,6 +289,8 @@ def train_specialized(
                     opt = new_optimizer()  # the line search stalled: drop the history
                 previous = value
                 weights = net.weights()
+                if rounds_dir is not None:
+                    _as_policy(weights, spec, Path(rounds_dir), f"{name}_r{i:02d}")
                 entry: dict[str, Any] = {"round": i, "stage": stage_index + 1, "loss": value,
                                          **{k: v for k, v in last.items() if k != "total"},
                                          "wall_s": round(time.perf_counter() - start, 1)}
@@ -313,9 +320,11 @@ def train_specialized(
     metrics: dict[str, Any] = {}
     if evaluate and runs is not None:
         metrics = {**goal_metrics_record(runs), **extra}
-    algorithm = ("warm start by imitation of the teacher (Adam, L-BFGS), then L-BFGS on a "
-                 "closed-loop loss by back-propagation through time through the plant model in "
-                 "torch (float64)")
+    optimisers = " then ".join(dict.fromkeys("Adam" if st["adam"] else "L-BFGS"
+                                             for st in stages))
+    algorithm = ("warm start by imitation of the teacher (Adam, L-BFGS), then "
+                 f"{optimisers} on a closed-loop loss by back-propagation through time through "
+                 "the plant model in torch (float64)")
     description = (f"Neural inverse controller with {lead} samples ({lead * dt:g} s) of "
                    "reference preview, trained in closed loop through the plant model "
                    "(specialized inverse learning) from a warm start on the preview inverse "
@@ -324,7 +333,8 @@ def train_specialized(
         start_from = robust.get("warm_start_from")
         algorithm = ((f"warm start from the weights of {start_from}" if start_from else
                       "warm start by imitation of the teacher (Adam, L-BFGS)")
-                     + ", then L-BFGS by back-propagation through time on the closed-loop loss "
+                     + f", then {optimisers} by back-propagation through time on the "
+                     "closed-loop loss "
                      f"over the nominal plant and plants of the profile {robust['profile']} "
                      "(drawn and corners), plus a bound on the nominal loop's distance to -1 "
                      "(docs/robustness.md)")
@@ -360,6 +370,7 @@ def _as_policy(weights: MlpWeights, spec: RegressorSpec, out_dir: Path, name: st
     """The exported form of ``weights`` (ONNX + sidecar in ``out_dir``), loaded as a policy."""
     from rfl_inverse_controller.policy.exported import OnnxPolicy
 
+    out_dir.mkdir(parents=True, exist_ok=True)
     export_onnx(weights, out_dir / f"{name}.onnx", name=name)
     side = Sidecar(name=name, kind=CLOSED_LOOP_KIND, onnx_file=f"{name}.onnx", regressor=spec)
     return OnnxPolicy(write_sidecar(side, out_dir / f"{name}.json"))

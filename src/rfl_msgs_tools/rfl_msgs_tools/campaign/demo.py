@@ -1,7 +1,7 @@
 """``make demo``: the campaign over the shipped default controllers with their evaluation over
 uncertain plants, the robustness sweeps of the same controllers, and the HTML report of all.
 
-The defaults are ``lqr``, the paper's ``C5`` and the best working neural controller shipped;
+The defaults are ``lqr``, the paper's ``C5`` and the working neural controllers shipped;
 names that are not shipped are skipped with a note.
 """
 
@@ -19,8 +19,9 @@ from rfl_reference.scenarios import PAPER_SCENARIOS
 
 __all__ = ["DEFAULT_CONTROLLERS", "run_demo"]
 
-#: What `make demo` runs: the baseline, the paper's selected model, the two working neural ones.
-DEFAULT_CONTROLLERS = ("lqr", "C5", "P50", "S200")
+#: What `make demo` runs: the baseline, the paper's selected model, the working neural ones
+#: (the fastest nominally, S200, and the robust one, R200).
+DEFAULT_CONTROLLERS = ("lqr", "C5", "P50", "S200", "R200")
 
 
 def run_demo(

@@ -69,6 +69,9 @@ def add_parser(sub: Any) -> None:
                         "or robust (R200, over the uncertain plant profile)")
     p.add_argument("--model", default=None, help="plant model file (default: the recipe's)")
     p.add_argument("--out", default=None, help="folder (default: the shipped models folder)")
+    p.add_argument("--keep-rounds", default=None, metavar="DIR",
+                   help="also export every round's network to DIR (NAME_rNN.onnx + .json), "
+                        "e.g. to put the trained family on a front")
     p.set_defaults(func=_cmd_specialized)
 
 
@@ -149,7 +152,8 @@ def _cmd_specialized(args: argparse.Namespace) -> int:
     recipe = load_specialized_recipe(config)
     model = load_model_file(args.model or recipe.model_file or paper_model_path())
     path = train_specialized(model, args.out or models_dir(), recipe,
-                             progress=lambda line: print(line, flush=True))
+                             progress=lambda line: print(line, flush=True),
+                             rounds_dir=args.keep_rounds)
     side = json.loads(path.read_text())
     checks = side["metrics"]["goal_check"]
     worst = {k: v["settling_time_s"] for k, v in side["metrics"]["scenarios"].items()}
