@@ -8,7 +8,9 @@ those demands:
 
 - **the LQR family**: the shipped LQR recipe with the weight on θ scaled (``--q-theta``), from
   sluggish to aggressive, each designed and exported as the shipped one is;
-- **P50** and **S200**, the shipped neural controllers.
+- **the shipped neural controllers** (``--controllers``, default P50, S200, R200);
+- optionally **a trained family** (``--family DIR``): every round of a closed-loop training
+  run, as ``rfl train-specialized --keep-rounds DIR`` exports them.
 
 For each: the nominal slowest plateau over the three scenarios (the nominal goal: ≤ 2.0 s),
 over ``--plants`` plants drawn from ``uncertain`` (plant i = ``--profile-seed i``) plus U's 16
@@ -17,7 +19,8 @@ meeting the criteria on all scenarios, and the nominal gain and phase margins. A
 the batched offline loop (equal to the lock-step graph to 1e-9).
 
 Writes ``bench/results/robust_front.json``, ``docs/robustness_front.md`` and
-``docs/figures/robust_front.png``. ``python bench/robust_front.py [--plants 200]``.
+``docs/figures/robust_front.png``. ``python bench/robust_front.py [--plants 200]
+[--family DIR]``.
 """
 
 from __future__ import annotations
@@ -102,8 +105,14 @@ def plot(rows: list[dict], path: Path) -> None:
         ax.annotate(r["controller"].removeprefix("lqr_q").replace("p", ".") + "×",
                     (r["nominal_slowest_plateau_s"], r["in_robust_goal_pct"]),
                     textcoords="offset points", xytext=(4, 4), fontsize=8)
+    trained = [r for r in rows if r.get("family") and r["nominal_slowest_plateau_s"]]
+    if trained:
+        ax.plot([r["nominal_slowest_plateau_s"] for r in trained],
+                [r["in_robust_goal_pct"] for r in trained], ".:", color="purple",
+                label="robust training, round by round")
     for r in rows:
-        if not r["controller"].startswith("lqr_q") and r["nominal_slowest_plateau_s"]:
+        if not r["controller"].startswith("lqr_q") and not r.get("family") \
+                and r["nominal_slowest_plateau_s"]:
             ax.plot(r["nominal_slowest_plateau_s"], r["in_robust_goal_pct"], "s",
                     label=r["controller"])
     ax.axvline(2.0, color="grey", ls="--", lw=0.8)
@@ -159,6 +168,9 @@ def render(result: dict, out: Path, figure: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--plants", type=int, default=200)
+    parser.add_argument("--controllers", nargs="+", default=["P50", "S200", "R200"])
+    parser.add_argument("--family", default=None, metavar="DIR",
+                        help="sidecars of a trained family (rfl train-specialized --keep-rounds)")
     parser.add_argument("--out", default=str(ROOT / "bench" / "results" / "robust_front.json"))
     args = parser.parse_args(argv)
     from tqdm import tqdm
@@ -170,9 +182,12 @@ def main(argv: list[str] | None = None) -> int:
     model = load_model_file(paper_model_path())
     plants = sample_plants(load_profile("uncertain"), args.plants, seed=0)
     work = Path(tempfile.mkdtemp(prefix="rfl_front_"))
-    controllers = [lqr_member(s, work) for s in Q_THETA_SCALES] + ["P50", "S200"]
+    controllers = [lqr_member(s, work) for s in Q_THETA_SCALES] + list(args.controllers)
+    family = sorted(str(p) for p in Path(args.family).glob("*.json")) if args.family else []
     started = time.perf_counter()
     rows = [evaluate(c, plants, model) for c in tqdm(controllers, desc="controllers")]
+    rows += [{**evaluate(c, plants, model), "family": True}
+             for c in tqdm(family, desc="trained family")]
     result = {"benchmark": "robust_front", "plants": args.plants,
               "corners": len(plants.profiles) - plants.sampled, "q_theta_scales": Q_THETA_SCALES,
               "wall_s": round(time.perf_counter() - started, 1), "rows": rows}
