@@ -2,7 +2,7 @@
 
 One run measures
 
-(a) real time: ``rfl hil --mode realtime`` for 30 s at 500 Hz through the graph: achieved rate,
+(a) real time: ``rfl hil --mode realtime`` for 60 s at 500 Hz through the graph: achieved rate,
     the plant's period deviation and deadline lateness, round trip plant -> controller -> plant
     (publishing sample k to receiving u(k)), late and missing commands, the controller's compute
     time, and the recorder's view (joint_states log times: rate, period deviation; voltages per
@@ -55,7 +55,7 @@ __all__ = ["run_bench"]
 #: Default settings of a run (also the ``rfl bench`` defaults).
 DEFAULT_OUT_DIR = "bench"
 DEFAULT_DOCS = "docs/benchmarks.md"
-DEFAULT_REALTIME_S = 30.0
+DEFAULT_REALTIME_S = 60.0
 DEFAULT_LOCKSTEP_S = 20.0
 DEFAULT_ROUNDS = 3
 DEFAULT_COMPARE_S = 10.0
