@@ -24,7 +24,7 @@ from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
 from rfl_reference.scenarios import load_scenario, seconds_to_ns
 from rfl_reference.tracking.metrics import RunMetrics, compute_metrics
 
-__all__ = ["SIGNALS", "scenario_metrics", "simulate_batch"]
+__all__ = ["scenario_metrics", "simulate_batch"]
 
 FloatArray = NDArray[np.float64]
 
@@ -32,7 +32,7 @@ FloatArray = NDArray[np.float64]
 #: Loops whose records :func:`scenario_metrics` turns loop-major at a time (bounds the copy).
 METRICS_BLOCK = 64
 #: The signals a closed loop records, per sample, in :class:`RunRecord`'s order.
-SIGNALS = ("theta", "alpha", "theta_rate", "alpha_rate", "u_prev", "command")
+_SIGNALS = ("theta", "alpha", "theta_rate", "alpha_rate", "u_prev", "command")
 
 
 def simulate_batch(
@@ -64,11 +64,11 @@ def simulate_batch(
         Called with the number of samples done, every few thousand samples.
     """
     ref = _reference(reference_deg, plant.size, samples, spec.max_lead)
-    out = _run(plant, policy, spec, ref, samples, delay_samples, progress, SIGNALS)
+    out = _run(plant, policy, spec, ref, samples, delay_samples, progress, _SIGNALS)
     # sample-major while stepping (each sample writes one contiguous row), loop-major here
-    rows = {name: np.ascontiguousarray(out[name].T) for name in SIGNALS}
+    rows = {name: np.ascontiguousarray(out[name].T) for name in _SIGNALS}
     return RunRecord(
-        t_s=np.arange(samples) * (seconds_to_ns(plant.dt) / 1e9),
+        t_s=_sample_times(samples, plant.dt),
         theta_deg=rows["theta"],
         alpha_deg=rows["alpha"],
         theta_rate_deg_s=rows["theta_rate"],
@@ -78,6 +78,11 @@ def simulate_batch(
         ref_deg=ref[:, :samples],
         meta={"source": "offline-batch"},
     )
+
+
+def _sample_times(samples: int, dt_s: float) -> FloatArray:
+    """t(k) = k dt of ``samples`` samples, s, from the whole-nanosecond period."""
+    return np.arange(samples) * (seconds_to_ns(dt_s) / 1e9)
 
 
 def _reference(reference_deg: FloatArray, size: int, samples: int, lead: int) -> FloatArray:
@@ -169,7 +174,7 @@ def scenario_metrics(policy: BatchPolicy, spec: RegressorSpec, plants: Sequence[
     # only what the metrics read: a third of simulate_batch's memory
     out = _run(plant, policy, spec, _reference(ref, plant.size, samples, spec.max_lead),
                samples, 0, None, ("theta", "alpha"))
-    t_s = np.arange(samples) * (seconds_to_ns(dt_s) / 1e9)
+    t_s = _sample_times(samples, dt_s)
     metrics: list[RunMetrics] = []
     for start in range(0, plant.size, METRICS_BLOCK):  # loop-major rows, a block at a time
         theta = np.ascontiguousarray(out["theta"][:, start : start + METRICS_BLOCK].T)

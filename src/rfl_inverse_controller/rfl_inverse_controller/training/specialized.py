@@ -17,13 +17,13 @@ plant model in torch.
    episodes (:func:`step_episodes`), each starting at rest on r0 with the equilibrium voltage,
    r0 held ``pre_s`` then r1 for ``post_s``; L-BFGS (or, per stage, Adam) on a loss made of
    the IAE and squared hinge penalties on what the goal measures: outside ``band_margin`` x
-   the ±2 % band after
-   ``settle_after_s``, leaving ``band_margin`` x ``band_before_deg`` of r0 before the step (the
-   previous plateau must stay settled), overshoot beyond ``overshoot_free_pct``, and the mean
-   error of the last second. The plant's saturation is a hard clamp in the rollout. For the
-   first stage 5 % of the gradient passes a saturated sample (a saturated command still
-   learns which way to move); after that the gradient is the true one (0 while saturated), so
-   the line search sees the loss it gets. Later stages may tighten the loss (``lbfgs.stages``).
+   the ±2 % band after ``settle_after_s``, leaving ``band_margin`` x ``band_before_deg`` of r0
+   before the step (the previous plateau must stay settled), overshoot beyond
+   ``overshoot_free_pct``, and the mean error of the last second. The plant's saturation is a
+   hard clamp in the rollout. For the first stage 5 % of the gradient passes a saturated
+   sample (a saturated command still learns which way to move); after that the gradient is
+   the true one (0 while saturated), so the line search sees the loss it gets. Later stages
+   may tighten the loss (``lbfgs.stages``).
    Each round's network is exported and scored on the three scenarios; the round with the
    most goal points, then the shortest slowest settling, is kept.
 

@@ -33,6 +33,7 @@ __all__ = [
     "MonteCarloChunk",
     "MonteCarloPlants",
     "MonteCarloResult",
+    "even_chunk",
     "run_chunk",
     "run_monte_carlo",
     "sample_plants",
