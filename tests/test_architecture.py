@@ -53,6 +53,7 @@ IMPORT_TO_ROSDEP: dict[str, str | None] = {
     "onnxruntime": "python3-onnxruntime-pip",
     "rosbags": "python3-rosbags-pip",
     # no rosdep key: install with pip (requirements.txt pins it)
+    "dask": None,
     "distributed": None,
     "foxglove": None,
     "mcap": None,
