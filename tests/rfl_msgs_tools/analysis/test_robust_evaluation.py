@@ -78,10 +78,11 @@ def test_worst_plant_replays_and_margins_are_cross_checked(evaluation) -> None:
 
 
 def test_robust_best_neural_follows_the_robust_goal() -> None:
-    def summary(met: bool, rate: float, fraction: float, iae: float) -> dict:
+    def summary(met: bool, rate: float, fraction: float, iae: float,
+                worst: float | None = 2.6) -> dict:
         scen = {"step": {"criteria_pass_rate": rate, "iae": {"median": iae}}}
         return {"robust_goal": {"met": met, "worst_scenario_fraction": fraction},
-                "scenarios": scen}
+                "scenarios": scen, "worst_plant": {"slowest_plateau_s": worst}}
 
     kinds = {"A": "mlp_specialized", "B": "mlp_specialized", "lqr": "lqr"}
     record = {"controllers": {"A": summary(True, 1.0, 1.0, 20.0),
@@ -93,3 +94,9 @@ def test_robust_best_neural_follows_the_robust_goal() -> None:
     record["controllers"]["A"] = summary(False, 0.8, 0.99, 5.0)
     best, rule = _robust_best_neural(record, kinds)
     assert best == "B" and "no neural controller meets" in rule
+    # a tie on both shares: the faster worst plant, and a plateau that never settles is slowest
+    record["controllers"]["A"] = summary(False, 0.9, 0.95, 5.0, worst=2.55)
+    record["controllers"]["B"] = summary(False, 0.9, 0.95, 5.0, worst=2.57)
+    assert _robust_best_neural(record, kinds)[0] == "A"
+    record["controllers"]["A"] = summary(False, 0.9, 0.95, 5.0, worst=None)
+    assert _robust_best_neural(record, kinds)[0] == "B"

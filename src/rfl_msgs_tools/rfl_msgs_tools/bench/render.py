@@ -61,7 +61,9 @@ def _realtime_section(results: dict[str, Any]) -> list[str]:
         "The floor is the same loop with callbacks that only answer, measured right after "
         "in the same run (`rfl_msgs_tools.bench.echo_floor`): the bare plant on the same "
         "deadline loop, a controller that answers at once, a recorder that only notes the "
-        "arrival times. The graph cannot beat it.",
+        "arrival times. The graph's round trip, late commands and recorder timing cannot "
+        "beat the floor's. The period deviation is the same deadline loop in both, so there "
+        "the two differ by the host's noise only.",
         "",
         "| metric | measured | floor | goal | |",
         "| --- | --- | --- | --- | --- |",

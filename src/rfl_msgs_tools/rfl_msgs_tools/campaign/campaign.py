@@ -22,6 +22,7 @@ no table is written, and ``rfl campaign`` exits 130.
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -142,15 +143,17 @@ def _robust_best_neural(record: Mapping[str, Any],
         return best, ("among neural controllers meeting the robust goal over the profile, the "
                       "lowest median IAE")
 
-    def rank(c: str) -> tuple[float, float]:
+    def rank(c: str) -> tuple[float, float, float]:
         scen = neural[c]["scenarios"].values()
+        worst = (neural[c].get("worst_plant") or {}).get("slowest_plateau_s")
         return (min(d["criteria_pass_rate"] for d in scen),
-                neural[c]["robust_goal"]["worst_scenario_fraction"])
+                neural[c]["robust_goal"]["worst_scenario_fraction"],
+                -math.inf if worst is None else -float(worst))  # None: a plateau never settles
 
     best = max(neural, key=rank)
     return best, ("no neural controller meets the robust goal over the profile: the highest "
                   "worst-scenario criteria pass rate, then the most plants within the robust "
-                  "goal")
+                  "goal, then the fastest worst plant")
 
 
 def _robust_evaluation(out: Path, controllers: Sequence[str], kinds: Mapping[str, str],
