@@ -173,8 +173,8 @@ def run_monte_carlo(
     if chunk < 1:
         raise RobustnessError(f"chunk must be >= 1, got {chunk}")
     sidecar = load_policy(controller).sidecar  # a bad controller fails before any task
-    for name in scenarios:
-        load_scenario(name)
+    # every scenario loads (a bad name fails here, before any task), and its length orders them
+    samples = {name: load_scenario(name).sample_count(model.dt) for name in scenarios}
     size = even_chunk(len(plants), chunk)
     tasks = [
         MonteCarloChunk(controller, name, model, plants.profiles[start : start + size],
@@ -183,7 +183,6 @@ def run_monte_carlo(
         for start in range(0, len(plants), size)
     ]
     # the longest first: the workers then finish together (longest-processing-time order)
-    samples = {name: load_scenario(name).sample_count(model.dt) for name in scenarios}
     order = sorted(range(len(tasks)),
                    key=lambda i: -samples[tasks[i].scenario] * len(tasks[i].profiles))
     results = run_tasks([tasks[i] for i in order], run_chunk, workers=workers,
