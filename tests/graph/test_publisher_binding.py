@@ -112,6 +112,25 @@ def _run_with_intruder(topic: str, args: list[str], timeout_s: float,
     return result, intruder
 
 
+def _refused_at_start(last: str, topic: str) -> bool:
+    """Whether ``last`` is the refusal of a run that sees a second publisher on ``topic`` as it
+    starts (the graph may list a node before its name: "a node not named yet" stands for it).
+    """
+    return (last.startswith(f"rfl: error: 2 publishers on {topic} (")
+            and ("/rfl_intruder" in last or "a node not named yet" in last)
+            and last.endswith("): a run takes the commands of one controller; stop the "
+                              "other or use another ROS_DOMAIN_ID"))
+
+
+def _refused_mid_run(last: str, topic: str) -> bool:
+    """Whether ``last`` is the refusal of a lock-step run that meets a second publisher's
+    message on ``topic`` (named once the graph knows its node).
+    """
+    return (last.startswith("rfl: error: lock-step needs exactly one ")
+            and topic in last and " gid 01." in last and "run stopped" in last
+            and ("(node " not in last or "(node /rfl_intruder)" in last))
+
+
 @pytest.mark.parametrize("layout", ["single", "multi"])
 @pytest.mark.parametrize("topic", ["/rfl/voltage", "/rfl/reference"])
 def test_a_second_publisher_stops_a_lockstep_run(tmp_path, localhost, topic, layout):
@@ -122,9 +141,9 @@ def test_a_second_publisher_stops_a_lockstep_run(tmp_path, localhost, topic, lay
     assert result.returncode == EXIT_BAD_INPUT, result.stderr[-3000:]
     assert "Traceback" not in result.stderr
     last = result.stderr.strip().splitlines()[-1]
-    assert last.startswith("rfl: error: lock-step needs exactly one "), last
-    assert topic in last and " gid 01." in last and "run stopped" in last, last
-    assert "(node " not in last or "(node /rfl_intruder)" in last, last  # once the graph knows
+    # Two refusals are correct: the intruder's first message stops the run, or (on a loaded
+    # machine, where the run's start checks come late) the start checks see its publisher.
+    assert _refused_mid_run(last, topic) or _refused_at_start(last, topic), last
     samples = bag_info(bag).topics["/rfl/joint_states"]["count"]  # closed and readable
     assert 0 < samples < 30_000  # stopped long before the 60 s
     run = read_run(bag)
@@ -138,14 +157,10 @@ def test_a_run_does_not_start_beside_a_second_commanding_node(tmp_path, localhos
         "/rfl/voltage", ["--layout", layout, "--out", bag], 60, from_start=True)
     assert result.returncode == EXIT_BAD_INPUT, result.stderr[-3000:]
     last = result.stderr.strip().splitlines()[-1]
-    # The graph may list a node before its name: "a node not named yet" stands for it.
-    refused = (last.startswith("rfl: error: 2 publishers on /rfl/voltage (")
-               and ("/rfl_intruder" in last or "a node not named yet" in last)
-               and last.endswith("): a run takes the commands of one controller; stop the "
-                                 "other or use another ROS_DOMAIN_ID"))
+    refused = _refused_at_start(last, "/rfl/voltage")
     # Discovery may show the intruder only after the start (it then commands mid-run): the
     # run stops at its first command instead, as in the test above.
-    assert refused or last.startswith("rfl: error: lock-step needs exactly one "), last
+    assert refused or _refused_mid_run(last, "/rfl/voltage"), last
     if refused:
         assert intruder.sent == 0  # the run never started
 
