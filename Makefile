@@ -4,9 +4,6 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.rfl-installed
 PACKAGES := src/rfl_plant_sim src/rfl_reference src/rfl_inverse_controller src/rfl_msgs_tools
-# Keep DDS discovery on this host and on a domain of its own.
-export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
-export ROS_DOMAIN_ID ?= $(shell shuf -i 20-200 -n 1)
 
 .PHONY: setup demo test bench clean
 

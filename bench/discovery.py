@@ -30,7 +30,8 @@ import sys
 import time
 from pathlib import Path
 
-from rfl_msgs_tools.bench.ros_env import LOCAL_DISCOVERY, random_domain_id
+from rfl_plant_sim.common.ros_domain import claim_domain
+from rfl_plant_sim.common.ros_env import LOCALHOST, RANGE_VARIABLE
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "bench" / "results" / "discovery.json"
@@ -76,7 +77,8 @@ def probe(name: str, names: list[str], delay_s: float, duration_s: float) -> Non
 def trial(n: int, stagger_s: float, duration_s: float, profile: str | None) -> float:
     """One trial: the worst pair's lag, s (``duration_s`` when a pair never connected)."""
     names = [chr(ord("a") + i) for i in range(n)]
-    env = {**os.environ, "ROS_DOMAIN_ID": str(random_domain_id()), **LOCAL_DISCOVERY}
+    claim = claim_domain(None)  # a free domain of this host, held for the trial
+    env = {**os.environ, "ROS_DOMAIN_ID": str(claim.domain), RANGE_VARIABLE: LOCALHOST}
     env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
     if profile:
         env["FASTDDS_DEFAULT_PROFILES_FILE"] = profile
@@ -89,6 +91,7 @@ def trial(n: int, stagger_s: float, duration_s: float, profile: str | None) -> f
         for name in names
     ]
     reports = [json.loads(p.communicate()[0]) for p in procs]
+    claim.release()
     ready = {r["name"]: r["ready"] for r in reports}
     worst = 0.0
     for r in reports:

@@ -310,10 +310,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--doc", default=str(ROOT / "docs" / "benchmarks_lockstep.md"))
     args = parser.parse_args(argv)
     from rfl_msgs_tools.bench.machine import matmul_gflops
-    from rfl_msgs_tools.bench.ros_env import LOCAL_DISCOVERY, random_domain_id
+    from rfl_plant_sim.common.ros_env import claim_process_environment
 
-    os.environ.setdefault("ROS_DOMAIN_ID", str(random_domain_id()))
-    os.environ.update(LOCAL_DISCOVERY)
+    claim_process_environment()  # a free domain of this host unless ROS_DOMAIN_ID is set
     samples = int(round(args.seconds / DT_S))
     work = Path(tempfile.mkdtemp(prefix="rfl_lockstep_profile_"))
     load_start = os.getloadavg()

@@ -37,9 +37,9 @@ import threading
 import time
 from pathlib import Path
 
-from rfl_msgs_tools.bench.ros_env import LOCAL_DISCOVERY, random_domain_id
 from rfl_msgs_tools.hil.children import stop_child
 from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_OK
+from rfl_plant_sim.common.ros_env import claim_process_environment
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
@@ -135,9 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out) if args.out else ROOT / "bench" / "results" / f"soak_{stamp}.json"
     workdir = Path(tempfile.mkdtemp(prefix="rfl_soak_"))
     bag = workdir / "bag"
-    env = {**os.environ, "PYTHONUNBUFFERED": "1",
-           "ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID", str(random_domain_id())),
-           **LOCAL_DISCOVERY}
+    claim_process_environment()  # a free domain of this host unless ROS_DOMAIN_ID is set
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
     def node(exe: str, *params: str) -> list[str]:
         return [str(BIN / exe), "--ros-args", *[a for p in params for a in ("-p", p)]]

@@ -1,15 +1,20 @@
-"""Test-wide set-up: every run gets its own ROS 2 domain and keeps discovery on this host."""
+"""Test-wide set-up: the run gets a free ROS 2 domain of this host and keeps discovery on it."""
 
 from __future__ import annotations
 
 import os
-import random
 
 import pytest
 
-# Before any rclpy import: a random domain per test run so parallel runs do not mix.
-os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(20, 200))
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# Before any rclpy import: a domain that no other ROS 2 program of this host uses (the lock
+# files and the port probe `rfl hil` uses), held by this process for the whole run, so that
+# test runs side by side (pytest-xdist's workers among them) and other ROS 2 work on the host
+# never meet. A domain set in the caller's shell is not the tests' to use.
+from rfl_plant_sim.common.ros_env import claim_process_environment  # noqa: E402
+
+os.environ.pop("ROS_DOMAIN_ID", None)
+os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+SESSION_ROS = claim_process_environment()
 
 # The nodes' Fast DDS discovery profile, for the test process's own participants and the node
 # processes it starts (the node mains set it too; docs/discovery.md).

@@ -9,7 +9,6 @@ from rfl_msgs_tools.bench.graph import realtime_row, realtime_variants
 from rfl_msgs_tools.bench.medians import median, median_row
 from rfl_msgs_tools.bench.offline import bench_platform, paper_period_s
 from rfl_msgs_tools.bench.render import fmt, render_markdown, summary_line, verdict
-from rfl_msgs_tools.bench.ros_env import DOMAIN_RANGE, random_domain_id
 from rfl_msgs_tools.hil.options import LAYOUT_MULTI
 
 
@@ -68,8 +67,7 @@ def test_variants() -> None:
     assert all(opts.rt_priority == 50 for _, opts in realtime_variants(50, all_fifo=True))
 
 
-def test_platform_baseline_and_domain() -> None:
+def test_platform_baseline() -> None:
     result = bench_platform(0.05)
     assert result["periods"] > 0 and result["period_dev_ms"]["n"] == result["periods"]
     assert paper_period_s() > 0
-    assert DOMAIN_RANGE[0] <= random_domain_id() <= DOMAIN_RANGE[1]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import socket
@@ -17,13 +18,17 @@ from rfl_plant_sim.common.ros_domain import (
     RosDomainError,
     claim_domain,
     domain_lock_path,
+    is_ancestor,
     participants_on,
     requested_domain,
     runtime_dir,
 )
 
-#: Domains these tests pick from: high, away from the random 20-200 of the graph tests.
+#: Domains these tests pick from: high, away from the 50-101 that launchers and the graph
+#: tests pick from.
 CANDIDATES = range(225, 229)
+#: They bind and probe these domains' ports of the host: one worker runs them all, in turn.
+pytestmark = pytest.mark.xdist_group("ros_domain_ports")
 
 
 @pytest.fixture
@@ -118,6 +123,34 @@ def test_a_domain_locked_by_another_process_is_skipped_or_named(environ) -> None
     again = claim_domain(free[0], free, environ)
     assert again.lock is not None and again.holder is None
     again.release()
+
+
+def test_a_domain_its_caller_claimed_is_the_runs_own(environ, tmp_path) -> None:
+    """A launcher told a domain that an ancestor holds (a test, a campaign) is on it alone; one
+    held by an unrelated process is still named as another launcher's.
+    """
+    free = _free(CANDIDATES)
+    if not free:
+        pytest.skip(f"domains {CANDIDATES} are in use on this host")
+    caller = claim_domain(None, free, environ)
+    script = tmp_path / "child.py"
+    script.write_text(
+        "import json, sys\n"
+        "from rfl_plant_sim.common.ros_domain import claim_domain\n"
+        f"claim = claim_domain({caller.domain}, environ={dict(environ)!r})\n"
+        "print(json.dumps([claim.by_caller, claim.holder, claim.lock is None]))\n")
+    try:
+        # a grandchild, through a shell: the whole line of ancestors counts
+        out = subprocess.run(["sh", "-c", f"{sys.executable} {script}"], capture_output=True,
+                             text=True, check=True).stdout
+        assert json.loads(out) == [True, os.getpid(), True]
+        assert not is_ancestor(os.getpid())  # this process is not its own ancestor
+        assert is_ancestor(os.getppid())
+        stranger = subprocess.Popen(["true"])
+        assert not is_ancestor(stranger.pid)
+        stranger.wait()
+    finally:
+        caller.release()
 
 
 def test_no_free_domain_is_one_line(environ) -> None:

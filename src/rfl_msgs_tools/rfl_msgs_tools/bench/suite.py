@@ -46,9 +46,9 @@ from rfl_msgs_tools.bench.machine import load_average, machine_info
 from rfl_msgs_tools.bench.medians import median, median_row
 from rfl_msgs_tools.bench.offline import bench_inference, bench_offline, bench_platform
 from rfl_msgs_tools.bench.render import render_markdown
-from rfl_msgs_tools.bench.ros_env import ensure_ros_env
 from rfl_msgs_tools.hil.options import MODE_LOCKSTEP, MODE_REALTIME, LoopOptions
 from rfl_plant_sim.common.realtime import DEFAULT_RT_PRIORITY
+from rfl_plant_sim.common.ros_env import claim_process_environment
 
 __all__ = ["run_bench"]
 
@@ -116,7 +116,8 @@ def run_bench(
     progress
         Called with a line per step.
     """
-    ensure_ros_env()
+    # a free domain of this host for the graphs the bench runs, held until the process ends
+    claim_process_environment()
     from rfl_plant_sim.common.realtime import (
         current_scheduling,
         restore_scheduling,

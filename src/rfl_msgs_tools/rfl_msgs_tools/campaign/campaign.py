@@ -231,8 +231,8 @@ def _runs_as_tasks(
 ) -> list[HilSummary]:
     """Every pair's run as a task (:mod:`rfl_msgs_tools.campaign.hil_tasks`), bags written.
 
-    Each request is checked here first, so bad input fails before any task starts. Task ``i``
-    gets ROS domain ``base + i`` (mod 233), the base being ``ROS_DOMAIN_ID`` when set.
+    Each request is checked here first, so bad input fails before any task starts. Each task's
+    ``rfl hil`` claims a ROS domain free on the host that runs it.
     """
     from rfl_msgs_tools.campaign.hil_tasks import (
         HilTask,
@@ -241,16 +241,16 @@ def _runs_as_tasks(
         write_bag,
     )
     from rfl_msgs_tools.scale import run_tasks
-    from rfl_msgs_tools.scale.ros_env import base_domain_id, task_ros_env
+    from rfl_msgs_tools.scale.ros_env import task_ros_env
 
-    base = base_domain_id()
+    ros_env = task_ros_env()
     bags, tasks = [], []
-    for i, (controller, scenario) in enumerate(pairs):
+    for controller, scenario in pairs:
         bag = _fresh_run_dir(out, controller, scenario)
         command = externals.get(controller)
         plan = _request(controller, scenario, bag, command).resolve()
         bags.append(bag)
-        tasks.append(HilTask(controller, scenario, ros_env=task_ros_env(base, i),
+        tasks.append(HilTask(controller, scenario, ros_env=ros_env,
                              alpha_limit_rad=ALPHA_LIMIT_OFF,
                              timeout_s=task_timeout_s(plan.duration_s),
                              external_command=command))

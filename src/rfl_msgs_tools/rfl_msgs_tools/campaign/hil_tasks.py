@@ -1,9 +1,10 @@
 """The campaign's runs as tasks for :func:`rfl_msgs_tools.scale.run_tasks`.
 
 One task is one lock-step ``rfl hil`` run of one (controller, scenario) pair, in a process of
-its own started on the worker that picked the task, with the task's own ``ROS_DOMAIN_ID`` and
-host-local discovery (:func:`rfl_msgs_tools.scale.task_ros_env`), so runs that share a host do
-not see each other's nodes. The process records into a temporary folder of the worker; the task
+its own started on the worker that picked the task; it claims a ROS domain free on that host
+and keeps discovery there (:mod:`rfl_msgs_tools.scale.ros_env`), so runs that share a host do
+not see each other's nodes nor other ROS 2 work of the host. The process records into a
+temporary folder of the worker; the task
 returns the bag's files and the run's summary, and the campaign writes the bag into its own
 folder (:func:`write_bag`). The worker's machine therefore needs no access to the campaign
 folder, only the repository installed (docs/scale_out.md).
@@ -12,7 +13,6 @@ folder, only the repository installed (docs/scale_out.md).
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from collections.abc import Mapping
@@ -25,6 +25,7 @@ from rfl_msgs_tools.hil.errors import HilError
 from rfl_msgs_tools.hil.options import MODE_LOCKSTEP
 from rfl_msgs_tools.hil.scratch import scratch_dir
 from rfl_msgs_tools.hil.summary import HilSummary
+from rfl_msgs_tools.scale.ros_env import task_environment
 
 __all__ = [
     "TIMEOUT_BASE_S",
@@ -59,7 +60,7 @@ class HilTask:
     scenario
         Scenario name.
     ros_env
-        ``ROS_DOMAIN_ID`` and ``ROS_AUTOMATIC_DISCOVERY_RANGE`` of the run's process.
+        ``ROS_AUTOMATIC_DISCOVERY_RANGE`` of the run's process (its domain it claims itself).
     alpha_limit_rad
         The plant's alpha safety limit, rad (0 disables it).
     timeout_s
@@ -137,7 +138,7 @@ def run_hil_task(task: HilTask) -> HilTaskResult:
     """
     with scratch_dir("task") as tmp:  # a killed worker's is removed by a later task
         bag, summary_json = Path(tmp) / "bag", Path(tmp) / "summary.json"
-        env = {**os.environ, **task.ros_env}
+        env = task_environment(task.ros_env)
         try:
             proc = subprocess.run(
                 hil_command(task, bag, summary_json), env=env, stdin=subprocess.DEVNULL,
@@ -145,8 +146,8 @@ def run_hil_task(task: HilTask) -> HilTaskResult:
                 preexec_fn=END_WITH_PARENT,  # a killed worker ends its run too
             )
         except subprocess.TimeoutExpired as exc:
-            raise HilError(f"rfl hil {task.name} did not end within {task.timeout_s:g} s "
-                           f"(ROS_DOMAIN_ID {task.ros_env.get('ROS_DOMAIN_ID')})") from exc
+            raise HilError(f"rfl hil {task.name} did not end within {task.timeout_s:g} s"
+                           ) from exc
         if proc.returncode != 0:
             lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
             raise HilError(f"rfl hil {task.name} exited with {proc.returncode}: "

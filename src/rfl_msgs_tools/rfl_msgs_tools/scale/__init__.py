@@ -3,19 +3,19 @@
 :func:`~rfl_msgs_tools.scale.tasks.run_tasks` runs one function over a list of tasks and
 returns the results in task order: in this process, on an embedded Dask cluster of worker
 processes (``workers=N``), or on a running Dask cluster (``scheduler=ADDRESS``).
-:mod:`rfl_msgs_tools.scale.ros_env` gives each task that starts a ROS graph a domain of its
-own. Nothing here imports ROS; docs/scale_out.md describes the set-up on several machines.
+:mod:`rfl_msgs_tools.scale.ros_env` gives each task that starts a ROS graph the environment
+in which it claims a free domain of its host. Nothing here imports ROS; docs/scale_out.md
+describes the set-up on several machines.
 """
 
-from rfl_msgs_tools.scale.ros_env import ROS_DOMAIN_ID_MAX, task_domain_id, task_ros_env
+from rfl_msgs_tools.scale.ros_env import task_environment, task_ros_env
 from rfl_msgs_tools.scale.tasks import ScaleError, TaskError, check_placement, run_tasks
 
 __all__ = [
-    "ROS_DOMAIN_ID_MAX",
     "ScaleError",
     "TaskError",
     "check_placement",
     "run_tasks",
-    "task_domain_id",
+    "task_environment",
     "task_ros_env",
 ]

@@ -8,7 +8,8 @@ until the launcher exits, ``kill -9`` included, so two launchers started at the 
 get different domains; the probe skips domains that other ROS programs use (another user's
 included, whose lock files live elsewhere). A launcher told a domain takes that domain's lock
 too when it is free, so that launchers picking a domain keep off it; when it is not free the
-claim says which launcher holds it. docs/security.md gives the reasons; no ROS import.
+claim says which launcher holds it, or that its caller does (a test, a campaign or a script that
+claimed the domain for the run it starts). docs/security.md gives the reasons; no ROS import.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ __all__ = [
     "RosDomainError",
     "claim_domain",
     "domain_lock_path",
+    "is_ancestor",
     "participants_on",
     "requested_domain",
     "runtime_dir",
@@ -119,6 +121,37 @@ def participants_on(domain: int, participants: int = PROBED_PARTICIPANTS) -> boo
     return any(_port_busy(base + _PARTICIPANT_GAIN * i) for i in range(participants))
 
 
+def _parent_pid(pid: int) -> int | None:
+    """The parent of process ``pid`` from ``/proc`` (None where it cannot be read)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    # pid (comm) state ppid ...: comm may hold spaces and parentheses, so split after the last ')'
+    fields = stat[stat.rfind(")") + 2:].split()
+    return int(fields[1]) if len(fields) > 1 and fields[1].isdigit() else None
+
+
+def is_ancestor(pid: int, of: int | None = None) -> bool:
+    """Whether process ``pid`` is a parent, grandparent, ... of process ``of`` (None: this one).
+
+    Follows ``/proc``; where it is missing only the direct parent of this process is known.
+    """
+    current = os.getpid() if of is None else of
+    if not Path("/proc").is_dir():
+        return of is None and pid == os.getppid()
+    seen: set[int] = set()
+    while current > 1 and current not in seen:
+        seen.add(current)
+        parent = _parent_pid(current)
+        if parent is None:
+            return False
+        if parent == pid:
+            return True
+        current = parent
+    return False
+
+
 @dataclass
 class DomainClaim:
     """The domain of one launcher.
@@ -134,12 +167,16 @@ class DomainClaim:
         for a domain the user set).
     holder
         The pid of the launcher holding the lock when this process could not take it.
+    by_caller
+        The holder is an ancestor of this process: a test, a campaign or a script that claimed
+        the domain for the run it started, so no other launcher is on it.
     """
 
     domain: int
     picked: bool
     lock: HostLock | None = None
     holder: int | None = None
+    by_caller: bool = False
 
     def release(self) -> None:
         """Drop the domain's lock (idempotent)."""
@@ -176,7 +213,9 @@ def claim_domain(
     if requested is not None:
         path = domain_lock_path(requested, environ)
         lock = HostLock.try_acquire(path)
-        return DomainClaim(requested, False, lock, None if lock else lock_holder(path))
+        holder = None if lock else lock_holder(path)
+        return DomainClaim(requested, False, lock, holder,
+                           by_caller=holder is not None and is_ancestor(holder))
     tried = list(candidates)
     for domain in tried:
         lock = HostLock.try_acquire(domain_lock_path(domain, environ))

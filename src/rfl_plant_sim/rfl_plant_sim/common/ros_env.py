@@ -12,12 +12,17 @@ so that a node that cannot see its peers says why. docs/security.md explains the
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator, Mapping, MutableMapping
+from collections.abc import Iterable, Iterator, Mapping, MutableMapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
-from rfl_plant_sim.common.ros_domain import DomainClaim, claim_domain, requested_domain
+from rfl_plant_sim.common.ros_domain import (
+    PICKED_DOMAINS,
+    DomainClaim,
+    claim_domain,
+    requested_domain,
+)
 
 __all__ = [
     "DOMAIN_VARIABLE",
@@ -26,6 +31,7 @@ __all__ = [
     "RMW_DEFAULT_DOMAIN",
     "RMW_DEFAULT_RANGE",
     "RosIsolation",
+    "claim_process_environment",
     "isolate",
     "isolated_environment",
     "log_ros_environment",
@@ -116,7 +122,9 @@ class RosIsolation:
             where = f"picked, free on this host; set {DOMAIN_VARIABLE} to choose"
         else:
             where = DOMAIN_VARIABLE if self.user_domain else f"{DOMAIN_VARIABLE} unset: the default"
-            if claim.lock is None:
+            if claim.by_caller:
+                where += f"; claimed for this run by its caller (pid {claim.holder})"
+            elif claim.lock is None:
                 holder = f" (pid {claim.holder})" if claim.holder else ""
                 where += f"; also used by another launcher{holder}, whose nodes this run will see"
         source = "set by the launcher" if RANGE_VARIABLE in self.env else RANGE_VARIABLE
@@ -128,7 +136,11 @@ class RosIsolation:
         self.claim.release()
 
 
-def isolate(environ: Mapping[str, str] | None = None, pick_domain: bool = True) -> RosIsolation:
+def isolate(
+    environ: Mapping[str, str] | None = None,
+    pick_domain: bool = True,
+    candidates: Iterable[int] = PICKED_DOMAINS,
+) -> RosIsolation:
     """The isolation of a launcher started with ``environ`` (None: ``os.environ``), which is
     not changed.
 
@@ -140,6 +152,8 @@ def isolate(environ: Mapping[str, str] | None = None, pick_domain: bool = True) 
         Pick a free domain when ``ROS_DOMAIN_ID`` is unset. False for a launcher whose graph
         includes nodes the user starts (an outside controller): it stays on the RMW's default
         domain 0, where those nodes are unless told otherwise.
+    candidates
+        The domains to pick from, in order.
 
     Raises
     ------
@@ -154,7 +168,7 @@ def isolate(environ: Mapping[str, str] | None = None, pick_domain: bool = True) 
     user_domain = requested is not None
     if requested is None and not pick_domain:
         requested = RMW_DEFAULT_DOMAIN
-    claim = claim_domain(requested, environ=environ)
+    claim = claim_domain(requested, candidates, environ=environ)
     if claim.picked:
         env[DOMAIN_VARIABLE] = str(claim.domain)
     value, _ = _discovery_range({**environ, **env})
@@ -184,3 +198,20 @@ def isolated_environment(
             else:
                 environ[key] = value
         isolation.release()
+
+
+def claim_process_environment(
+    environ: MutableMapping[str, str] | None = None,
+    candidates: Iterable[int] = PICKED_DOMAINS,
+) -> RosIsolation:
+    """:func:`isolate` applied to ``environ`` (None: ``os.environ``) for the rest of the process:
+    a benchmark or a test run on a free domain of this host, discovery kept on the host.
+
+    The domain's lock is held until :meth:`RosIsolation.release` or the process exits; rclpy
+    contexts and child processes created afterwards get the domain. A ``ROS_DOMAIN_ID``
+    already set is kept (remove it first to pick one in any case).
+    """
+    environ = os.environ if environ is None else environ
+    isolation = isolate(environ, candidates=candidates)
+    environ.update(isolation.env)
+    return isolation
