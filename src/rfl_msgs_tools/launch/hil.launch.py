@@ -57,7 +57,7 @@ from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
-from launch.events import Shutdown, matches_action
+from launch.events import matches_action
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
 from launch_ros.event_handlers import OnStateTransition
@@ -75,7 +75,7 @@ from rfl_msgs_tools.hil.node_parameters import (
 from rfl_msgs_tools.hil.options import MODE_LOCKSTEP, MODE_REALTIME, MODES
 from rfl_msgs_tools.hil.scratch import new_scratch
 from rfl_msgs_tools.hil.settings import COMMAND_SUBSCRIBERS, state_subscribers
-from rfl_plant_sim.common.launch_env import isolation_actions
+from rfl_plant_sim.common.launch_env import end_launch_once, isolation_actions
 from rfl_plant_sim.common.parameters import read_parameter_file
 from rfl_reference.scenarios import PAPER_SCENARIOS
 
@@ -155,8 +155,8 @@ def _reference_dt_s(reference):
 
 def _node_actions(folder, node, params, namespace, managed=False):
     """The process of ``node`` in ``namespace`` ('' for none) with its parameter file, and the
-    shutdown when it exits; with ``managed``, a lifecycle node asked to configure, and to
-    activate once configured.
+    end of the launch when it exits (the first node to exit ends it); with ``managed``, a
+    lifecycle node asked to configure, and to activate once configured.
     """
     package, executable = NODES[node]
     common = dict(
@@ -174,7 +174,7 @@ def _node_actions(folder, node, params, namespace, managed=False):
     on_exit = RegisterEventHandler(
         OnProcessExit(
             target_action=process,
-            on_exit=[EmitEvent(event=Shutdown(reason=f'{node} exited'))],
+            on_exit=[end_launch_once(f'{node} exited')],
         )
     )
     if not managed:
