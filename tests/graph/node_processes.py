@@ -74,16 +74,16 @@ class Proc:
         assert self.p.stdout is not None
         self.stdout = self.p.stdout.read()
 
-    def wait_for(self, text: str, timeout: float = START_TIMEOUT_S) -> str:
-        """The first stderr line holding ``text``; AssertionError with the log when none came
-        within ``timeout`` s or the process ended without it.
+    def wait_for(self, text: str, timeout: float = START_TIMEOUT_S, nth: int = 1) -> str:
+        """The ``nth`` stderr line holding ``text``; AssertionError with the log when it did
+        not come within ``timeout`` s or the process ended without it.
         """
         deadline = time.monotonic() + timeout
         with self._cond:
             while True:
-                for line in self.lines:
-                    if text in line:
-                        return line
+                found = [line for line in self.lines if text in line]
+                if len(found) >= nth:
+                    return found[nth - 1]
                 left = deadline - time.monotonic()
                 if left <= 0 or self._eof:
                     raise AssertionError(f"no {text!r} in:\n{self.log}")

@@ -25,7 +25,7 @@ class User:
     ``/diagnostics`` loop statuses.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, commanding: bool = True) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from lifecycle_msgs.srv import ChangeState, GetState
@@ -41,9 +41,10 @@ class User:
         self.node = rclpy.create_node("rfl_test_user", context=self.context)
         self.efforts: list[float] = []
         self.diagnostics: list[dict[str, str]] = []
-        self.answering = True
-        self.pub = self.node.create_publisher(Float64, "/rfl/voltage",
-                                              command_qos("reliable", False))
+        self.answering = commanding
+        self.pub = (self.node.create_publisher(Float64, "/rfl/voltage",
+                                               command_qos("reliable", False))
+                    if commanding else None)
         self.node.create_subscription(JointState, "/rfl/joint_states", self._on_state,
                                       loop_qos("reliable", False))
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
@@ -171,3 +172,32 @@ def test_plant_parameters_at_run_time() -> None:
     finally:
         user.close()
         plant.stop()
+
+
+def test_a_plant_configured_again_is_followed_by_the_running_controller() -> None:
+    """The README's nodes started alone, the plant managed: after a run, cleanup and configure
+    give the plant's samples a new publisher GID. The controller and the reference node, still
+    running from the first run, follow the same node to it, so the second run is controlled.
+    """
+    plant = plant_process("managed:=true", "duration_s:=2.0", "min_subscribers:=3")
+    reference = Proc(node("reference_node", "scenario:=step", "mode:=realtime"))
+    controller = Proc(node("controller_node", "controller:=lqr", "mode:=realtime",
+                           "min_command_subscribers:=1"))
+    user = User(commanding=False)  # the controller answers, the test only watches
+    try:
+        for run in (1, 2):
+            if run == 2:
+                assert user.transition("deactivate") and user.transition("cleanup")
+            start = len(user.efforts)
+            assert user.transition("configure") and user.transition("activate")
+            plant.wait_for("finished after", START_TIMEOUT_S, nth=run)
+            efforts = user.efforts[start:]
+            # the step (20 deg from t = 1 s) commanded by the LQR, not a plant at rest
+            assert len(efforts) > 500 and max(abs(v) for v in efforts) > 1.0, (run, efforts[-5:])
+        line = controller.wait_for("came back with a new gid", STOP_TIMEOUT_S)
+        assert "/rfl/joint_states: its publisher /rfl_plant" in line and "following it" in line
+        reference.wait_for("/rfl/joint_states: its publisher /rfl_plant came back", STOP_TIMEOUT_S)
+    finally:
+        user.close()
+        for proc in (controller, reference, plant):
+            proc.stop()

@@ -202,9 +202,16 @@ class ControllerNode(ManagedNode):
         self.reference_stamps = StampGuard(self.dt_ns, first_anywhere=not self.lockstep)
         self.bad = BadMessages(self.get_logger().warning)
         # One publisher each: the plant's samples, the reference node's references.
-        self.sources = {topic: PublisherBinding(topic, self.get_logger().warning,
-                                                owner_lookup(self, relative(topic)))
-                        for topic in (JOINT_STATES_TOPIC, REFERENCE_TOPIC)}
+        # A publisher back with a new GID (a plant configured again) is a new run of it.
+        self.sources = {
+            JOINT_STATES_TOPIC: PublisherBinding(
+                JOINT_STATES_TOPIC, self.get_logger().warning,
+                owner_lookup(self, relative(JOINT_STATES_TOPIC)), on_rebind=self._start_afresh),
+            REFERENCE_TOPIC: PublisherBinding(
+                REFERENCE_TOPIC, self.get_logger().warning,
+                owner_lookup(self, relative(REFERENCE_TOPIC)),
+                on_rebind=self.reference_stamps.reset),
+        }
         qos = self._init_realtime()
         self.core = ControllerCore(self.evaluate, self.policy.regressor, self.dt_ns / 1e9)
         self.lead = self.core.preview_samples
@@ -240,12 +247,17 @@ class ControllerNode(ManagedNode):
         new time base for the samples (the plant ran on without it).
         """
         if self._was_active:
-            self.core.reset()
-            self.pending.clear()
-            self.state_stamps = StampGuard(self.dt_ns, first_anywhere=True)
+            self._start_afresh()
+            self.state_stamps.first_anywhere = True  # the plant ran on without it
         self._was_active = True
         self._handshake = self.own(
             call_when_ready(self, self._command_subscribers_ready, self._subscribe_states))
+
+    def _start_afresh(self) -> None:
+        """An empty regressor window and a new time base for the plant's samples."""
+        self.core.reset()
+        self.pending.clear()
+        self.state_stamps.reset()
 
     def deactivate(self) -> None:
         """Stop taking samples and commanding. In real time it first sends ``safe_voltage_v``

@@ -115,9 +115,11 @@ class ReferenceNode(Node):
         self._tick_topic = CLOCK_TOPIC if lockstep else JOINT_STATES_TOPIC
         qos = rfl_qos(lockstep)
         self.pub = self.create_publisher(JointState, relative(REFERENCE_TOPIC), qos)
-        # One publisher of the samples' time: the plant's (a second one is refused, counted).
+        # One publisher of the samples' time: the plant's (a second one is refused, counted);
+        # the plant back with a new GID (configured again) is a new run, from sample 0.
         self.tick_source = PublisherBinding(self._tick_topic, self.get_logger().warning,
-                                            owner_lookup(self, relative(self._tick_topic)))
+                                            owner_lookup(self, relative(self._tick_topic)),
+                                            on_rebind=self._start_afresh)
         if lockstep:
             self.create_subscription(Clock, relative(CLOCK_TOPIC),
                                      bound_callback(self.tick_source, self._on_clock), qos)
@@ -127,16 +129,22 @@ class ReferenceNode(Node):
                 bound_callback(self.tick_source, self._on_state),
                 loop_qos(str(p("reliability").value), lockstep),
             )
-        self.next_index = 0
-        # Sample index of the plant's stamp origin: 0 in lock-step; in real time the stamps are
-        # ROS time, and the first joint state (sample 0) gives it.
-        self.origin_index: int | None = 0 if lockstep else None
+        self._lockstep = lockstep
+        self._start_afresh()
         self._msg = JointState()
         self._msg.name = [REFERENCE_JOINT]
         self.get_logger().info(
             f"scenario '{self.scenario.name}' ({self.scenario.duration_s:g} s), "
             f"preview {self.lead} samples"
         )
+
+    def _start_afresh(self) -> None:
+        """The scenario from its first sample, on the time base of the next tick."""
+        self.guard.reset()
+        self.next_index = 0
+        # Sample index of the plant's stamp origin: 0 in lock-step; in real time the stamps are
+        # ROS time, and the first joint state (sample 0) gives it.
+        self.origin_index: int | None = 0 if self._lockstep else None
 
     def _on_clock(self, msg: Clock) -> None:
         index = self._accept(msg.clock)

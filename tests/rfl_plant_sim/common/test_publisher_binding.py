@@ -31,9 +31,57 @@ def test_binds_the_first_publisher_and_refuses_the_others_once_reported() -> Non
                         f"{format_gid(B)} (node /rig/intruder); the topic is bound to its "
                         f"first publisher, gid {format_gid(A)} (counted)")
     assert binding.to_dict() == {"bound_publisher": format_gid(A), "foreign_messages": 2,
-                                 "foreign_publishers": 1}
+                                 "foreign_publishers": 1, "rebinds": 0}
     assert refused_summary([binding]) == ("refused 2 messages of other publishers: "
                                           "/rfl/voltage 2")
+
+
+class Graph:
+    """The publishers the graph lists: GID -> node."""
+
+    def __init__(self, **nodes: bytes) -> None:
+        self.nodes = {gid: f"/{name}" for name, gid in nodes.items()}
+        self.queries = 0
+
+    def owner_of(self, gid: bytes) -> str | None:
+        self.queries += 1
+        return self.nodes.get(gid)
+
+
+def test_the_binding_follows_its_publisher_back_with_a_new_gid() -> None:
+    """A managed plant cleaned up and configured again publishes with a new GID: the same
+    node, once the graph no longer lists its old GID.
+    """
+    lines: list[str] = []
+    rebound: list[bool] = []
+    graph = Graph(rfl_plant=A)
+    binding = PublisherBinding("/rfl/joint_states", lines.append, graph.owner_of,
+                               on_rebind=lambda: rebound.append(True))
+    assert binding.admit(_info(A))
+    graph.nodes = {A: "/rfl_plant", B: "/rfl_plant"}  # the new one listed before the old goes
+    assert not binding.admit(_info(B))
+    graph.nodes = {B: "/rfl_plant"}
+    assert binding.admit(_info(B)) and binding.admit(_info(B))  # the 2nd message follows it
+    assert binding.bound == B and binding.rebinds == 1 and rebound == [True]
+    assert not binding.admit(_info(A))  # the old GID is a stranger now
+    assert binding.foreign_messages == 2
+    assert lines[1] == (f"/rfl/joint_states: its publisher /rfl_plant came back with a new gid "
+                        f"{format_gid(B)} (was {format_gid(A)}); following it")
+
+
+def test_another_node_or_a_bound_publisher_still_listed_is_not_followed() -> None:
+    graph = Graph(rfl_plant=A, rfl_intruder=B)
+    binding = PublisherBinding("/rfl/joint_states", lambda _line: None, graph.owner_of)
+    assert binding.admit(_info(A))
+    assert not binding.admit(_info(B))  # another node, the bound one still there
+    graph.nodes = {B: "/rfl_intruder"}  # the plant gone: still another node
+    for _ in range(1000):
+        assert not binding.admit(_info(B))
+    graph.nodes = {A: "/rfl_plant", B: "/rfl_plant"}  # same name, but the bound GID is listed
+    assert not binding.admit(_info(B))
+    assert binding.bound == A and binding.rebinds == 0
+    # a flood is checked on its 1st, 2nd, 4th, ... message only
+    assert graph.queries < 60
 
 
 def test_a_message_without_a_gid_is_admitted() -> None:

@@ -10,6 +10,13 @@ topic's publisher for the rest of the run, and the messages of every other are r
 counted. The first message of each other publisher is reported once, with its GID and, where
 the graph still knows it, the node that owns it.
 
+A publisher that goes away and comes back with a new GID (a managed node cleaned up and
+configured again, a node restarted) is the same publisher: the binding follows it when the
+graph no longer lists the bound GID and names the new one's node as the bound one's, and says
+so once. That check runs on a refused publisher's 1st, 2nd, 4th, 8th, ... message (the graph
+may list the new GID before it drops the old one), so a flood costs it a handful of graph
+queries.
+
 A message whose info carries no GID (an RMW without one) is admitted: it cannot be told
 apart. docs/faults.md describes how the nodes use this.
 """
@@ -69,17 +76,31 @@ class PublisherBinding:
         Called once per other publisher with one line saying who was refused.
     owner_of
         Optional: the node (``/namespace/name``) that owns a GID, or None when the graph does
-        not know it (a node's ``get_publishers_info_by_topic`` gives it).
+        not know it (a node's ``get_publishers_info_by_topic`` gives it). Without it the
+        binding never follows a publisher to a new GID.
+    on_rebind
+        Optional: called when the binding followed its publisher to a new GID (the node may
+        reset what it keeps of the stream, such as its stamps).
+
+    Attributes
+    ----------
+    rebinds
+        How many times the binding followed its publisher to a new GID.
     """
 
     def __init__(self, topic: str, report: Callable[[str], None],
-                 owner_of: Callable[[bytes], str | None] | None = None) -> None:
+                 owner_of: Callable[[bytes], str | None] | None = None,
+                 on_rebind: Callable[[], None] | None = None) -> None:
         self.topic = topic
         self._report = report
         self._owner_of = owner_of
+        self._on_rebind = on_rebind
         self.bound: bytes | None = None
         self._bound_raw: object = None  # the bound GID as the message info holds it
+        self._bound_node: str | None = None  # the node of the bound GID, once the graph names it
+        self._naming_tries = 0
         self.foreign_messages = 0
+        self.rebinds = 0
         self._foreign: dict[bytes, int] = {}
 
     def bind_sole(self, endpoints: Sequence[Any]) -> bool:
@@ -89,6 +110,9 @@ class PublisherBinding:
         """
         if self.bound is None and len(endpoints) == 1:
             self.bound = bytes(endpoints[0].endpoint_gid)[:GID_BYTES]
+            if endpoints[0].node_name != UNKNOWN_NODE_NAME:
+                self._bound_node = (f"{endpoints[0].node_namespace.rstrip('/')}/"
+                                    f"{endpoints[0].node_name}")
         return self.bound is not None
 
     def admit(self, info: Mapping[str, Any] | None) -> bool:
@@ -104,14 +128,46 @@ class PublisherBinding:
         if self.bound is None:
             self.bound = gid
         if gid == self.bound:
-            self._bound_raw = info["publisher_gid"]["data"]  # type: ignore[index]
+            if self._name_bound_node():  # until then the next message comes here again
+                self._bound_raw = info["publisher_gid"]["data"]  # type: ignore[index]
+            return True
+        seen = self._foreign.get(gid) or 0
+        if (seen & (seen + 1)) == 0 and self._restarted_as(gid):  # the 1st, 2nd, 4th, ...
+            self._follow(gid, info["publisher_gid"]["data"])  # type: ignore[index]
             return True
         self.foreign_messages += 1
-        seen = self._foreign.get(gid)
-        self._foreign[gid] = (seen or 0) + 1
-        if seen is None:
+        self._foreign[gid] = seen + 1
+        if seen == 0:
             self._report(self.describe_foreign(gid))
         return False
+
+    def _name_bound_node(self) -> bool:
+        """Learn the bound publisher's node (for :meth:`_restarted_as`); True once known, or
+        once the graph has not named it in 50 tries (no node names: no following).
+        """
+        if self._bound_node is None and self._owner_of is not None:
+            self._bound_node = self._owner_of(self.bound or b"")
+            self._naming_tries += 1
+            return self._bound_node is not None or self._naming_tries >= 50
+        return True
+
+    def _restarted_as(self, gid: bytes) -> bool:
+        """Whether ``gid`` is the bound publisher come back: the graph no longer lists the bound
+        GID and names ``gid``'s node as the bound one's.
+        """
+        if self._owner_of is None or self._bound_node is None:
+            return False
+        return (self._owner_of(self.bound or b"") is None
+                and self._owner_of(gid) == self._bound_node)
+
+    def _follow(self, gid: bytes, raw: object) -> None:
+        old, self.bound, self._bound_raw = self.bound, gid, raw
+        self._foreign.pop(gid, None)
+        self.rebinds += 1
+        self._report(f"{self.topic}: its publisher {self._bound_node} came back with a new gid "
+                     f"{format_gid(gid)} (was {format_gid(old or b'')}); following it")
+        if self._on_rebind is not None:
+            self._on_rebind()
 
     def describe_foreign(self, gid: bytes) -> str:
         """One line about a refused publisher: who it is, and who the topic is bound to."""
@@ -135,10 +191,11 @@ class PublisherBinding:
         return len(self._foreign)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: the bound GID, the refused messages and publishers."""
+        """JSON-ready: the bound GID, the refused messages and publishers, the rebinds."""
         return {"bound_publisher": None if self.bound is None else format_gid(self.bound),
                 "foreign_messages": self.foreign_messages,
-                "foreign_publishers": self.foreign_publishers}
+                "foreign_publishers": self.foreign_publishers,
+                "rebinds": self.rebinds}
 
 
 def owner_lookup(node: Any, topic: str) -> Callable[[bytes], str | None]:

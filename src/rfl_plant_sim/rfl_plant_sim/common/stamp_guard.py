@@ -65,9 +65,13 @@ class StampGuard:
         self.dt_ns = int(dt_ns)
         self.first_anywhere = bool(first_anywhere)
         self.max_jump = int(max_jump_samples)
+        self.resyncs = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stream's stamps: the next one is taken as a first (a new publisher)."""
         self.newest = -1
         self.refusal = ""
-        self.resyncs = 0
         self._run_last = -2
         self._run_length = 0
 
