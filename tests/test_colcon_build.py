@@ -188,6 +188,20 @@ def test_colcon_build_installs_executables_and_data(colcon_install: Path) -> Non
         assert (colcon_install / pkg / "share" / pkg / "package.xml").is_file()
 
 
+def test_the_install_space_has_the_setup_bash_the_readme_sources(
+    colcon_install: Path, tmp_path: Path
+) -> None:
+    """``source install/setup.bash`` puts every package on the ament prefix path."""
+    setup = colcon_install / "setup.bash"
+    assert setup.is_file(), f"no {setup}: colcon-bash is missing from requirements-colcon.txt"
+    code, out = _run(["bash", "-c", f'source "{setup}" && echo "$AMENT_PREFIX_PATH"'], 60,
+                     cwd=tmp_path, env=_clean_env())
+    assert code == 0, out
+    prefixes = out.strip().splitlines()[-1].split(os.pathsep)
+    for pkg in EXECUTABLES:
+        assert str(colcon_install / pkg) in prefixes, (pkg, prefixes)
+
+
 def test_installed_packages_find_their_data_through_the_ament_index(
     colcon_install: Path, tmp_path: Path
 ) -> None:

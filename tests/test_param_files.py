@@ -63,6 +63,15 @@ PARAM_FILES = {
         "recorder_params.yaml\n"
         f"{GENERATED}",
     ),
+    "rfl_msgs_tools/config/player_params.yaml": (
+        ("rfl_player",),
+        "Parameters of player_node (rfl_msgs_tools): replays a recorded bag onto the graph, as\n"
+        "ros2 bag play does. bag is required: set it here or with -p bag:=BAG_FOLDER.\n"
+        f"{DEFAULTS_NOTE}\n"
+        "Use:  ros2 run rfl_msgs_tools player_node --ros-args --params-file player_params.yaml "
+        "-p bag:=my_bag\n"
+        f"{GENERATED}",
+    ),
     "rfl_msgs_tools/config/live_view_params.yaml": (
         ("rfl_live_view",),
         "Parameters of live_view_node (rfl_msgs_tools): streams a running bench to Foxglove\n"
