@@ -41,6 +41,11 @@ MODULUS_XTOL = 1e-12
 #: negative real axis (deg) (:func:`python_control_margins`).
 CROSSING_RTOL = 1e-2
 CROSSING_ANGLE_DEG = 1.0
+#: A python-control crossing is refined within this factor of its frequency, both ways, on
+#: python-control's own frequency response (:func:`python_control_margins`).
+REFINE_SPAN = 1.25
+#: Grid points of that bracket search.
+REFINE_POINTS = 41
 #: Floor of |L| before its logarithm (a loop gain of exactly 0).
 _MAG_FLOOR = 1e-300
 
@@ -145,8 +150,10 @@ def python_control_margins(loop: LinearLoop) -> dict[str, Any]:
     """The same loop's margins from python-control's ``stability_margins`` (a cross-check).
 
     ``L`` is given to python-control as the discrete state-space system
-    ``(A_ol, B_ol, -C_ol, 0, dt)`` and every crossing it reports (``returnall``) is checked
-    against ``L`` evaluated here: a gain crossover is *confirmed* when ``|L|`` there is within
+    ``(A_ol, B_ol, -C_ol, 0, dt)``; every crossing it reports (``returnall``) is refined to the
+    nearest root on python-control's own frequency response of that system (within
+    :data:`REFINE_SPAN` of it), its margin read there, and checked against ``L`` evaluated
+    here: a gain crossover is *confirmed* when ``|L|`` there is within
     :data:`CROSSING_RTOL` of 1, a phase crossover when ``L`` is within
     :data:`CROSSING_ANGLE_DEG` of the negative real axis. python-control finds the crossings
     as roots of polynomials of the loop's transfer function; for loops of a few hundred states
@@ -159,14 +166,46 @@ def python_control_margins(loop: LinearLoop) -> dict[str, Any]:
 
     system = control.ss(loop.A_ol, loop.B_ol[:, None], -loop.C_ol[None, :], 0.0, loop.dt)
     gm, pm, sm, wpc, wgc, wms = control.stability_margins(system, returnall=True)
+    w_nyquist = math.pi / loop.dt
 
     def value_at(w_rad_s: float) -> complex:
         return complex(loop.loop_transfer(np.array([w_rad_s * loop.dt]))[0])
 
-    phase = [(float(g), float(w)) for g, w in zip(np.atleast_1d(gm), np.atleast_1d(wpc))
-             if math.isfinite(g) and g > 1.0]
-    gain = [(float(p), float(w)) for p, w in zip(np.atleast_1d(pm), np.atleast_1d(wgc))
-            if math.isfinite(p)]
+    def theirs_at(w_rad_s: float) -> complex:
+        return complex(system(np.exp(1j * w_rad_s * loop.dt)))
+
+    def refined(fun: Callable[[float], float], w_rad_s: float) -> float:
+        """The root of ``fun`` (of python-control's response) nearest ``w_rad_s``: its
+        polynomial roots can sit a few percent off the crossing on some BLAS kernels.
+        """
+        grid = np.geomspace(w_rad_s / REFINE_SPAN, min(w_rad_s * REFINE_SPAN, w_nyquist),
+                            REFINE_POINTS)
+        f = np.array([fun(x) for x in grid])
+        changes = np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) < 0)
+        if changes.size == 0:
+            return w_rad_s
+        i = changes[np.argmin(np.abs(np.log(grid[changes] / w_rad_s)))]
+        return refine_root(fun, float(grid[i]), float(grid[i + 1]))
+
+    def on_axis(w_rad_s: float) -> float:
+        return math.remainder(np.angle(theirs_at(w_rad_s)) - math.pi, 2.0 * math.pi)
+
+    def on_circle(w_rad_s: float) -> float:
+        return math.log(max(abs(theirs_at(w_rad_s)), _MAG_FLOOR))
+
+    phase = []
+    for g, w in zip(np.atleast_1d(gm), np.atleast_1d(wpc)):
+        if math.isfinite(g) and math.isfinite(w) and w > 0:
+            w = refined(on_axis, float(w))
+            g = 1.0 / abs(theirs_at(w))
+            if g > 1.0:
+                phase.append((g, w))
+    gain = []
+    for p, w in zip(np.atleast_1d(pm), np.atleast_1d(wgc)):
+        if math.isfinite(p) and math.isfinite(w) and w > 0:
+            w = refined(on_circle, float(w))
+            p = math.degrees(math.remainder(np.angle(theirs_at(w)) + math.pi, 2.0 * math.pi))
+            gain.append((p, w))
     ok_phase = [(g, w) for g, w in phase if abs(math.degrees(math.remainder(
         np.angle(value_at(w)) - math.pi, 2.0 * math.pi))) <= CROSSING_ANGLE_DEG]
     ok_gain = [(p, w) for p, w in gain if abs(abs(value_at(w)) - 1.0) <= CROSSING_RTOL]
