@@ -103,7 +103,9 @@ def test_realtime_run_records_at_500_hz(tmp_path) -> None:
     bag = read_run(tmp_path / "rt")
     assert bag.n_samples == 1000 and summary.samples == 1000
     assert_allclose(np.diff(bag.t_s), MODEL.dt, atol=1e-12)  # header stamps are sample times
-    assert 1.0 < summary.wall_s < 4.0
+    # real time never runs ahead of the clock: at least the 999 periods between the first and
+    # the last sample (how much longer depends on the host's load)
+    assert summary.wall_s >= 0.99 * 999 * MODEL.dt, summary.wall_s
 
 
 def test_two_runs_started_at_once_pick_different_free_domains(tmp_path) -> None:

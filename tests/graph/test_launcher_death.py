@@ -19,8 +19,11 @@ from node_processes import BIN
 
 pytestmark = pytest.mark.graph
 
-#: How long the node may take to end after its launcher is killed, s.
-END_S = 5.0
+#: A hang detector, s: a named node ends at once when its launcher is killed (SIGTERM from the
+#: kernel), but a loaded host may take long to run its teardown.
+END_S = 60.0
+#: How long an unnamed node is watched to outlive its launcher, s.
+OUTLIVE_S = 5.0
 
 LAUNCHER = """
 import os, subprocess, sys, time
@@ -56,7 +59,7 @@ def test_kill_9_of_the_launcher_takes_its_node(named: str) -> None:
         assert not _gone(node_pid)
         launcher.send_signal(signal.SIGKILL)
         launcher.wait(5)
-        deadline = time.monotonic() + END_S
+        deadline = time.monotonic() + (END_S if named == "named" else OUTLIVE_S)
         while not _gone(node_pid) and time.monotonic() < deadline:
             time.sleep(0.05)
         if named == "named":
@@ -72,7 +75,7 @@ def test_kill_9_of_the_launcher_takes_its_node(named: str) -> None:
 
 def test_a_node_whose_launcher_is_gone_exits_at_once() -> None:
     env = {**os.environ, "RFL_LAUNCHER_PID": "1"}  # not this node's parent
-    started = time.monotonic()
-    code = subprocess.run([str(BIN / "reference_node"), "--ros-args", "-p", "mode:=lockstep"],
-                          env=env, timeout=30, capture_output=True).returncode
-    assert code == 1 and time.monotonic() - started < 10.0
+    done = subprocess.run([str(BIN / "reference_node"), "--ros-args", "-p", "mode:=lockstep"],
+                          env=env, timeout=120, capture_output=True, text=True)
+    assert done.returncode == 1
+    assert "scenario 'step'" not in done.stderr  # it exited before it built its node

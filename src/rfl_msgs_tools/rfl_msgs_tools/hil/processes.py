@@ -65,6 +65,15 @@ MONITOR_NODE = "rfl_hil_monitor"
 CHILD_PUBLISHERS = 1
 #: Subscribers of the start request: the plant.
 START_SUBSCRIBERS = 1
+#: Give up when the node processes' nodes are not in the graph within this time, s: a Python
+#: process of the bench takes about a second to start on an idle host, many more on a loaded one.
+STARTUP_TIMEOUT_S = 120.0
+
+
+def nodes_in_graph(monitor: Any, namespace: str, names: list[str]) -> bool:
+    """Whether ``monitor``'s view of the graph holds the nodes ``names`` in ``namespace``."""
+    seen = {(ns.rstrip("/"), name) for name, ns in monitor.get_node_names_and_namespaces()}
+    return all((namespace.rstrip("/"), name) in seen for name in names)
 
 
 def _child_parameters(plan: HilPlan) -> dict[str, Any]:
@@ -186,6 +195,14 @@ def run_in_processes(
                 if p.poll() is not None:
                     raise HilError(f"a node process exited {when} with code {p.returncode}")
 
+        # A loaded host may take many seconds to start a Python process: the connection's
+        # timeout counts from the moment the node processes' nodes are in the graph.
+        children = [PLANT] if external is not None else [CONTROLLER, PLANT]
+        session.wait_until_connected(
+            lambda: nodes_in_graph(monitor, ns, children), lambda: check_children("at start"),
+            STARTUP_TIMEOUT_S,
+            lambda timeout_s: f"the node processes did not start within {timeout_s:g} s",
+        )
         managed = plan.request.managed
         lifecycle = None
         if managed:  # configure both, activate the controller; the plant's activation starts
