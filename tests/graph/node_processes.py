@@ -24,8 +24,9 @@ from rfl_plant_sim.common.node_main import TEARDOWN_DEADLINE_S
 
 #: Where the venv (or colcon) put the node executables.
 BIN = Path(sys.executable).parent
-#: Default wait for a log line (a cold process on a loaded 2-core machine), s.
-START_TIMEOUT_S = 60.0
+#: Default wait for a log line, s: a hang detector (a cold process on an overloaded 2-core
+#: machine took tens of seconds).
+START_TIMEOUT_S = 120.0
 #: How long a signalled process may take to exit before it is killed, s.
 STOP_TIMEOUT_S = 15.0
 #: The line faulthandler prints when a node process's teardown outlives its deadline

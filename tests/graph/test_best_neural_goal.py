@@ -65,10 +65,11 @@ def _goal_metrics(theta: np.ndarray, alpha: np.ndarray, ref: np.ndarray) -> dict
             "iae": float(np.sum(np.abs(ref - theta)) * DT)}
 
 
+@pytest.mark.timeout(1800)  # nine lock-step runs and their analyses: minutes on a loaded host
 def test_campaign_best_neural_meets_the_goal_from_its_bags(tmp_path: Path) -> None:
     out = tmp_path / "campaign"
     subprocess.run([sys.executable, "-m", "rfl_msgs_tools.cli.main", "campaign", "--out", str(out),
-                    "--controllers", "lqr", "P50", "S200"], check=True, timeout=600,
+                    "--controllers", "lqr", "P50", "S200"], check=True, timeout=1700,
                    capture_output=True)
     campaign = json.loads((out / "campaign.json").read_text())
     best = campaign["best_neural"]

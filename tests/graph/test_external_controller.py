@@ -34,6 +34,10 @@ CAMPAIGN_TIMEOUT_S = 300.0
 HIL_TIMEOUT_S = 120.0
 #: The same law in two implementations: float64 sums in another order.
 SAME_LAW_ATOL = 1e-9
+#: What the BIBO analysis identifies from the two runs' bags: a least-squares fit over lags of
+#: 500 Hz signals (columns nearly collinear) amplifies the laws' 1e-16 differences by its
+#: condition number; 1.7e-9 relative was seen on this host's BLAS.
+IDENTIFIED_RTOL = 1e-6
 #: A broken pipe the QoS fix removes: what rclpy logs on a mismatch.
 INCOMPATIBLE = "incompatible QoS"
 
@@ -111,18 +115,18 @@ def test_a_default_qos_node_drives_the_lockstep_plant(tmp_path) -> None:
         assert not proc.grep(INCOMPATIBLE), proc.log
 
 
-def _same(a: Any, b: Any, path: str = "") -> None:
-    """``a`` equals ``b``: numbers to :data:`SAME_LAW_ATOL` (relative for large ones)."""
+def _same(a: Any, b: Any, path: str = "", tol: float = SAME_LAW_ATOL) -> None:
+    """``a`` equals ``b``: numbers to ``tol`` (relative for large ones)."""
     if isinstance(a, dict):
         assert a.keys() == b.keys(), path
         for key in a:
-            _same(a[key], b[key], f"{path}.{key}")
+            _same(a[key], b[key], f"{path}.{key}", tol)
     elif isinstance(a, list):
         assert len(a) == len(b), path
         for i, (x, y) in enumerate(zip(a, b)):
-            _same(x, y, f"{path}[{i}]")
+            _same(x, y, f"{path}[{i}]", tol)
     elif isinstance(a, float) and isinstance(b, float):
-        assert math.isclose(a, b, rel_tol=SAME_LAW_ATOL, abs_tol=SAME_LAW_ATOL), (path, a, b)
+        assert math.isclose(a, b, rel_tol=tol, abs_tol=tol), (path, a, b)
     else:
         assert a == b, (path, a, b)
 
@@ -139,7 +143,7 @@ def test_campaign_runs_the_example_as_the_onnx_lqr(tmp_path) -> None:
     onnx, example = runs["lqr"], runs["py_lqr"]
     assert onnx["samples"] == example["samples"] == 10_000
     _same(onnx["metrics"], example["metrics"])
-    _same(onnx["bibo"], example["bibo"])
+    _same(onnx["bibo"], example["bibo"], tol=IDENTIFIED_RTOL)
     assert onnx["metrics"]["meets_criteria"]["all"]
     assert example["certificate"] is None and "no exported model" in example["certificate_error"]
     bags = {name: out / name / "step" / "bag" for name in runs}
