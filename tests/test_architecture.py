@@ -226,3 +226,94 @@ def test_type_checking_imports_do_not_count(tmp_path: Path) -> None:
         "    import tqdm\n"
     )
     assert _third_party_imports(typed) == [(6, "tqdm")]
+
+
+def _module_name(path: Path, root: Path) -> str:
+    """``rfl_plant_sim.common.errors`` for ``ROOT/rfl_plant_sim/rfl_plant_sim/common/errors.py``."""
+    parts = path.relative_to(root).with_suffix("").parts[1:]  # below the package folder
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _module_level_imports(path: Path, modules: set[str]) -> set[str]:
+    """The project modules ``path`` imports as it loads: its top-level statements (``if`` and
+    ``try`` blocks included, ``if TYPE_CHECKING:`` not), each ``from a.b import c`` taken as
+    the module ``a.b.c`` where that is one, else ``a.b``.
+    """
+    tree = ast.parse(path.read_text(), filename=str(path))
+    found: set[str] = set()
+
+    def visit(body: Iterable[ast.stmt]) -> None:
+        for node in body:
+            if isinstance(node, ast.Import):
+                found.update(a.name for a in node.names if a.name in modules)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                for alias in node.names:
+                    full = f"{node.module}.{alias.name}"
+                    found.add(full if full in modules else node.module)
+            elif isinstance(node, ast.If):
+                if not _is_type_checking(node.test):
+                    visit(node.body)
+                visit(node.orelse)
+            elif isinstance(node, ast.Try):
+                for block in (node.body, node.orelse, node.finalbody,
+                              *(h.body for h in node.handlers)):
+                    visit(block)
+
+    visit(tree.body)
+    return found & modules
+
+
+def _import_circles(paths: Iterable[Path], root: Path = SRC) -> list[list[str]]:
+    """The circles among the modules of ``paths`` under ``root`` (Tarjan's strongly connected
+    components of more than one module, or a module importing itself), each sorted.
+    """
+    paths = [p for p in paths if not _is_test(p) and p.parent.name != "launch"
+             and p.name != "setup.py"]
+    modules = {_module_name(p, root) for p in paths}
+    graph = {_module_name(p, root): _module_level_imports(p, modules) for p in paths}
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles = []
+
+    def connect(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        for other in graph[node]:
+            if other not in index:
+                connect(other)
+                low[node] = min(low[node], low[other])
+            elif other in stack:
+                low[node] = min(low[node], index[other])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                top = stack.pop()
+                component.append(top)
+                if top == node:
+                    break
+            if len(component) > 1 or node in graph[node]:
+                circles.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            connect(node)
+    return circles
+
+
+def test_no_import_circle_at_module_level() -> None:
+    """A module never needs, as it loads, a module that needs it back (a lazy import inside a
+    function may: it runs once both are loaded).
+    """
+    circles = _import_circles(p for package in LAYERS for p in _sources(package))
+    assert not circles, "import circles:\n" + "\n".join(" <-> ".join(c) for c in circles)
+
+
+def test_the_check_sees_an_import_circle(tmp_path: Path) -> None:
+    package = tmp_path / "pkg" / "pkg"
+    package.mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    (package / "a.py").write_text("from pkg.b import thing\n")
+    (package / "b.py").write_text("import os\nif os:\n    from pkg import a\n")
+    (package / "c.py").write_text("def f():\n    from pkg import a\n")  # lazy: no circle
+    assert _import_circles(sorted(package.glob("*.py")), tmp_path) == [["pkg.a", "pkg.b"]]

@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rfl_inverse_controller.policy.errors import PolicyError
 from rfl_inverse_controller.policy.onnx_export import INPUT_NAME, OUTPUT_NAME
 from rfl_inverse_controller.policy.regressor import RegressorError, RegressorSpec
 from rfl_plant_sim.common.bounds import MAX_JSON_BYTES, MAX_ONNX_BYTES, check_file_size
-from rfl_plant_sim.common.errors import RflError
 from rfl_plant_sim.common.files import write_atomic
 
 __all__ = [
@@ -52,10 +52,6 @@ FloatArray = NDArray[np.float64]
 _OUTPUT_RANK = 2
 #: The output's shape for one regressor.
 _ONE_VOLTAGE = (1, 1)
-
-
-class PolicyError(RflError):
-    """A controller cannot be found or its ONNX file and sidecar do not agree."""
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rfl_inverse_controller.policy.batch import as_batch
-from rfl_inverse_controller.policy.exported import PolicyError
+from rfl_inverse_controller.policy.errors import PolicyError
 from rfl_inverse_controller.policy.onnx_graph import LayeredGraph, read_layered_graph
 
 __all__ = [

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rfl_inverse_controller.policy.exported import PolicyError
+from rfl_inverse_controller.policy.errors import PolicyError
 from rfl_inverse_controller.policy.onnx_export import INPUT_NAME, OUTPUT_NAME
 
 __all__ = [
