@@ -27,13 +27,19 @@ _TEXT, _BINARY, _CLOSE, _PING = 0x1, 0x2, 0x8, 0x9
 class FoxgloveClient:
     """Connect to ``ws://host:port``, collect the advertised channels and the messages."""
 
-    def __init__(self, host: str, port: int, timeout_s: float = 10.0) -> None:
+    def __init__(self, host: str, port: int, timeout_s: float = 10.0,
+                 recv_buffer: int | None = None) -> None:
         deadline = time.monotonic() + timeout_s
         while True:
             try:
-                self.sock = socket.create_connection((host, port), timeout=1.0)
+                self.sock = socket.socket()
+                if recv_buffer is not None:  # a small window: a slow reader fills it soon
+                    self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, recv_buffer)
+                self.sock.settimeout(1.0)
+                self.sock.connect((host, port))
                 break
             except OSError:
+                self.sock.close()
                 if time.monotonic() > deadline:
                     raise
                 time.sleep(0.05)
@@ -111,6 +117,12 @@ class FoxgloveClient:
                 self._send(0xA, payload)
             elif opcode == _CLOSE:
                 return
+
+    def poll_until_advertised(self, n: int, timeout_s: float) -> None:
+        """Handle frames until ``n`` channels are advertised (or ``timeout_s`` s passed)."""
+        until = time.monotonic() + timeout_s
+        while len(self.channels) < n and time.monotonic() < until:
+            self.poll(0.1)
 
     def subscribe_all(self) -> None:
         """Subscribe to every advertised channel (subscription id = channel id)."""

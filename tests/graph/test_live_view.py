@@ -5,18 +5,30 @@ WebSocket client (:mod:`foxglove_client`) subscribes to every advertised channel
 server is up and checks what arrives: the five channels with their JSON schemas, θ rising
 towards the 20 deg step, the applied voltage within the ±10 V amplifier, log times equal to the
 samples' stamps and in order, and the loop statistics.
+
+Misbehaving clients (docs/live_view.md, Clients; docs/faults.md): a TCP client that never sends
+its WebSocket handshake, five subscribers that never read, 201 raw connections. Each is held
+against a long run stopped by SIGINT mid-run: the process exits (130) within
+:data:`HANG_BOUND_S` of the signal, a hang detector on a loaded machine, not the guarantee, and
+its summary counts what the view did with the clients.
 """
 
 from __future__ import annotations
 
+import json
+import signal
 import socket
+import subprocess
+import threading
 import time
 
 import pytest
 from foxglove_client import FoxgloveClient
-from node_processes import finish_rfl, start_rfl
+from node_processes import end_group, finish_rfl, start_rfl
 
 from rfl_msgs_tools.live.channels import LIVE_CHANNELS
+from rfl_msgs_tools.live.guard import GuardLimits
+from rfl_plant_sim.common.exit_codes import EXIT_INTERRUPTED
 
 pytestmark = pytest.mark.graph
 
@@ -26,6 +38,25 @@ DURATION_S = 6.0
 DT_S = 0.002
 #: Upper bound of one run on a loaded 2-core machine, s.
 RUN_TIMEOUT_S = 120.0
+#: Simulated length of a run stopped by SIGINT: far longer than the test.
+LONG_DURATION_S = 600.0
+#: Exit within this long of SIGINT, s: a hang detector (measured: well under 2 s).
+HANG_BOUND_S = 30.0
+#: Up to the plant's start, s (a loaded 2-core machine).
+START_TIMEOUT_S = 90.0
+#: Run time after the start before SIGINT, s, for the clients' part to happen.
+RUN_BEFORE_SIGINT_S = 3.0
+#: The view's default client bounds (what ``rfl hil --live`` uses).
+LIMITS = GuardLimits()
+
+
+def end_rfl(proc: subprocess.Popen) -> None:
+    """End what is left of a :func:`start_rfl` process group (nothing, normally)."""
+    if proc.poll() is None:
+        end_group(proc.pid)
+    for pipe in (proc.stdout, proc.stderr):
+        if pipe is not None:
+            pipe.close()
 
 
 def _free_port() -> int:
@@ -88,3 +119,155 @@ def test_live_view_streams_a_lockstep_run(tmp_path, layout: str) -> None:
     counts = [m["samples"] for m in stats]
     assert counts == sorted(counts) and 0 < counts[-1] <= DURATION_S / DT_S
     assert all(m["mode"] == "lockstep" and m["late_commands"] == 0 for m in stats)
+
+
+class _Run:
+    """A long ``rfl hil --live`` run with a summary JSON; its stderr read as it comes."""
+
+    def __init__(self, tmp_path, mode: str) -> None:
+        self.port = _free_port()
+        self.summary_path = tmp_path / "summary.json"
+        self.proc = start_rfl(["hil", "--controller", "lqr", "--scenario", "step", "--mode", mode,
+                               "--duration", str(LONG_DURATION_S), "--out", tmp_path / "bag",
+                               "--live", "--live-port", str(self.port),
+                               "--summary-json", self.summary_path])
+        self.stderr: list[str] = []
+        self.started = threading.Event()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stderr:
+            self.stderr.append(line)
+            if line.startswith("rfl hil: running"):
+                self.started.set()
+
+    def connect_raw(self) -> socket.socket:
+        """A TCP connection to the view's port, once it listens."""
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while True:
+            try:
+                return socket.create_connection(("127.0.0.1", self.port), timeout=1.0)
+            except OSError:
+                assert self.proc.poll() is None, "".join(self.stderr)[-3000:]
+                assert time.monotonic() < deadline, "the live view did not listen"
+                time.sleep(0.05)
+
+    def wait_started(self) -> None:
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while not self.started.wait(0.2):
+            assert self.proc.poll() is None and time.monotonic() < deadline, (
+                f"exit code {self.proc.poll()}, no start:\n{''.join(self.stderr)[-3000:]}")
+
+    def interrupt(self) -> tuple[subprocess.CompletedProcess, dict]:
+        """SIGINT; the exit (within HANG_BOUND_S, else the group is ended and the test fails)
+        and the summary JSON.
+        """
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            self.proc.wait(HANG_BOUND_S)
+        except subprocess.TimeoutExpired:
+            end_group(self.proc.pid)
+            raise AssertionError(f"rfl hil --live still running {HANG_BOUND_S:g} s after "
+                                 f"SIGINT:\n{''.join(self.stderr)[-3000:]}") from None
+        self._reader.join(5.0)
+        run = subprocess.CompletedProcess(self.proc.args, self.proc.returncode,
+                                          self.proc.stdout.read(), "".join(self.stderr))
+        err = run.stderr[-3000:]
+        assert run.returncode == EXIT_INTERRUPTED, err
+        assert "(interrupted)" in run.stdout, err
+        summary = json.loads(self.summary_path.read_text())
+        assert summary["interrupted"] is True and summary["samples"] > 0
+        return run, summary
+
+
+def _handshaking_only(counts: dict) -> None:
+    """No client got through the handshake; every accepted one is accounted for."""
+    assert counts["connected"] == 0 and counts["dropped_messages"] == 0
+    assert counts["accepted"] == (counts["handshake_timeouts"] + counts["bad_handshakes"]
+                                  + counts["open_at_close"])
+    assert counts["stop_timed_out"] is False
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_idle_tcp_client_cannot_hold_the_run(tmp_path, mode: str) -> None:
+    """A client that connects and never sends its WebSocket handshake."""
+    run = _Run(tmp_path, mode)
+    idle = None
+    try:
+        idle = run.connect_raw()
+        run.wait_started()
+        time.sleep(RUN_BEFORE_SIGINT_S)
+        _, summary = run.interrupt()
+    finally:
+        if idle is not None:
+            idle.close()
+        end_rfl(run.proc)
+    counts = summary["live_view"]
+    assert counts["accepted"] == 1 and counts["refused"] == 0
+    assert counts["handshake_timeouts"] + counts["open_at_close"] == 1
+    _handshaking_only(counts)
+
+
+def test_subscribers_that_never_read_cannot_hold_the_run(tmp_path) -> None:
+    """Five clients subscribe to every channel and never read again; a sixth reads on. The
+    slow ones lose their oldest messages (counted), the reader is served, SIGINT ends it.
+    """
+    run = _Run(tmp_path, "lockstep")
+    slow: list[FoxgloveClient] = []
+    reader = None
+    try:
+        run.connect_raw().close()  # the port listens
+        for _ in range(5):
+            client = FoxgloveClient("127.0.0.1", run.port, timeout_s=START_TIMEOUT_S,
+                                    recv_buffer=4096)
+            client.poll_until_advertised(len(LIVE_CHANNELS), 10.0)
+            client.subscribe_all()
+            slow.append(client)
+        reader = FoxgloveClient("127.0.0.1", run.port, timeout_s=START_TIMEOUT_S)
+        reader.poll_until_advertised(len(LIVE_CHANNELS), 10.0)
+        reader.subscribe_all()
+        run.wait_started()
+        # SIGINT once the slow ones must have overflowed: the reader saw several queues' worth
+        until = time.monotonic() + START_TIMEOUT_S
+        while (len(reader.messages) < 4 * LIMITS.queue_messages
+               and time.monotonic() < until and run.proc.poll() is None):
+            reader.poll(0.2)
+        received = len(reader.messages)
+        _, summary = run.interrupt()
+    finally:
+        for client in [*slow, *([reader] if reader else [])]:
+            client.close()
+        end_rfl(run.proc)
+    assert received >= 4 * LIMITS.queue_messages
+    counts = summary["live_view"]
+    assert counts["accepted"] == 7 and counts["connected"] == 6  # the probe, 5 slow, reader
+    assert counts["refused"] == 0 and counts["slow_clients_closed"] == 0
+    assert counts["dropped_messages"] > 0
+    assert counts["open_at_close"] == 6 and counts["stop_timed_out"] is False
+    assert counts["sent"]["/rfl/joint_states"] >= received / len(LIVE_CHANNELS)
+
+
+def test_201_raw_connections_cannot_hold_the_run(tmp_path) -> None:
+    """201 TCP connections at once, none handshaking: the cap refuses those beyond it."""
+    run = _Run(tmp_path, "lockstep")
+    conns: list[socket.socket] = []
+    try:
+        run.connect_raw().close()
+        for _ in range(201):
+            s = socket.socket()
+            s.setblocking(False)
+            s.connect_ex(("127.0.0.1", run.port))
+            conns.append(s)
+        run.wait_started()
+        time.sleep(RUN_BEFORE_SIGINT_S)
+        _, summary = run.interrupt()
+    finally:
+        for s in conns:
+            s.close()
+        end_rfl(run.proc)
+    counts = summary["live_view"]
+    assert counts["refused"] > 0
+    assert counts["open_at_close"] <= LIMITS.max_clients
+    assert counts["accepted"] + counts["refused"] <= 202  # the probe and the 201
+    _handshaking_only(counts)

@@ -13,3 +13,12 @@ rfl_live_view:
     # TCP port of the Foxglove WebSocket server (0 = any free port, logged at start; rfl hil
     # --live-port). Range: [0, 65535].
     port: 8765
+    # Connections served at once (handshaking or connected); one more is closed at once and
+    # counted as refused. Range: [1, 1024].
+    max_clients: 16
+    # Time a new connection has to send its complete WebSocket upgrade request, else it is
+    # closed and counted. Unit: s. Range: [0.1, 60].
+    handshake_timeout_s: 5.0
+    # Messages queued for one client; for a client that reads slower, the oldest message is
+    # dropped and counted. Range: [16, 65536].
+    client_queue_messages: 1024

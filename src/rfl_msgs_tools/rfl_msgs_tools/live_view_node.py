@@ -9,7 +9,10 @@ Foxglove app and load ``config/foxglove_layout.json``.
 
 A view never holds the loop back: its subscriptions are best effort (they match the bench's
 reliable publishers, and the plant counts at least, not exactly, its subscribers), and a message
-is converted only while a Foxglove client subscribes to its channel.
+is converted only while a Foxglove client subscribes to its channel. Its clients are bounded
+(:mod:`rfl_msgs_tools.live.guard`: handshake timeout, connection cap, a per-client queue that
+drops and counts for a slow reader), and :meth:`LiveViewNode.close` takes at most about 2 s
+whatever they do.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from rfl_msgs_tools.live.channels import (
     REFERENCE,
     VOLTAGE,
 )
+from rfl_msgs_tools.live.guard import GuardLimits
 from rfl_msgs_tools.live.records import (
     BenchTime,
     Record,
@@ -51,6 +55,8 @@ NODE_NAME = "rfl_live_view"
 _RELIABILITY = "best_effort"
 #: The largest TCP port.
 _MAX_PORT = 65535
+#: The default client bounds.
+_LIMITS = GuardLimits()
 
 #: The live view's ROS parameters (docs/conventions.md, Parameters).
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -65,6 +71,24 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "hil --live-port)",
         minimum=0, maximum=_MAX_PORT,
     ),
+    ParameterSpec(
+        "max_clients", _LIMITS.max_clients,
+        "Connections served at once (handshaking or connected); one more is closed at once and "
+        "counted as refused",
+        minimum=1, maximum=1024,
+    ),
+    ParameterSpec(
+        "handshake_timeout_s", _LIMITS.handshake_timeout_s,
+        "Time a new connection has to send its complete WebSocket upgrade request, else it is "
+        "closed and counted",
+        unit="s", minimum=0.1, maximum=60.0,
+    ),
+    ParameterSpec(
+        "client_queue_messages", _LIMITS.queue_messages,
+        "Messages queued for one client; for a client that reads slower, the oldest message is "
+        "dropped and counted",
+        minimum=16, maximum=65536,
+    ),
 )
 
 
@@ -75,7 +99,11 @@ class LiveViewNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         declare_parameters(self, PARAMETERS)
         p = self.get_parameter
-        self.server = LiveServer(str(p("host").value), int(p("port").value), LIVE_CHANNELS)
+        limits = GuardLimits(max_clients=int(p("max_clients").value),
+                             handshake_timeout_s=float(p("handshake_timeout_s").value),
+                             queue_messages=int(p("client_queue_messages").value))
+        self.server = LiveServer(str(p("host").value), int(p("port").value), LIVE_CHANNELS,
+                                 limits)
         self.now = BenchTime()
         self.sent = {c.topic: 0 for c in LIVE_CHANNELS}
         from diagnostic_msgs.msg import DiagnosticArray
@@ -129,11 +157,18 @@ class LiveViewNode(Node):
         if self.server.wanted(JOINT_STATES.topic):
             self._send(JOINT_STATES.topic, joint_state_record(msg))
 
+    def client_counts(self) -> dict[str, Any]:
+        """The clients' counts (:class:`~rfl_msgs_tools.live.guard.GuardCounts`), the messages
+        sent per channel and whether the server's stop outlasted its timeout.
+        """
+        return {**self.server.client_counts, "sent": dict(self.sent),
+                "stop_timed_out": self.server.stop_timed_out}
+
     def close(self) -> None:
-        """Stop the Foxglove server (idempotent)."""
+        """Abort the clients and stop the Foxglove server (idempotent; about 2 s at most)."""
         if self.server.is_open:
             self.server.close()
-            self.get_logger().info(f"live view closed; messages sent {self.sent}")
+            self.get_logger().info(f"live view closed: {self.client_counts()}")
 
 
 def main(args: list[str] | None = None) -> None:

@@ -212,8 +212,12 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
         )
         late = plant.late_commands
         interrupted = session.stopped
+        live_counts = None
+        if live is not None:  # the run is over: its clients go now, whatever they do
+            live.close()
+            live_counts = live.client_counts()
         faults = plant.fault_counts()
         stats = {"plant": plant.loop_summary(final=True),
                  "controller": ctrl.compute_stats() if ctrl is not None else None,
                  "recorder_refused": recorder.foreign_messages}
-    return summarize_run(plan, wall, late, interrupted, faults, stats)
+    return summarize_run(plan, wall, late, interrupted, faults, stats, live_counts)

@@ -57,6 +57,11 @@ class HilSummary:
         (applied saturated), real-time commands beyond one per sample (dropped).
     stats
         The loop statistics of the plant and the controller.
+    live_view
+        With ``--live``: what the live view did with its clients (``accepted``, ``refused``,
+        ``handshake_timeouts``, ``bad_handshakes``, ``connected``, ``dropped_messages``,
+        ``slow_clients_closed``, ``open_at_close``, ``sent`` per channel, ``stop_timed_out``;
+        docs/live_view.md, Clients), else None.
     """
 
     bag: str
@@ -76,6 +81,7 @@ class HilSummary:
     out_of_range_commands: int = 0
     excess_commands: int = 0
     stats: dict[str, Any] | None = None
+    live_view: dict[str, Any] | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -97,6 +103,7 @@ class HilSummary:
                if self.out_of_range_commands else "")
             + (f", commands beyond one per sample {self.excess_commands}"
                if self.excess_commands else "")
+            + _live_view_note(self.live_view)
             + (" (interrupted)" if self.interrupted else "")
             + (f" (stopped: {self.fault})" if self.fault else "")
             + f" -> {self.bag}"
@@ -105,6 +112,26 @@ class HilSummary:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
         return {**self.__dict__, "real_time_factor": self.real_time_factor}
+
+
+#: The live view's counts the summary line names when non-zero: ``(key, wording)``.
+_LIVE_VIEW_NOTES = (
+    ("refused", "refused"), ("handshake_timeouts", "timed out in the handshake"),
+    ("bad_handshakes", "with a bad handshake"), ("slow_clients_closed", "closed as too slow"),
+)
+
+
+def _live_view_note(counts: Mapping[str, Any] | None) -> str:
+    """The summary line's note on the live view's clients: empty when none misbehaved."""
+    if not counts:
+        return ""
+    parts = [f"{int(counts[key])} {text}" for key, text in _LIVE_VIEW_NOTES
+             if counts.get(key)]
+    clients = f"clients {', '.join(parts)}" if parts else ""
+    dropped = (f"messages dropped for slow readers {int(counts['dropped_messages'])}"
+               if counts.get("dropped_messages") else "")
+    note = "; ".join(x for x in (clients, dropped) if x)
+    return f", live view: {note}" if note else ""
 
 
 def _samples_and_rmse(plan: HilPlan, interrupted: bool) -> tuple[int, float]:
@@ -130,6 +157,7 @@ def summarize_run(
     interrupted: bool,
     faults: Mapping[str, Any],
     stats: dict[str, Any],
+    live_view: dict[str, Any] | None = None,
 ) -> HilSummary:
     """The summary of a finished run, its samples and tracking error read from its bag.
 
@@ -147,6 +175,8 @@ def summarize_run(
         The plant's fault counters (``fault``, ``watchdog_trips``, ``non_finite_commands``).
     stats
         The loop statistics to keep in the summary.
+    live_view
+        The live view's client counts (``rfl hil --live``), or None.
 
     A run interrupted before its second sample has no record to read: its summary counts the
     samples of the (closed, readable) bag and has no tracking error.
@@ -167,6 +197,7 @@ def summarize_run(
         out_of_range_commands=int(faults.get("out_of_range_commands", 0)),
         excess_commands=int(faults.get("excess_commands", 0)),
         stats=stats,
+        live_view=live_view,
     )
 
 

@@ -3,22 +3,37 @@
 One :class:`LiveServer` owns a Foxglove context of its own, so two views in one process (or a
 view next to other Foxglove users) never share channels. Messages are encoded only while a
 client subscribes to their channel. No rclpy here.
+
+The Foxglove server listens on an ephemeral port of 127.0.0.1; the public port is the
+:class:`~rfl_msgs_tools.live.guard.ClientGuard`'s, which bounds the clients (handshake
+timeout, connection cap, a per-client queue that drops and counts for a slow reader). The
+SDK's ``stop()`` waits for every client task, with no timeout: :meth:`LiveServer.close`
+aborts the guard's connections first (so the server's clients are gone), then runs ``stop()``
+on a daemon thread and waits for it at most :data:`STOP_TIMEOUT_S`, so a client the guard
+never saw (one connected straight to the inner port) cannot hold the process either.
 """
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 from rfl_msgs_tools.live.channels import LIVE_CHANNELS, LiveChannel
+from rfl_msgs_tools.live.guard import ClientGuard, GuardLimits
 from rfl_plant_sim.common.errors import RflError
 
-__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "LiveServer", "LiveViewError"]
+__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "STOP_TIMEOUT_S", "LiveServer", "LiveViewError"]
 
 #: Where the server listens by default: this machine only, Foxglove's default port.
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 #: The server's name, shown by the Foxglove app.
 SERVER_NAME = "rfl-hil live view"
+#: Where the Foxglove server itself listens (the guard's upstream; port 0: any free one).
+_INNER_HOST = "127.0.0.1"
+#: How long :meth:`LiveServer.close` waits for the SDK's ``stop()``, s; past it the stop is
+#: left to its daemon thread (the process may exit meanwhile).
+STOP_TIMEOUT_S = 1.0
 
 
 class LiveViewError(RflError):
@@ -36,6 +51,8 @@ class LiveServer:
         TCP port; 0 picks a free one (:attr:`port` says which).
     channels
         The channels to advertise.
+    limits
+        The bounds of the clients (default :class:`~rfl_msgs_tools.live.guard.GuardLimits`).
 
     Raises
     ------
@@ -44,27 +61,46 @@ class LiveServer:
     """
 
     def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
-                 channels: tuple[LiveChannel, ...] = LIVE_CHANNELS) -> None:
+                 channels: tuple[LiveChannel, ...] = LIVE_CHANNELS,
+                 limits: GuardLimits | None = None) -> None:
         import foxglove
 
+        try:
+            self._guard = ClientGuard(host, int(port), limits)
+        except (OSError, OverflowError) as exc:
+            raise LiveViewError(f"live view: cannot serve {host}:{port}: {exc}") from exc
         self._context = foxglove.Context()
         self._channels: dict[str, Any] = {
             c.topic: foxglove.Channel(c.topic, schema=c.schema(), context=self._context)
             for c in channels
         }
         try:
-            self._server = foxglove.start_server(name=SERVER_NAME, host=host, port=int(port),
-                                                 context=self._context)
+            self._server: Any = foxglove.start_server(name=SERVER_NAME, host=_INNER_HOST, port=0,
+                                                      context=self._context)
         except Exception as exc:  # the SDK raises its own error types from Rust
-            for channel in self._channels.values():
-                channel.close()
-            raise LiveViewError(f"live view: no Foxglove server on {host}:{port}: {exc}") from exc
+            self._close_channels()
+            self._guard.close()
+            raise LiveViewError(f"live view: no Foxglove server on {_INNER_HOST}: {exc}") from exc
+        self._guard.serve(int(self._server.port))
         self.host = host
+        self.stop_timed_out = False
 
     @property
     def port(self) -> int:
-        """The TCP port the server listens on."""
-        return int(self._server.port)
+        """The public TCP port (the guard's)."""
+        return self._guard.port
+
+    @property
+    def inner_port(self) -> int:
+        """The Foxglove server's own port on 127.0.0.1 (the guard's upstream), 0 once closed."""
+        return int(self._server.port) if self._server is not None else 0
+
+    @property
+    def client_counts(self) -> dict[str, int]:
+        """What the guard did with the clients so far
+        (:class:`~rfl_msgs_tools.live.guard.GuardCounts`).
+        """
+        return self._guard.counts.as_dict()
 
     @property
     def url(self) -> str:
@@ -85,10 +121,23 @@ class LiveServer:
         """Send ``record`` on ``topic``'s channel, logged at ``log_time_ns`` (ns)."""
         self._channels[topic].log(record, log_time=int(log_time_ns))
 
+    def _close_channels(self) -> None:
+        for channel in self._channels.values():
+            channel.close()
+
+    def _stop_server(self) -> bool:
+        """The SDK's ``stop()`` on a daemon thread; whether it ended within the timeout."""
+        server, self._server = self._server, None
+        stopper = threading.Thread(target=server.stop, name="rfl-live-stop", daemon=True)
+        stopper.start()
+        stopper.join(STOP_TIMEOUT_S)
+        return not stopper.is_alive()
+
     def close(self) -> None:
-        """Stop the server and close the channels (idempotent)."""
+        """Abort the clients, stop the server and close the channels (idempotent; at most
+        about ``CLOSE_TIMEOUT_S + STOP_TIMEOUT_S``, 2 s, whatever the clients do).
+        """
         if self._server is not None:
-            self._server.stop()
-            self._server = None
-            for channel in self._channels.values():
-                channel.close()
+            self._guard.close()
+            self.stop_timed_out = not self._stop_server()
+            self._close_channels()

@@ -1,0 +1,121 @@
+"""The live view's client bounds (:mod:`rfl_msgs_tools.live.guard`) on a real Foxglove server.
+
+A :class:`~rfl_msgs_tools.live.server.LiveServer` in this process, its clients raw sockets or the
+graph tests' stdlib Foxglove client: the cap refuses, the handshake timeout closes, a subscriber
+that never reads loses its oldest messages (counted) while a reader gets the newest, and
+``close()`` returns whatever the clients do, even one connected straight to the inner server
+(whose ``stop()`` then outlasts its timeout and is left to its daemon thread).
+"""
+
+from __future__ import annotations
+
+import socket
+import struct
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rfl_msgs_tools.live.channels import JOINT_STATES, LIVE_CHANNELS
+from rfl_msgs_tools.live.guard import GuardLimits, frame_length
+from rfl_msgs_tools.live.server import LiveServer
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "graph"))
+from foxglove_client import FoxgloveClient  # noqa: E402 - the graph tests' client
+
+#: Long enough for a closed socket to read as closed on a loaded machine, s.
+READ_TIMEOUT_S = 20.0
+
+
+def _closed_by_server(sock: socket.socket) -> bool:
+    """Whether the server closes ``sock`` (EOF or reset) before :data:`READ_TIMEOUT_S`."""
+    sock.settimeout(READ_TIMEOUT_S)
+    try:
+        return sock.recv(1) == b""
+    except ConnectionResetError:
+        return True
+    except TimeoutError:
+        return False
+
+
+def test_frame_length_of_each_header_form() -> None:
+    assert frame_length(b"\x82") is None
+    assert frame_length(bytes([0x82, 5]) + b"abc") is None
+    assert frame_length(bytes([0x82, 5]) + b"abcde") == 7
+    assert frame_length(bytes([0x81, 0x85]) + b"mask" + b"abcde") == 11  # masked
+    assert frame_length(bytes([0x82, 126]) + struct.pack(">H", 300) + bytes(300)) == 304
+    assert frame_length(bytes([0x82, 127]) + struct.pack(">Q", 70000) + bytes(10)) is None
+    assert frame_length(bytes([0x82, 127]) + struct.pack(">Q", 7) + bytes(7)) == 17
+
+
+def test_limits_refuse_nonsense() -> None:
+    with pytest.raises(ValueError, match="handshake timeout"):
+        GuardLimits(handshake_timeout_s=0.0)
+    with pytest.raises(ValueError, match="client limits"):
+        GuardLimits(max_clients=0)
+
+
+def test_cap_refuses_and_handshake_timeout_closes() -> None:
+    server = LiveServer("127.0.0.1", 0, LIVE_CHANNELS,
+                        GuardLimits(max_clients=2, handshake_timeout_s=0.5))
+    try:
+        first, second = (socket.create_connection(("127.0.0.1", server.port)) for _ in range(2))
+        assert _closed_by_server(first) and _closed_by_server(second)  # timed out
+        held = [socket.create_connection(("127.0.0.1", server.port)) for _ in range(2)]
+        # the cap counts connections, handshaking or not: the third goes at once
+        deadline = time.monotonic() + READ_TIMEOUT_S
+        while server.client_counts["accepted"] < 4 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        third = socket.create_connection(("127.0.0.1", server.port))
+        assert _closed_by_server(third)
+        counts = server.client_counts
+        assert counts["refused"] == 1 and counts["handshake_timeouts"] >= 2
+    finally:
+        server.close()
+    for s in (first, second, third, *held):
+        s.close()
+    assert counts["connected"] == 0 and counts["dropped_messages"] == 0
+
+
+def test_slow_reader_drops_and_counts_while_a_reader_is_served() -> None:
+    server = LiveServer("127.0.0.1", 0, LIVE_CHANNELS, GuardLimits(queue_messages=16))
+    slow = FoxgloveClient("127.0.0.1", server.port, recv_buffer=4096)
+    reader = FoxgloveClient("127.0.0.1", server.port)
+    try:
+        for client in (slow, reader):
+            client.poll_until_advertised(len(LIVE_CHANNELS), READ_TIMEOUT_S)
+            client.subscribe_all()
+        while not server.wanted(JOINT_STATES.topic):
+            reader.poll(0.05)
+        reader.poll(0.5)  # both subscriptions reach the server
+        n = 20000
+        for k in range(n):
+            server.log(JOINT_STATES.topic, {"t_s": k * 1e-3, "theta_deg": 1.0}, k)
+        last = []
+        while not last or last[-1][1]["t_s"] < (n - 1) * 1e-3:
+            before = len(reader.messages)
+            reader.poll(0.5)
+            last = reader.topic_messages(JOINT_STATES.topic)
+            if len(reader.messages) == before:
+                break
+    finally:
+        server.close()
+        slow.close()
+        reader.close()
+    counts = server.client_counts
+    assert last and last[-1][0] == n - 1  # the reader got the newest message
+    assert counts["connected"] == 2 and counts["dropped_messages"] > 0
+    assert counts["slow_clients_closed"] == 0 and counts["open_at_close"] == 2
+    assert server.stop_timed_out is False
+
+
+def test_close_returns_with_a_client_of_the_inner_server() -> None:
+    """A client the guard never saw keeps the SDK's ``stop()`` waiting: close returns anyway."""
+    server = LiveServer("127.0.0.1", 0)
+    direct = socket.create_connection(("127.0.0.1", server.inner_port))
+    try:
+        server.close()
+    finally:
+        direct.close()
+    assert server.stop_timed_out is True and not server.is_open
