@@ -28,13 +28,15 @@ class FoxgloveClient:
     """Connect to ``ws://host:port``, collect the advertised channels and the messages."""
 
     def __init__(self, host: str, port: int, timeout_s: float = 10.0,
-                 recv_buffer: int | None = None) -> None:
+                 recv_buffer: int | None = None, max_segment: int | None = None) -> None:
         deadline = time.monotonic() + timeout_s
         while True:
             try:
                 self.sock = socket.socket()
                 if recv_buffer is not None:  # a small window: a slow reader fills it soon
                     self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, recv_buffer)
+                if max_segment is not None:  # small segments: the server's buffer grows less
+                    self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_MAXSEG, max_segment)
                 self.sock.settimeout(1.0)
                 self.sock.connect((host, port))
                 break

@@ -48,6 +48,18 @@ START_TIMEOUT_S = 90.0
 RUN_BEFORE_SIGINT_S = 3.0
 #: The view's default client bounds (what ``rfl hil --live`` uses).
 LIMITS = GuardLimits()
+#: A slow reader's TCP: a 4 KiB receive window and 536-byte segments (the server's send
+#: buffer then stays near its initial size, tens of kB, instead of growing to MiB on loopback).
+SLOW_WINDOW_BYTES, SLOW_SEGMENT_BYTES = 4096, 536
+#: Bytes each slow reader is sent before SIGINT: beyond what its socket buffers and a
+#: WebSocket server's write buffer hold, so a server that waits for such a client to take its
+#: close frame waits for good.
+SLOW_READER_BYTES = 2**20
+
+
+def _payload_bytes(client: FoxgloveClient) -> int:
+    """Bytes of the messages ``client`` received."""
+    return sum(len(payload) for _, _, payload in client.messages)
 
 
 def end_rfl(proc: subprocess.Popen) -> None:
@@ -220,7 +232,8 @@ def test_subscribers_that_never_read_cannot_hold_the_run(tmp_path) -> None:
         run.connect_raw().close()  # the port listens
         for _ in range(5):
             client = FoxgloveClient("127.0.0.1", run.port, timeout_s=START_TIMEOUT_S,
-                                    recv_buffer=4096)
+                                    recv_buffer=SLOW_WINDOW_BYTES,
+                                    max_segment=SLOW_SEGMENT_BYTES)
             client.poll_until_advertised(len(LIVE_CHANNELS), 10.0)
             client.subscribe_all()
             slow.append(client)
@@ -228,23 +241,25 @@ def test_subscribers_that_never_read_cannot_hold_the_run(tmp_path) -> None:
         reader.poll_until_advertised(len(LIVE_CHANNELS), 10.0)
         reader.subscribe_all()
         run.wait_started()
-        # SIGINT once the slow ones must have overflowed: the reader saw several queues' worth
+        # SIGINT once each slow one was sent more than any socket buffers and the view's queue
+        # hold: what the reader got
         until = time.monotonic() + START_TIMEOUT_S
-        while (len(reader.messages) < 4 * LIMITS.queue_messages
+        while (_payload_bytes(reader) < SLOW_READER_BYTES
                and time.monotonic() < until and run.proc.poll() is None):
             reader.poll(0.2)
         received = len(reader.messages)
+        assert _payload_bytes(reader) >= SLOW_READER_BYTES, "".join(run.stderr)[-3000:]
         _, summary = run.interrupt()
     finally:
         for client in [*slow, *([reader] if reader else [])]:
             client.close()
         end_rfl(run.proc)
-    assert received >= 4 * LIMITS.queue_messages
     counts = summary["live_view"]
     assert counts["accepted"] == 7 and counts["connected"] == 6  # the probe, 5 slow, reader
     assert counts["refused"] == 0 and counts["slow_clients_closed"] == 0
     assert counts["dropped_messages"] > 0
-    assert counts["open_at_close"] == 6 and counts["stop_timed_out"] is False
+    assert 5 <= counts["open_at_close"] <= 6  # the slow ones at least: aborted at the end
+    assert counts["stop_timed_out"] is False
     assert counts["sent"]["/rfl/joint_states"] >= received / len(LIVE_CHANNELS)
 
 

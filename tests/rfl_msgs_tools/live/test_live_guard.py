@@ -26,6 +26,10 @@ from foxglove_client import FoxgloveClient  # noqa: E402 - the graph tests' clie
 
 #: Long enough for a closed socket to read as closed on a loaded machine, s.
 READ_TIMEOUT_S = 20.0
+#: Padding of each message: 1 kB.
+PAD = "x" * 1000
+#: Time for the Foxglove server to accept a connection on a loaded machine, s.
+ACCEPT_WAIT_S = 2.0
 
 
 def _closed_by_server(sock: socket.socket) -> bool:
@@ -80,7 +84,7 @@ def test_cap_refuses_and_handshake_timeout_closes() -> None:
 
 def test_slow_reader_drops_and_counts_while_a_reader_is_served() -> None:
     server = LiveServer("127.0.0.1", 0, LIVE_CHANNELS, GuardLimits(queue_messages=16))
-    slow = FoxgloveClient("127.0.0.1", server.port, recv_buffer=4096)
+    slow = FoxgloveClient("127.0.0.1", server.port, recv_buffer=4096, max_segment=536)
     reader = FoxgloveClient("127.0.0.1", server.port)
     try:
         for client in (slow, reader):
@@ -90,8 +94,8 @@ def test_slow_reader_drops_and_counts_while_a_reader_is_served() -> None:
             reader.poll(0.05)
         reader.poll(0.5)  # both subscriptions reach the server
         n = 20000
-        for k in range(n):
-            server.log(JOINT_STATES.topic, {"t_s": k * 1e-3, "theta_deg": 1.0}, k)
+        for k in range(n):  # some 20 MB: far beyond the slow one's buffers
+            server.log(JOINT_STATES.topic, {"t_s": k * 1e-3, "theta_deg": 1.0, "pad": PAD}, k)
         last = []
         while not last or last[-1][1]["t_s"] < (n - 1) * 1e-3:
             before = len(reader.messages)
@@ -106,7 +110,7 @@ def test_slow_reader_drops_and_counts_while_a_reader_is_served() -> None:
     counts = server.client_counts
     assert last and last[-1][0] == n - 1  # the reader got the newest message
     assert counts["connected"] == 2 and counts["dropped_messages"] > 0
-    assert counts["slow_clients_closed"] == 0 and counts["open_at_close"] == 2
+    assert counts["slow_clients_closed"] == 0 and 1 <= counts["open_at_close"] <= 2  # the slow one
     assert server.stop_timed_out is False
 
 
@@ -114,6 +118,7 @@ def test_close_returns_with_a_client_of_the_inner_server() -> None:
     """A client the guard never saw keeps the SDK's ``stop()`` waiting: close returns anyway."""
     server = LiveServer("127.0.0.1", 0)
     direct = socket.create_connection(("127.0.0.1", server.inner_port))
+    time.sleep(ACCEPT_WAIT_S)  # the server takes the connection (it has no count to poll)
     try:
         server.close()
     finally:

@@ -17,8 +17,9 @@ its own (a daemon thread):
   :attr:`GuardLimits.queue_messages` frames: when a client reads too slowly the oldest whole
   binary message (a ``messageData``) is dropped and counted (``dropped_messages``); a client
   whose queue holds nothing droppable and twice the bound is closed (``slow_clients_closed``);
-- :meth:`ClientGuard.close` aborts every connection (nothing waits on a client) and stops the
-  loop within :data:`CLOSE_TIMEOUT_S`.
+- :meth:`ClientGuard.close` stops accepting, lets each connection whose server side has ended
+  deliver its queue for at most :data:`CLOSE_GRACE_S`, then aborts every connection left
+  (nothing waits on a client) and stops the loop within :data:`CLOSE_TIMEOUT_S`.
 
 The server's frames are parsed only for their boundaries (RFC 6455, section 5.2; a server's
 frames are unmasked); nothing is decoded. No rclpy, no foxglove.
@@ -35,6 +36,7 @@ from collections import deque
 from dataclasses import asdict, dataclass
 
 __all__ = [
+    "CLOSE_GRACE_S",
     "CLOSE_TIMEOUT_S",
     "ClientGuard",
     "GuardCounts",
@@ -42,6 +44,9 @@ __all__ = [
     "frame_length",
 ]
 
+#: How long :meth:`ClientGuard.close` lets connections deliver what is queued for them, s;
+#: then it aborts the rest.
+CLOSE_GRACE_S = 0.5
 #: How long :meth:`ClientGuard.close` waits for its loop to stop, s.
 CLOSE_TIMEOUT_S = 1.0
 #: Bytes read from a socket at a time.
@@ -106,7 +111,8 @@ class GuardCounts:
     slow_clients_closed
         Clients closed because their queue held only undroppable frames, twice the bound.
     open_at_close
-        Connections (handshaking or connected) the guard aborted when it closed.
+        Connections (handshaking, or connected and not taking what was queued for them) the
+        guard aborted when it closed.
     """
 
     accepted: int = 0
@@ -156,6 +162,8 @@ class _Client:
         self.upstream: asyncio.StreamWriter | None = None
         self.queue: deque[bytes] = deque()
         self.ready = asyncio.Event()
+        self.upstream_done = False  # the server closed: deliver the queue, then close
+        self.overflowed = False  # nothing droppable, twice the bound: close now
 
     def abort(self) -> None:
         for w in (self.writer, self.upstream):
@@ -260,11 +268,11 @@ class ClientGuard:
         sock = client.writer.get_extra_info("socket")
         if sock is not None:  # a fixed kernel buffer: no autotuning to megabytes
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, limits.write_buffer_bytes)
-        tasks = [asyncio.create_task(self._to_server(reader, client.upstream)),
-                 asyncio.create_task(self._from_server(up_reader, client, leftover)),
-                 asyncio.create_task(self._to_client(client))]
-        try:
-            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        ends = [asyncio.create_task(self._to_server(reader, client.upstream)),
+                asyncio.create_task(self._to_client(client))]
+        tasks = [*ends, asyncio.create_task(self._from_server(up_reader, client, leftover))]
+        try:  # the client left, or its queue is delivered after the server's end, or overflowed
+            await asyncio.wait(ends, return_when=asyncio.FIRST_COMPLETED)
         finally:
             for t in tasks:
                 t.cancel()
@@ -293,19 +301,24 @@ class ClientGuard:
         """The server's frames into the client's bounded queue; never waits on the client."""
         buf = bytearray(leftover)
         bound = self.limits.queue_messages
-        while True:
-            while (n := frame_length(buf)) is not None:
-                client.queue.append(bytes(buf[:n]))
-                del buf[:n]
-                if len(client.queue) > bound and not self._drop_one(client.queue):
-                    if len(client.queue) > 2 * bound:
-                        self.counts.slow_clients_closed += 1
-                        return
+        try:
+            while True:
+                while (n := frame_length(buf)) is not None:
+                    client.queue.append(bytes(buf[:n]))
+                    del buf[:n]
+                    if len(client.queue) > bound and not self._drop_one(client.queue):
+                        if len(client.queue) > 2 * bound:
+                            self.counts.slow_clients_closed += 1
+                            client.overflowed = True
+                            return
+                client.ready.set()
+                data = await up_reader.read(_CHUNK)
+                if not data:
+                    return
+                buf += data
+        finally:
+            client.upstream_done = True
             client.ready.set()
-            data = await up_reader.read(_CHUNK)
-            if not data:
-                return
-            buf += data
 
     def _drop_one(self, queue: deque[bytes]) -> bool:
         """Drop the oldest whole binary message of ``queue``; False if it holds none."""
@@ -318,14 +331,20 @@ class ClientGuard:
 
     @staticmethod
     async def _to_client(client: _Client) -> None:
-        """The queue to the client, as fast as it reads (the socket's buffer bounds it)."""
+        """The queue to the client, as fast as it reads (the socket's buffer bounds it); once
+        the server's side ended, the rest of the queue, then the connection's close.
+        """
         writer = client.writer
-        while True:
+        while not client.overflowed:
             await client.ready.wait()
             client.ready.clear()
-            while client.queue:
+            while client.queue and not client.overflowed:
                 writer.write(client.queue.popleft())
                 await writer.drain()
+            if client.upstream_done and not client.queue:
+                writer.close()
+                await writer.wait_closed()  # all of it sent (or the guard's close aborts it)
+                return
 
     # -- life ---------------------------------------------------------------------------------
 
@@ -336,6 +355,8 @@ class ClientGuard:
 
     async def _shutdown(self) -> None:
         self._server.close()
+        if self._tasks:  # those whose server side ended deliver what is queued for them
+            await asyncio.wait(list(self._tasks), timeout=CLOSE_GRACE_S)
         self.counts.open_at_close += len(self._clients)
         for client in list(self._clients):
             client.abort()

@@ -7,10 +7,12 @@ client subscribes to their channel. No rclpy here.
 The Foxglove server listens on an ephemeral port of 127.0.0.1; the public port is the
 :class:`~rfl_msgs_tools.live.guard.ClientGuard`'s, which bounds the clients (handshake
 timeout, connection cap, a per-client queue that drops and counts for a slow reader). The
-SDK's ``stop()`` waits for every client task, with no timeout: :meth:`LiveServer.close`
-aborts the guard's connections first (so the server's clients are gone), then runs ``stop()``
-on a daemon thread and waits for it at most :data:`STOP_TIMEOUT_S`, so a client the guard
-never saw (one connected straight to the inner port) cannot hold the process either.
+SDK's ``stop()`` waits for every client task, with no timeout: :meth:`LiveServer.close` runs
+it on a daemon thread and waits for it at most :data:`STOP_TIMEOUT_S` (the guard reads
+everything the server sends, so its connections end at once: the server flushes its queues and
+closes), then closes the guard (each client gets what is queued for it within the guard's
+grace, then whatever is left is aborted). A client the guard never saw (one connected straight
+to the inner port) leaves ``stop()`` to its daemon thread: it cannot hold the process.
 """
 
 from __future__ import annotations
@@ -134,10 +136,10 @@ class LiveServer:
         return not stopper.is_alive()
 
     def close(self) -> None:
-        """Abort the clients, stop the server and close the channels (idempotent; at most
-        about ``CLOSE_TIMEOUT_S + STOP_TIMEOUT_S``, 2 s, whatever the clients do).
+        """Stop the server, close the guard and the channels (idempotent; at most about
+        ``STOP_TIMEOUT_S + CLOSE_TIMEOUT_S``, 2 s, whatever the clients do).
         """
         if self._server is not None:
+            self.stop_timed_out = not self._stop_server()  # its queues go to the guard
             self._guard.close()
-            self.stop_timed_out = not self._stop_server()
             self._close_channels()
