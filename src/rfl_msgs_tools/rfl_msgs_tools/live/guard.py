@@ -129,29 +129,30 @@ class GuardCounts:
         return dict(asdict(self))
 
 
-def frame_length(buf: bytes | bytearray | memoryview) -> int | None:
-    """Length, bytes, of the WebSocket frame at the start of ``buf`` (header, mask key and
+def frame_length(buf: bytes | bytearray | memoryview, start: int = 0) -> int | None:
+    """Length, bytes, of the WebSocket frame at ``buf[start:]`` (header, mask key and
     payload), or None while ``buf`` holds less than its header says.
     """
-    if len(buf) < 2:
+    size = len(buf) - start
+    if size < 2:
         return None
-    b1 = buf[1]
+    b1 = buf[start + 1]
     n = b1 & 0x7F
     head = 2
     if n == 126:
-        if len(buf) < 4:
+        if size < 4:
             return None
-        (n,) = struct.unpack_from(">H", buf, 2)
+        (n,) = struct.unpack_from(">H", buf, start + 2)
         head = 4
     elif n == 127:
-        if len(buf) < 10:
+        if size < 10:
             return None
-        (n,) = struct.unpack_from(">Q", buf, 2)
+        (n,) = struct.unpack_from(">Q", buf, start + 2)
         head = 10
     if b1 & 0x80:
         head += 4
     total = head + n
-    return total if len(buf) >= total else None
+    return total if size >= total else None
 
 
 class _Client:
@@ -164,6 +165,7 @@ class _Client:
         self.ready = asyncio.Event()
         self.upstream_done = False  # the server closed: deliver the queue, then close
         self.overflowed = False  # nothing droppable, twice the bound: close now
+        self.task: asyncio.Task[None] | None = None
 
     def abort(self) -> None:
         for w in (self.writer, self.upstream):
@@ -229,7 +231,7 @@ class ClientGuard:
         self.counts.accepted += 1
         client = _Client(writer)
         self._clients.add(client)
-        task = asyncio.current_task()
+        task = client.task = asyncio.current_task()
         if task is not None:
             self._tasks.add(task)
         try:
@@ -303,14 +305,16 @@ class ClientGuard:
         bound = self.limits.queue_messages
         try:
             while True:
-                while (n := frame_length(buf)) is not None:
-                    client.queue.append(bytes(buf[:n]))
-                    del buf[:n]
+                at = 0
+                while (n := frame_length(buf, at)) is not None:
+                    client.queue.append(bytes(buf[at:at + n]))
+                    at += n
                     if len(client.queue) > bound and not self._drop_one(client.queue):
                         if len(client.queue) > 2 * bound:
                             self.counts.slow_clients_closed += 1
                             client.overflowed = True
                             return
+                del buf[:at]
                 client.ready.set()
                 data = await up_reader.read(_CHUNK)
                 if not data:
@@ -355,8 +359,9 @@ class ClientGuard:
 
     async def _shutdown(self) -> None:
         self._server.close()
-        if self._tasks:  # those whose server side ended deliver what is queued for them
-            await asyncio.wait(list(self._tasks), timeout=CLOSE_GRACE_S)
+        relaying = [c.task for c in self._clients if c.upstream is not None and c.task]
+        if relaying:  # those whose server side ended deliver what is queued for them
+            await asyncio.wait(relaying, timeout=CLOSE_GRACE_S)
         self.counts.open_at_close += len(self._clients)
         for client in list(self._clients):
             client.abort()
