@@ -50,3 +50,22 @@ def test_a_run_interrupted_before_its_second_sample_has_a_summary(tmp_path) -> N
         summary.line())
     with pytest.raises(BagError, match="need at least 2"):  # not interrupted: an error
         summarize_run(plan, 0.1, 0, False, {}, {})
+
+
+def test_the_live_views_clients_in_the_summary(tmp_path) -> None:
+    plan = HilRequest("lqr", "step", "lockstep", tmp_path / "bag", duration_s=N * 0.002,
+                      live_port=0).resolve()
+    t = plan.model.dt * np.arange(N)
+    zeros = np.zeros(N)
+    record_to_bag(RunRecord(t, zeros, zeros, zeros, zeros, zeros, zeros, zeros), plan.out)
+    quiet = {"accepted": 1, "refused": 0, "handshake_timeouts": 0, "bad_handshakes": 0,
+             "connected": 1, "dropped_messages": 0, "slow_clients_closed": 0,
+             "open_at_close": 0, "sent": {"/rfl/joint_states": N}, "stop_timed_out": False}
+    line = summarize_run(plan, 0.5, 0, False, {}, {}, quiet).line()
+    assert "live view" not in line  # nothing to say about well-behaved clients
+    busy = {**quiet, "refused": 185, "handshake_timeouts": 16, "dropped_messages": 5080}
+    summary = summarize_run(plan, 0.5, 0, True, {}, {}, busy)
+    assert summary.to_dict()["live_view"] == busy
+    assert ("live view: clients 185 refused, 16 timed out in the handshake; messages dropped "
+            "for slow readers 5080 (interrupted)") in summary.line()
+    assert summarize_run(plan, 0.5, 0, False, {}, {}).live_view is None  # no --live
