@@ -52,6 +52,12 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--discretization", choices=("euler", "zoh"), default="euler")
     p.add_argument("--model-out", default=None, help="write the selected model (plant format)")
     p.add_argument("--plot", default=None, help="validation PNG, measured vs simulated")
+    p.add_argument("--confidence", type=float, default=None,
+                   help="confidence of the reported intervals (default 0.95)")
+    p.add_argument("--profile-out", default=None,
+                   help="write a plant profile of the selected model and its uncertainty")
+    p.add_argument("--profile-confidence", type=float, default=None,
+                   help="the profile's plants lie in this confidence region (default 0.99)")
     p.set_defaults(func=_cmd_identify)
 
     p = sub.add_parser("excite", help="open-loop excitation bag of the plant (identification data)")
@@ -222,13 +228,27 @@ def _cmd_bibo(args: argparse.Namespace) -> int:
 
 def _cmd_identify(args: argparse.Namespace) -> int:
     import time
+    from pathlib import Path
 
     import numpy as np
 
     from rfl_msgs_tools.analysis.identification import identify
+    from rfl_msgs_tools.analysis.identification.profile import (
+        DEFAULT_PROFILE_CONFIDENCE,
+        identified_profile,
+    )
     from rfl_msgs_tools.bag import read_run
+    from rfl_msgs_tools.present.identification import uncertainty_lines
+    from rfl_plant_sim.common.files import check_output_path
     from rfl_plant_sim.plant.model import save_model_file
+    from rfl_plant_sim.plant.profile import save_profile
 
+    profile_conf = (DEFAULT_PROFILE_CONFIDENCE if args.profile_confidence is None
+                    else args.profile_confidence)
+    if args.profile_out:
+        check_output_path(args.profile_out, "--profile-out")
+        if not 0.0 < profile_conf < 1.0:
+            raise RflError(f"--profile-confidence must be in (0, 1), got {profile_conf!r}")
     record = read_run(args.bag)
     _note_skipped(record)
     u = record.applied_v[:-1]
@@ -238,7 +258,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     orders = parse_orders(args.orders) if args.orders is not None else None
     result = identify(u, y, dt, discretization=args.discretization,
                       progress=lambda line: print(line, flush=True),
-                      **_given(orders=orders, split=args.split))
+                      **_given(orders=orders, split=args.split, confidence=args.confidence))
     data = result.to_dict()
     data["bag"] = str(args.bag)
     data["seconds"] = round(time.perf_counter() - start, 2)
@@ -253,6 +273,15 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
         plot_identification(result, args.plot)
     print(f"selected order {result.selected_order}: {result.selection_reason}")
+    for line in uncertainty_lines(result):
+        print(line)
+    if args.profile_out:
+        profile = identified_profile(result, profile_conf, name=Path(args.profile_out).stem,
+                                     source=str(args.bag))
+        save_profile(profile, args.profile_out,
+                     comment=f"plant profile identified from {args.bag} (order {chosen.n}) by "
+                             "rfl identify; docs/profiles.md, Model parameters")
+        print(f"profile ({profile_conf:g} region of the parameters) -> {args.profile_out}")
     return EXIT_OK
 
 
@@ -355,9 +384,10 @@ def _monte_carlo(args: argparse.Namespace) -> int:
     from rfl_msgs_tools.analysis.robustness.evaluation import evaluate_robustness
     from rfl_msgs_tools.analysis.robustness.monte_carlo import DEFAULT_CHUNK
     from rfl_msgs_tools.present.monte_carlo_report import monte_carlo_tables, write_monte_carlo
-    from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+    from rfl_plant_sim.plant.profile import load_profile
 
-    model = load_model_file(args.model or paper_model_path())
+    # the profile's own model (model.file or model.parameters) unless --model names one
+    model = load_profile(args.profile).load_model(args.model)
     record = evaluate_robustness(
         args.controllers, args.profile, args.monte_carlo, args.seed, model,
         chunk=args.chunk or DEFAULT_CHUNK, workers=args.workers, scheduler=args.scheduler,

@@ -25,13 +25,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 from numpy.typing import NDArray
 
-from rfl_plant_sim.common.files import package_data_dir, read_yaml_mapping
+from rfl_plant_sim.common.files import package_data_dir, read_yaml_mapping, write_atomic
 from rfl_plant_sim.plant.batch import PlantSpec
 from rfl_plant_sim.plant.limits import SATURATION_V
 from rfl_plant_sim.plant.modal import perturb_flexible_mode
 from rfl_plant_sim.plant.model import PlantModel, load_model_file, paper_model_path
+from rfl_plant_sim.plant.parametric import ModalNormal, ModalParameters, read_parameters
 from rfl_plant_sim.plant.profile_fields import (
     NON_NEGATIVE,
     POSITIVE,
@@ -59,6 +61,7 @@ __all__ = [
     "profile_rng",
     "profiles_dir",
     "run_seed",
+    "save_profile",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -113,10 +116,15 @@ class ModelSection(_Section):
         :func:`~rfl_plant_sim.plant.modal.perturb_flexible_mode`, ``natural`` convention).
     input_gain_scale
         Factor on ``B``.
+    parameters
+        The model itself as modal parameters (:mod:`rfl_plant_sim.plant.parametric`), or a
+        multivariate normal over them (random), or None. It replaces the model the plant is
+        given; the factors above then act on it.
     """
 
     section = "model"
     file: Path | None = None
+    parameters: ModalParameters | ModalNormal | None = None
     flex_frequency_scale: Value = 1.0
     flex_damping_scale: Value = 1.0
     input_gain_scale: Value = 1.0
@@ -209,8 +217,16 @@ class PlantProfile:
 
     @property
     def random_fields(self) -> tuple[str, ...]:
-        """The fields that are distributions, in :data:`FIELD_ORDER`."""
-        return tuple(k for k, v in self.values().items() if isinstance(v, Uniform))
+        """The fields that are distributions, in :data:`FIELD_ORDER`, then
+        ``model.parameters`` when it is a normal.
+        """
+        numeric = tuple(k for k, v in self.values().items() if isinstance(v, Uniform))
+        return numeric + (("model.parameters",) if self._normal is not None else ())
+
+    @property
+    def _normal(self) -> ModalNormal | None:
+        p = self.model.parameters
+        return p if isinstance(p, ModalNormal) else None
 
     @property
     def is_random(self) -> bool:
@@ -247,17 +263,24 @@ class PlantProfile:
         if not self.is_random:
             return self
         values = self.values()
-        return self._with({k: values[k].draw(rng) for k in self.random_fields})  # type: ignore[union-attr]
+        chosen: dict[str, Any] = {k: values[k].draw(rng)  # type: ignore[union-attr]
+                                  for k in self.random_fields if k in values}
+        if self._normal is not None:
+            chosen["model.parameters"] = self._normal.draw(rng)
+        return self._with(chosen)
 
     def corners(self) -> list[PlantProfile]:
         """Every combination of the ends of the random fields, as concrete profiles.
 
         The first random field (in :data:`FIELD_ORDER`) varies slowest; a field whose ends
-        are equal has one. A concrete profile is its own one corner.
+        are equal has one. A normal ``model.parameters`` contributes the ends of its
+        ellipsoid's principal axes (:meth:`ModalNormal.corners`) and varies fastest. A concrete
+        profile is its own one corner.
         """
         values = self.values()
         names = self.random_fields
-        ends = [values[k].ends for k in names]  # type: ignore[union-attr]
+        ends: list[Any] = [values[k].ends if k in values else self._normal.corners()  # type: ignore[union-attr]
+                           for k in names]
         return [self._with(dict(zip(names, combo))) for combo in itertools.product(*ends)]
 
     def draw(self, seed: int | None) -> PlantProfile:
@@ -277,26 +300,34 @@ class PlantProfile:
     def load_model(self, model_file: str | Path | None = None) -> PlantModel:
         """The model this profile starts from, unperturbed.
 
-        ``model_file`` when given, else the profile's ``model.file``, else the shipped paper
-        model.
+        The model of ``model.parameters`` (its mean when it is a normal) when the profile has
+        them, else ``model_file`` when given, else the profile's ``model.file``, else the
+        shipped paper model.
 
         Raises
         ------
         ProfileError
-            Both ``model_file`` and the profile's ``model.file`` name a model.
+            Both ``model_file`` and the profile's ``model.file`` or ``model.parameters`` name a
+            model.
         ModelFileError
             The model file is bad.
         """
-        if model_file and self.model.file is not None:
+        params = self.model.parameters
+        own = self.model.file if params is None else "model.parameters"
+        if model_file and own is not None:
             raise ProfileError(
-                f"profile '{self.name}' names model file {self.model.file} and a model file "
+                f"profile '{self.name}' names its model ({own}) and a model file "
                 f"{model_file} was given too; give one"
             )
+        if params is not None:
+            mean = params.mean if isinstance(params, ModalNormal) else params
+            return mean.model(name=self.name)
         return load_model_file(model_file or self.model.file or paper_model_path())
 
     def perturb(self, model: PlantModel) -> PlantModel:
         """``model`` with the flexible mode moved and ``B`` scaled; ``model`` itself when every
-        factor is 1.
+        factor is 1. With concrete ``model.parameters`` their model replaces ``model`` (which
+        then only has to be of the same order, e.g. :meth:`load_model`'s).
 
         Raises
         ------
@@ -307,6 +338,14 @@ class PlantProfile:
         """
         self._concrete("perturbing a model")
         m = self.model
+        if isinstance(m.parameters, ModalParameters):
+            drawn = m.parameters.model(name=self.name)
+            if drawn.order != model.order:
+                raise ProfileError(
+                    f"profile '{self.name}': model.parameters have order {drawn.order}, the "
+                    f"model given has order {model.order}"
+                )
+            model = drawn
         moved = perturb_flexible_mode(model, float(m.flex_frequency_scale),  # type: ignore[arg-type]
                                       float(m.flex_damping_scale))  # type: ignore[arg-type]
         return moved.with_input_gain(float(m.input_gain_scale))  # type: ignore[arg-type]
@@ -369,6 +408,13 @@ class PlantProfile:
         """One line: the name, the model file if any, and every field's value."""
         parts = [f"{k}={v.to_yaml()['uniform'] if isinstance(v, Uniform) else v!r}"
                  for k, v in self.values().items()]
+        params = self.model.parameters
+        if isinstance(params, ModalNormal):
+            parts.append(f"model.parameters=normal over {len(params.mean.values)} modal "
+                         f"parameters within its {params.confidence:g} ellipsoid")
+        elif params is not None:
+            parts.append("model.parameters=[" + ", ".join(f"{v:.6g}" for v in params.values)
+                         + "]")
         model = f" on {self.model.file}" if self.model.file is not None else ""
         return f"profile '{self.name}'{model}: {', '.join(parts)}"
 
@@ -379,6 +425,8 @@ class PlantProfile:
             section: dict[str, Any] = {}
             if isinstance(s, ModelSection):
                 section["file"] = None if s.file is None else str(s.file)
+                if s.parameters is not None:
+                    section["parameters"] = s.parameters.to_yaml()
             for name, value in s.items():
                 section[name] = value.to_yaml() if isinstance(value, Uniform) else value
             out[s.section] = section
@@ -442,8 +490,14 @@ def _read_section(path: Path, name: str, data: Any, cls: type[_Section]) -> _Sec
     for key, value in data.items():
         if key == "file":
             values["file"] = _model_file(path, value)
+        elif key == "parameters":
+            values["parameters"] = None if value is None else read_parameters(
+                f"{name}.parameters", value)
         else:
             values[key] = read_value(f"{name}.{key}", value, _RULES[key])
+    if values.get("file") is not None and values.get("parameters") is not None:
+        raise ProfileError(f"{path}: fields 'model.file' and 'model.parameters' both name a "
+                           "model; give one")
     return cls(**values)
 
 
@@ -488,3 +542,25 @@ def load_profile(name_or_path: str | Path) -> PlantProfile:
         raise ProfileError(text if text.startswith(f"{path}:") else f"{path}: {text}") from None
     return PlantProfile(name=name, description=description.strip(), source=path.resolve(),
                         **sections)  # type: ignore[arg-type]
+
+
+def save_profile(profile: PlantProfile, path: str | Path, comment: str | None = None) -> Path:
+    """Write ``profile`` as a YAML profile file that :func:`load_profile` reads back.
+
+    Parameters
+    ----------
+    profile
+        The profile (:meth:`PlantProfile.to_dict` is written).
+    path
+        The file; its folder is created.
+    comment
+        Lines written as ``#`` comments at the top.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = yaml.safe_dump(profile.to_dict(), sort_keys=False, default_flow_style=None,
+                          width=100)
+    if comment:
+        text = "".join(f"# {line}\n" for line in comment.splitlines()) + text
+    write_atomic(path, text)
+    return path

@@ -5,22 +5,25 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from rfl_msgs_tools.analysis.identification.conversion import discrete_to_continuous
+from rfl_msgs_tools.analysis.identification.covariance import sandwich_covariance
 from rfl_msgs_tools.analysis.identification.errors import IdentificationError
 from rfl_msgs_tools.analysis.identification.fit import (
     fit_percent,
     information_criteria,
     select_order,
 )
-from rfl_msgs_tools.analysis.identification.modal import estimate_x0, modal_from_subspace
+from rfl_msgs_tools.analysis.identification.modal import Modal, estimate_x0, modal_from_subspace
 from rfl_msgs_tools.analysis.identification.predictor import fit_gain, innovation_correction
 from rfl_msgs_tools.analysis.identification.refine import (
+    Fit,
+    OEProblem,
     initial_B_x0,
     normalise_B,
     refine_best,
@@ -36,6 +39,14 @@ from rfl_msgs_tools.analysis.identification.subspace import (
     lq_factor,
     observability,
     subspace_AC,
+)
+from rfl_msgs_tools.analysis.identification.uncertainty import (
+    DEFAULT_CONFIDENCE,
+    ModelUncertainty,
+    build_uncertainty,
+    central_steps,
+    fit_interval,
+    z_value,
 )
 from rfl_plant_sim.common.numeric import positive_seconds
 from rfl_plant_sim.plant.model import DISCRETIZATIONS, PlantModel
@@ -125,6 +136,7 @@ def identify(
     discretization: str = "euler",
     horizon: int = DEFAULT_HORIZON,
     progress: Callable[[str], None] | None = None,
+    confidence: float | None = DEFAULT_CONFIDENCE,
 ) -> IdentificationResult:
     """Identify continuous-time state-space models of several orders and select one.
 
@@ -146,6 +158,9 @@ def identify(
         Past and future block rows of the PO-MOESP step.
     progress : callable, optional
         Called with one line of text per finished order (order, fits, seconds).
+    confidence : float or None, default 0.95
+        Confidence of the intervals of the selected order's :class:`ModelUncertainty`
+        (its ``uncertainty``); None skips the covariance.
 
     Returns
     -------
@@ -160,6 +175,10 @@ def identify(
     """
     t_start = time.perf_counter()
     u, y, order_list = _check_inputs(u, y, dt, orders, split, discretization, horizon)
+    if confidence is not None and (isinstance(confidence, bool)
+                                   or not isinstance(confidence, (int, float))
+                                   or not 0.0 < confidence < 1.0):
+        raise IdentificationError(f"confidence must be in (0, 1), got {confidence!r}")
     dt = float(dt)
     s = int(horizon)
     N = u.shape[0]
@@ -183,8 +202,9 @@ def identify(
     )
 
     results: list[OrderResult] = []
+    fits: dict[int, Fit] = {}
     for n in order_list:
-        res = _identify_order(n, Uobs, sv, data, dt, discretization)
+        res, fits[n] = _identify_order(n, Uobs, sv, data, dt, discretization)
         results.append(res)
         if progress is not None:
             free, one = res.fit_free_run_pct, res.fit_one_step_pct
@@ -195,6 +215,12 @@ def identify(
             )
 
     selected, reason = select_order(results)
+    if confidence is not None:
+        results = [
+            replace(r, uncertainty=_uncertainty(fits[r.n], data, dt, discretization, confidence))
+            if r.n == selected else r
+            for r in results
+        ]
     return IdentificationResult(
         orders=results,
         selected_order=selected,
@@ -225,9 +251,60 @@ class _Parts:
     n_first: int  # samples of the validation start over which its initial state is estimated
 
 
+def _validation_free_run(
+    modal: Modal, p: FloatArray, C: FloatArray, w: FloatArray, data: _Parts
+) -> FloatArray:
+    """The free run (Nv, 2) over the validation part from its initial state, estimated over
+    its first second, deg.
+    """
+    n = modal.n
+    X_forced, _ = modal.states(p, data.u_val, np.zeros(n))
+    forced = X_forced @ C.T
+    m1 = min(data.n_first, data.y_val.shape[0])
+    x0_val = estimate_x0(modal, p, C, (data.y_val - forced)[:m1], w)
+    F = modal.free_basis(p, data.y_val.shape[0])
+    return forced + np.tensordot(x0_val, F, axes=1) @ C.T
+
+
+def _uncertainty(fit: Fit, data: _Parts, dt: float, discretization: str,
+                 confidence: float) -> ModelUncertainty:
+    """The covariance of the refined model and its intervals (:mod:`.uncertainty`)."""
+    modal = fit.modal
+    n = modal.n
+    theta = np.concatenate([fit.p, fit.C.ravel(), fit.x0])
+    problem = OEProblem(modal, data.u_id, data.y_id, fit.w)
+    est = sandwich_covariance(problem.jac(theta), problem.residual(theta))
+    d = PARAMETERS_PER_STATE * n
+    cov, naive = est.covariance[:d, :d], est.naive[:d, :d]
+    values = theta[:d].copy()
+
+    # the validation free run's Jacobian over the parameters, by central differences: the
+    # parameters' share of the fit's variance, and the plot's band
+    free = _validation_free_run(modal, fit.p, fit.C, fit.w, data)
+    steps = central_steps(values, cov)
+    G = np.empty((d, *free.shape))
+    g_fit = np.empty((d, N_OUT))
+    for j in range(d):
+        runs = []
+        for sign in (1.0, -1.0):
+            v = values.copy()
+            v[j] += sign * steps[j]
+            runs.append(_validation_free_run(modal, v[:n], v[n:].reshape(N_OUT, n), fit.w, data))
+        G[j] = (runs[0] - runs[1]) / (2 * steps[j])
+        g_fit[j] = (fit_percent(data.y_val, runs[0]) - fit_percent(data.y_val, runs[1])) / (
+            2 * steps[j])
+    fit_param_var = np.einsum("jo,jk,ko->o", g_fit, cov, g_fit)
+    band = np.sqrt(np.clip(np.sum(G * np.tensordot(cov, G, axes=(1, 0)), axis=0), 0.0, None))
+    fit_ci = fit_interval(data.y_val, free, z_value(confidence), fit_param_var)
+    structure = tuple("real" if k == "r" else "pair" for k in modal.kinds)
+    return build_uncertainty(structure, values, cov, naive, est.lag, est.white_lag,
+                             est.autocorrelation_lag1, dt, discretization, confidence, fit_ci,
+                             readonly(band))
+
+
 def _identify_order(
     n: int, Uobs: FloatArray, sv: FloatArray, data: _Parts, dt: float, discretization: str
-) -> OrderResult:
+) -> tuple[OrderResult, Fit]:
     """Steps 2-5 of the package docstring for order ``n``, and its validation."""
     t0 = time.perf_counter()
     A_s, C_s = subspace_AC(Uobs, sv, n, N_OUT)
@@ -251,12 +328,7 @@ def _identify_order(
     K = fit_gain(Ad, C, E_id, w)
 
     # validation: x0 over the first second, free run, one-step predictor
-    X_forced, _ = modal.states(p, data.u_val, np.zeros(n))
-    forced = X_forced @ C.T
-    m1 = min(data.n_first, data.y_val.shape[0])
-    x0_val = estimate_x0(modal, p, C, (data.y_val - forced)[:m1], w)
-    F = modal.free_basis(p, data.y_val.shape[0])
-    free = forced + np.tensordot(x0_val, F, axes=1) @ C.T
+    free = _validation_free_run(modal, p, C, w, data)
     corr = innovation_correction(Ad, C, K, data.y_val - free)
     one_step = free + (corr if corr is not None else 0.0)
     fit_fr = fit_percent(data.y_val, free)
@@ -269,7 +341,7 @@ def _identify_order(
     except np.linalg.LinAlgError:
         dc = np.full(N_OUT, np.inf)
     seconds = time.perf_counter() - t0
-    return OrderResult(
+    result = OrderResult(
         n=n,
         fit_free_run_pct={k: float(v) for k, v in zip(OUTPUT_NAMES, fit_fr)},
         fit_one_step_pct={k: float(v) for k, v in zip(OUTPUT_NAMES, fit_os)},
@@ -288,3 +360,4 @@ def _identify_order(
         predictor_gain=readonly(K),
         seconds=seconds,
     )
+    return result, fit

@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 
 from rfl_msgs_tools.analysis.identification.shapes import N_OUT, ComplexArray, FloatArray
 from rfl_msgs_tools.analysis.identification.subspace import DEFAULT_HORIZON
+from rfl_msgs_tools.analysis.identification.uncertainty import ModelUncertainty
 from rfl_plant_sim.common.numeric import finite_or_none
 from rfl_plant_sim.plant.model import PlantModel
 
@@ -56,6 +57,9 @@ class OrderResult:
         Innovation gain ``K`` of the one-step predictor, in the model's (modal, discrete) basis.
     seconds : float
         Wall time spent on this order, s.
+    uncertainty : ModelUncertainty or None
+        The covariance of the model's parameters and the confidence intervals it gives
+        (:mod:`.uncertainty`); computed for the selected order only, None for the others.
     """
 
     n: int
@@ -75,6 +79,7 @@ class OrderResult:
     n_params: int = 0
     predictor_gain: FloatArray = field(default_factory=lambda: np.zeros((0, N_OUT)), repr=False)
     seconds: float = 0.0
+    uncertainty: ModelUncertainty | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (no time series).
@@ -84,7 +89,8 @@ class OrderResult:
         dict
             Keys ``n, fit_free_run_pct, fit_one_step_pct, mse, fpe, aic, mdl, model`` (``A, B, C,
             D, dt`` as nested lists), ``poles`` (``[[re, im], ...]``, rad/s) and ``dc_gain``
-            (deg/V). Non-finite numbers become ``None``.
+            (deg/V), and ``uncertainty`` (:meth:`ModelUncertainty.to_dict`, or None). Non-finite
+            numbers become ``None``.
         """
         return {
             "n": int(self.n),
@@ -103,6 +109,7 @@ class OrderResult:
             },
             "poles": [[float(p.real), float(p.imag)] for p in self.poles],
             "dc_gain": [finite_or_none(g) for g in self.dc_gain],
+            "uncertainty": None if self.uncertainty is None else self.uncertainty.to_dict(),
         }
 
 
