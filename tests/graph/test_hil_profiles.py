@@ -3,8 +3,9 @@
 The plant node and ``rfl sim`` build their plant from the same profile and seed
 (docs/profiles.md), so a lock-step bag of a realistic plant (quantisation, noise, deadzone,
 friction) and of a plant drawn from the uncertain profile (moved mode, scaled gain, input delay)
-equal the offline loop; so does a profile file of delays. Each run is one ``rfl hil`` process
-on the test's own ROS domain.
+equal the offline loop; so do a profile file of delays and a profile written from data (a
+plant drawn from the normal over an identified model's parameters). Each run is one
+``rfl hil`` process on the test's own ROS domain.
 """
 
 from __future__ import annotations
@@ -38,11 +39,30 @@ sensors: {measurement_delay_samples: 1, theta_quantization_deg: 0.087890625,
 """
 
 
-@pytest.mark.parametrize("profile, seed", [("realistic", 7), ("uncertain", 3), ("delays", 1)])
+def identified_profile_file(path) -> str:
+    """A profile written from data: an identification of a 20 s open-loop record."""
+    from rfl_inverse_controller.training.data import open_loop_record, pseudo_random_square_voltage
+    from rfl_msgs_tools.analysis.identification import identify
+    from rfl_msgs_tools.analysis.identification.profile import identified_profile
+    from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+    from rfl_plant_sim.plant.profile import save_profile
+
+    model = load_model_file(paper_model_path())
+    u = pseudo_random_square_voltage(20.0, model.dt, seed=11)
+    rec = open_loop_record(model, u, noise_std_deg=0.01, noise_seed=12)
+    y = np.column_stack([rec.theta_deg, rec.alpha_deg])
+    result = identify(u[:-1], y[:-1], model.dt, orders=[4])
+    return str(save_profile(identified_profile(result, name="identified"), path))
+
+
+@pytest.mark.parametrize("profile, seed", [("realistic", 7), ("uncertain", 3), ("delays", 1),
+                                           ("identified", 2)])
 def test_lockstep_with_a_profile_equals_offline(tmp_path, profile: str, seed: int) -> None:
     if profile == "delays":
         (tmp_path / "delays.yaml").write_text(DELAYS)
         profile = str(tmp_path / "delays.yaml")
+    if profile == "identified":
+        profile = identified_profile_file(tmp_path / "identified.yaml")
     flags = ["--controller", "lqr", "--scenario", "step", "--duration", str(DURATION_S),
              "--profile", profile, "--profile-seed", str(seed)]
     bag = tmp_path / "bag"

@@ -70,3 +70,26 @@ def test_a_bad_profile_is_one_line(context, tmp_path) -> None:
     bad.write_text("actuator:\n  deadzone_v: -1\n")
     with pytest.raises(ProfileError, match="actuator.deadzone_v"):
         make_plant(context, profile=str(bad))
+
+
+def test_a_profile_of_modal_parameters_draws_the_plant_of_its_seed(context, tmp_path) -> None:
+    """A profile written from data (a normal over modal parameters) builds the node's plant."""
+    from rfl_plant_sim.plant.parametric import ModalNormal, ModalParameters
+    from rfl_plant_sim.plant.profile import ModelSection, PlantProfile, save_profile
+
+    mean = ModalParameters(("real", "pair", "real"),
+                           (-0.0744, -7.86, 22.5, -34.1, 1.52, 1.34, 0.60, -3.04, 0.001, -2.73,
+                            0.89, 2.51), 0.002, "euler")
+    cov = np.diag(np.abs(mean.values) * 1e-3 + 1e-6) ** 2
+    path = save_profile(PlantProfile("rig", model=ModelSection(parameters=ModalNormal(
+        mean, tuple(map(tuple, cov)), 0.99))), tmp_path / "rig.yaml")
+    plant = make_plant(context, profile=str(path), profile_seed=5)
+    try:
+        prof = load_profile(path)
+        concrete, spec = prof.realise(prof.load_model(), 5)
+        assert plant.profile == concrete and concrete.model.parameters != prof.model.parameters
+        np.testing.assert_array_equal(plant.sim.model.A, spec.model.A)
+        np.testing.assert_array_equal(plant.sim.model.C, spec.model.C)
+        assert not np.allclose(plant.sim.model.A, prof.load_model().A)  # drawn, not the mean
+    finally:
+        plant.destroy_node()

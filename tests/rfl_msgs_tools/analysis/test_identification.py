@@ -195,7 +195,7 @@ def test_paper_to_dict_is_json_ready(paper_case) -> None:
     assert [o["n"] for o in d["orders"]] == [2, 3, 4, 5, 6]
     o4 = d["orders"][2]
     assert set(o4) == {"n", "fit_free_run_pct", "fit_one_step_pct", "mse", "fpe", "aic", "mdl",
-                       "model", "poles", "dc_gain"}
+                       "model", "poles", "dc_gain", "uncertainty"}
     assert set(o4["model"]) == {"A", "B", "C", "D", "dt"}
     assert set(o4["fit_free_run_pct"]) == {"theta", "alpha"}
     assert len(o4["poles"]) == 4 and all(len(p) == 2 for p in o4["poles"])

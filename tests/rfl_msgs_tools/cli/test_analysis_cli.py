@@ -52,6 +52,59 @@ def test_identify_an_unseen_bag_reaches_the_targets(tmp_path) -> None:
     assert (tmp_path / "ident.png").stat().st_size > 10_000
 
 
+def test_identify_profile_out_feeds_sim_and_the_monte_carlo(tmp_path) -> None:
+    """The profile written from a bag: it loads, `rfl sim` runs on it, its Monte-Carlo plants
+    spread as its covariance says, and `rfl robustness --monte-carlo` evaluates over it.
+    """
+    from scipy.stats import chi2
+
+    from rfl_msgs_tools.analysis.robustness.monte_carlo import sample_plants
+    from rfl_plant_sim.plant.parametric import ModalNormal
+    from rfl_plant_sim.plant.profile import load_profile
+
+    bag = tmp_path / "ident"
+    rfl("excite", "--seconds", "30", "--noise-deg", "0.01", "--seed", "4711", "--out", str(bag))
+    out, prof_path = tmp_path / "ident.json", tmp_path / "rig.yaml"
+    run = rfl("identify", str(bag), "--orders", "4", "--json", str(out), "--confidence", "0.9",
+              "--profile-out", str(prof_path), "--plot", str(tmp_path / "ident.png"))
+    assert "90 % intervals" in run.stdout and "flexible mode" in run.stdout
+    unc = json.loads(out.read_text())["orders"][0]["uncertainty"]
+    assert unc["confidence"] == 0.9
+    f = unc["quantities"]["flex_natural_frequency_rad_s"]
+    lam = np.linalg.eigvals(MODEL.A)
+    true_wn = abs(lam[np.argmax(lam.imag)])
+    assert f["low"] - 3 * f["std"] < true_wn < f["high"] + 3 * f["std"]
+
+    profile = load_profile(prof_path)
+    normal = profile.model.parameters
+    assert isinstance(normal, ModalNormal) and normal.confidence == 0.99
+    assert list(normal.mean.values) == pytest.approx(
+        [p["value"] for p in unc["parameters"].values()], rel=1e-12)
+    assert np.array(normal.covariance) == pytest.approx(np.array(unc["covariance"]), rel=1e-12)
+    assert profile.sensors.alpha_noise_std_deg == pytest.approx(0.01, rel=0.1)
+
+    # the Monte-Carlo's plants: their parameters spread as the covariance (inside 99 %)
+    plants = sample_plants(profile, 1500, seed=0, corners=False)
+    X = np.array([p.model.parameters.values for p in plants.profiles])
+    d = X.shape[1]
+    q = chi2.ppf(0.99, d)
+    shrink = chi2.cdf(q, d + 2) / chi2.cdf(q, d)
+    ratio = np.std(X, axis=0, ddof=1) / np.sqrt(np.diag(normal.matrix) * shrink)
+    np.testing.assert_allclose(ratio, 1.0, atol=0.08)
+
+    sim = tmp_path / "sim.npz"
+    run = rfl("sim", "--controller", "lqr", "--scenario", "step", "--duration", "2",
+              "--profile", str(prof_path), "--profile-seed", "3", "--out", str(sim))
+    assert "plant profile 'rig'" in run.stderr and "model.parameters=[" in run.stderr
+    assert np.load(sim)["theta_deg"].size == 1000
+    mc = tmp_path / "mc"
+    rfl("robustness", "--monte-carlo", "1", "--controllers", "lqr", "--profile", str(prof_path),
+        "--out", str(mc), "--no-plots", "--quiet")
+    record = json.loads((mc / "monte_carlo.json").read_text())
+    assert record["plants"] == 1 and record["corners"] == 2 * d
+    assert "parameters" in record["profile"]["model"]
+
+
 def _record(t: np.ndarray, theta: np.ndarray, ref: np.ndarray) -> RunRecord:
     zeros = np.zeros_like(t)
     return RunRecord(t, theta, zeros, zeros, zeros, zeros, zeros, ref)

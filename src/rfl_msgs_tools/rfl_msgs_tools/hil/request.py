@@ -148,7 +148,9 @@ class HilRequest:
             named = node_settings(PLANT, {}, files).get("profile", "nominal")
         profile = load_profile(str(named))
         model = profile.load_model(self.model_file)
-        model_path = str(self.model_file or profile.model.file or paper_model_path())
+        # what the bag's metadata names as the model: a profile of modal parameters is its own
+        own = profile.source if profile.model.parameters is not None else profile.model.file
+        model_path = str(self.model_file or own or paper_model_path())
         duration = scenario.duration_s if self.duration_s is None else self.duration_s
         # a graph run streams to its bag: bounded by MAX_DURATION_S, not by a sample count
         n_samples = sample_count("duration", duration, model.dt, HilError, max_samples=None)

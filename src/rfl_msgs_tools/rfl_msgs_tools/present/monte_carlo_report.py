@@ -130,8 +130,8 @@ def _drawn(profile: dict[str, Any]) -> dict[str, float]:
     """The fields of a concrete profile that differ from the nominal plant."""
     neutral = {"flex_frequency_scale": 1.0, "flex_damping_scale": 1.0, "input_gain_scale": 1.0,
                "input_delay_samples": 0}
-    return {k: float(v) for k, v in profile.get("model", {}).items() | profile.get(
-        "actuator", {}).items() if k in neutral and v != neutral[k]}
+    fields = [*profile.get("model", {}).items(), *profile.get("actuator", {}).items()]
+    return {k: float(v) for k, v in fields if k in neutral and v != neutral[k]}
 
 
 def monte_carlo_markdown(record: dict[str, Any], figures: dict[str, str]) -> str:
