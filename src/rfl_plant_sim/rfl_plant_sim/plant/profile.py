@@ -12,7 +12,10 @@ model the plant is given, or another model file), ``actuator`` and ``sensors`` (
 
 A field left out takes the nominal value, so ``nominal`` is today's plant exactly. Every
 numeric field may be ``{uniform: [low, high]}``; a profile with one is *random*.
-:meth:`PlantProfile.sample` draws every random field once, in :data:`FIELD_ORDER`.
+:meth:`PlantProfile.sample` draws every random field once, in :data:`FIELD_ORDER`. The model
+may also be given by its modal parameters, ``model.parameters``
+(:mod:`rfl_plant_sim.plant.parametric`), or by a multivariate normal over them, drawn after
+the numeric fields (a profile written by ``rfl identify --profile-out``).
 """
 
 from __future__ import annotations

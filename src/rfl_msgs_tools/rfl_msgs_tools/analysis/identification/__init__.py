@@ -45,6 +45,15 @@ Method, per model order ``n``
    noise only, ``K`` comes out near zero and the one-step fit equals the free-run fit; an
    under-modelled order gets a large ``K``.
 
+6. **Uncertainty** (selected order only, unless ``confidence=None``): the covariance of the
+   refined parameters is the sandwich ``H^-1 S H^-1`` with ``H = J^T J`` from the
+   refinement's Jacobian at the optimum and ``S`` the Newey-West (Bartlett) long-run variance
+   of the per-sample scores ``J_k^T r_k`` (:mod:`.covariance`); the initial state is
+   marginalised out. The delta method maps it to intervals of the flexible mode, the motor,
+   the poles, the DC gains and the free-run fit (:mod:`.uncertainty`);
+   :func:`~.profile.identified_profile` writes the model and its covariance as a plant profile.
+   docs/identification.md has the formulas and the calibration.
+
 Validation (fits)
 -----------------
 On the validation part, the initial state is the least-squares estimate over its **first second**
@@ -70,8 +79,9 @@ decided and names the numbers; it also names the MDL minimum for comparison.
 Modules
 -------
 :mod:`.subspace` (step 2), :mod:`.modal` and :mod:`.refine` (step 3), :mod:`.conversion`
-(step 4), :mod:`.predictor` (step 5), :mod:`.fit` (fits, criteria, order selection),
-:mod:`.result` (the result types) and :mod:`.identify` (the entry point and its input checks).
+(step 4), :mod:`.predictor` (step 5), :mod:`.covariance`, :mod:`.uncertainty` and
+:mod:`.profile` (step 6), :mod:`.fit` (fits, criteria, order selection), :mod:`.result` (the
+result types) and :mod:`.identify` (the entry point and its input checks).
 """
 
 from __future__ import annotations
@@ -82,14 +92,22 @@ from rfl_msgs_tools.analysis.identification.fit import FIT_TOLERANCE_PCT, fit_pe
 from rfl_msgs_tools.analysis.identification.identify import DEFAULT_ORDERS, DEFAULT_SPLIT, identify
 from rfl_msgs_tools.analysis.identification.result import IdentificationResult, OrderResult
 from rfl_msgs_tools.analysis.identification.shapes import OUTPUT_NAMES
+from rfl_msgs_tools.analysis.identification.uncertainty import (
+    DEFAULT_CONFIDENCE,
+    Interval,
+    ModelUncertainty,
+)
 
 __all__ = [
+    "DEFAULT_CONFIDENCE",
     "DEFAULT_ORDERS",
     "DEFAULT_SPLIT",
     "FIT_TOLERANCE_PCT",
     "OUTPUT_NAMES",
     "IdentificationError",
     "IdentificationResult",
+    "Interval",
+    "ModelUncertainty",
     "OrderResult",
     "discrete_to_continuous",
     "fit_percent",
