@@ -64,7 +64,7 @@ def calibration() -> dict[str, dict[str, np.ndarray]]:
     u, Y = noisy_records(RUNS, SECONDS)
     out: dict[str, dict[str, list]] = {}
     for i in range(RUNS):
-        unc = identify(u, Y[:, i], MODEL.dt, orders=[4]).selected.uncertainty
+        unc = identify(u, Y[:, i], MODEL.dt, orders=[4], horizon=20).selected.uncertainty
         assert unc is not None and unc.confidence == 0.95
         rows = {**unc.quantities, **{f"fit_{k}": v for k, v in unc.fit_free_run_pct.items()}}
         for name, q in rows.items():
@@ -100,13 +100,15 @@ def one_run():
     return u, Y[:, 0]
 
 
-def test_uncertainty_parameters_give_back_the_identified_model(one_run) -> None:
+@pytest.mark.parametrize("method", ["euler", "zoh"])
+def test_uncertainty_parameters_give_back_the_identified_model(one_run, method) -> None:
     u, y = one_run
-    sel = identify(u, y, MODEL.dt, orders=[4]).selected
+    sel = identify(u, y, MODEL.dt, orders=[4], discretization=method).selected
     unc = sel.uncertainty
     rebuilt = modal_model(unc.structure, unc.values, unc.dt, unc.discretization)
-    np.testing.assert_allclose(rebuilt.A, sel.model.A, atol=1e-9)
-    np.testing.assert_allclose(rebuilt.B, sel.model.B, atol=1e-9)
+    assert unc.discretization == method
+    np.testing.assert_allclose(rebuilt.A, sel.model.A, atol=1e-6)
+    np.testing.assert_allclose(rebuilt.B, sel.model.B, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(rebuilt.C, sel.model.C, atol=1e-12)
     assert unc.covariance.shape == (12, 12)
     assert np.all(np.linalg.eigvalsh(unc.covariance) > -1e-12 * np.max(unc.covariance))

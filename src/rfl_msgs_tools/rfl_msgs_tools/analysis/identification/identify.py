@@ -258,12 +258,11 @@ def _validation_free_run(
     its first second, deg.
     """
     n = modal.n
-    X_forced, _ = modal.states(p, data.u_val, np.zeros(n))
-    forced = X_forced @ C.T
     m1 = min(data.n_first, data.y_val.shape[0])
-    x0_val = estimate_x0(modal, p, C, (data.y_val - forced)[:m1], w)
-    F = modal.free_basis(p, data.y_val.shape[0])
-    return forced + np.tensordot(x0_val, F, axes=1) @ C.T
+    X_first, _ = modal.states(p, data.u_val[:m1], np.zeros(n))
+    x0_val = estimate_x0(modal, p, C, data.y_val[:m1] - X_first @ C.T, w)
+    X, _ = modal.states(p, data.u_val, x0_val)  # forced response plus the free one from x0
+    return X @ C.T
 
 
 def _uncertainty(fit: Fit, data: _Parts, dt: float, discretization: str,
