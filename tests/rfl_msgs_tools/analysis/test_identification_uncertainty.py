@@ -180,3 +180,19 @@ def test_newey_west_keeps_coloured_residuals_honest() -> None:
     assert np.all(spread / np.mean(naive, axis=0) > 3.0)
     ratio = spread / np.mean(sandwich, axis=0)
     assert np.all((ratio > 1 / 1.5) & (ratio < 1.5)), ratio
+
+
+def test_delta_method_agrees_with_sampling_the_normal(one_run) -> None:
+    """The maps from parameters to quantities are close to linear over the covariance: the
+    spread of 3000 draws from the normal matches the delta method's std within 5 %.
+    """
+    from rfl_msgs_tools.analysis.identification.uncertainty import model_quantities
+
+    u, y = one_run
+    unc = identify(u, y, MODEL.dt, orders=[4]).selected.uncertainty
+    f = model_quantities(unc.structure, unc.dt, unc.discretization, unc.values)
+    draws = np.random.default_rng(2).multivariate_normal(unc.values, unc.covariance, 3000)
+    rows = [f(v) for v in draws]
+    for name in true_quantities(MODEL):
+        spread = np.std([r[name] for r in rows], ddof=1)
+        assert spread == pytest.approx(unc.quantities[name].std, rel=0.05), name
