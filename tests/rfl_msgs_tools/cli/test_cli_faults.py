@@ -220,3 +220,12 @@ def test_unexpected_errors_are_one_line_too(capsys, monkeypatch) -> None:
     assert code == EXIT_FAULT and "Traceback" not in err
     assert err.strip() == ("rfl: error: unexpected TypeError: something nobody validated "
                            "(rerun with --debug for the traceback)")
+
+
+@pytest.mark.parametrize("flags, needle", [
+    (["--confidence", "1.5"], "confidence must be in (0, 1), got 1.5"),
+    (["--profile-out", "p.yaml", "--profile-confidence", "0"],
+     "--profile-confidence must be in (0, 1), got 0.0"),
+])
+def test_identify_bad_confidence_is_one_line(bags, capsys, flags, needle) -> None:
+    assert needle in main_error(capsys, "identify", str(bags["good"]), *flags)
