@@ -33,7 +33,7 @@ def uncertainty_lines(result: IdentificationResult) -> list[str]:
         lines.append(f"  motor           pole {_iv(q['motor_pole_rad_s'])}, time constant "
                      f"{_iv(q['motor_time_constant_s'], 4)}")
     if "slow_pole_rad_s" in q:
-        lines.append(f"  rigid body      pole {_iv(q['slow_pole_rad_s'], 4)}, motor velocity "
+        lines.append(f"  rigid body      pole {_iv(q['slow_pole_rad_s'])}, motor velocity "
                      f"gain {_iv(q['motor_velocity_gain_deg_s_per_v'])}")
     lines.append(f"  DC gain         theta {_iv(q['dc_gain_theta_deg_per_v'])}, "
                  f"alpha {_iv(q['dc_gain_alpha_deg_per_v'], 4)}")
