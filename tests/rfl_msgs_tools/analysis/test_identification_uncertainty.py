@@ -196,3 +196,24 @@ def test_delta_method_agrees_with_sampling_the_normal(one_run) -> None:
     for name in true_quantities(MODEL):
         spread = np.std([r[name] for r in rows], ddof=1)
         assert spread == pytest.approx(unc.quantities[name].std, rel=0.05), name
+
+
+@pytest.mark.parametrize("order", [2, 3])
+def test_lower_orders_report_what_their_structure_has(one_run, order) -> None:
+    """An under-modelled order still gets its covariance; the quantities its structure lacks
+    are left out, and the summary, the JSON and the profile take that.
+    """
+    from rfl_msgs_tools.analysis.identification.profile import identified_profile
+    from rfl_msgs_tools.present.identification import uncertainty_lines
+
+    u, y = one_run
+    result = identify(u, y, MODEL.dt, orders=[order])
+    unc = result.selected.uncertainty
+    reals = unc.structure.count("real")
+    assert ("motor_pole_rad_s" in unc.quantities) == (reals >= 2)
+    assert ("flex_damping_ratio" in unc.quantities) == ("pair" in unc.structure)
+    assert all(np.isfinite(q.std) for q in unc.quantities.values())
+    json.dumps(result.to_dict(), allow_nan=False)
+    lines = uncertainty_lines(result)
+    assert lines[0].startswith(f"order {order}, 95 % intervals") and "DC gain" in lines[-4]
+    assert identified_profile(result).model.parameters.mean.structure == unc.structure
