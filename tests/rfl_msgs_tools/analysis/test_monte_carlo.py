@@ -117,3 +117,35 @@ def test_results_keep_the_plant_order_whatever_the_chunks() -> None:
         assert [m["iae"] for m in split.metrics[name]] == \
             pytest.approx([m["iae"] for m in whole.metrics[name]], abs=1e-9)
     assert len({m["iae"] for m in whole.metrics["step"]}) == 3  # three different plants
+
+
+def test_the_local_default_is_one_worker_per_core(monkeypatch) -> None:
+    """Without ``workers`` the chunks go to one worker process per core (at most one per
+    task); ``workers=1`` runs them here, without a cluster.
+    """
+    import rfl_msgs_tools.analysis.robustness.monte_carlo as mc
+
+    placed = []
+
+    def fake_run_tasks(tasks, fn, workers=None, scheduler=None, **_):
+        placed.append(workers)
+        return [[{"task": t.name}] * len(t.profiles) for t in tasks]
+
+    monkeypatch.setattr(mc, "run_tasks", fake_run_tasks)
+    monkeypatch.setattr(mc.os, "sched_getaffinity", lambda pid: {0, 1, 2})
+    plants = sample_plants(UNCERTAIN, 8, seed=0, corners=False)
+    run_monte_carlo("lqr", plants, ["step", "variable_periodic_step"], MODEL, chunk=2)
+    run_monte_carlo("lqr", plants, ["step"], MODEL, chunk=8)  # one task
+    run_monte_carlo("lqr", plants, ["step"], MODEL, chunk=2, workers=1)
+    run_monte_carlo("lqr", plants, ["step"], MODEL, chunk=2, workers=2)
+    assert placed == [3, None, None, 2]
+    assert mc.local_workers(5) == 3 and mc.local_workers(2) == 2 and mc.local_workers(1) is None
+    with pytest.raises(RobustnessError, match="workers must be a whole number"):
+        run_monte_carlo("lqr", plants, ["step"], MODEL, workers=0)
+
+
+def test_one_process_equals_the_default_cluster() -> None:
+    plants = sample_plants(UNCERTAIN, 4, seed=2, corners=False)
+    here = run_monte_carlo("lqr", plants, ["step"], MODEL, chunk=2, workers=1)
+    default = run_monte_carlo("lqr", plants, ["step"], MODEL, chunk=2)
+    assert default.metrics == here.metrics

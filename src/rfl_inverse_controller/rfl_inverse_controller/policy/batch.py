@@ -49,12 +49,14 @@ class BatchPolicy:
 
     Built from the one reader of the exported graph
     (:func:`~rfl_inverse_controller.policy.onnx_graph.read_layered_graph`). The input
-    normalisation is folded into the first layer. The layers' products run in numpy (BLAS),
-    their activations in place on torch where it is installed (its vectorised ``exp`` makes
-    the sigmoid layers several times faster than numpy's on wide batches), else in numpy.
-    Measured on a (1024, 16) block of S200: 315 µs against 378 µs with torch's ``addmm`` for the
-    products too. The voltages agree with the single-vector evaluator to round-off (about
-    1e-13 V), not bit for bit.
+    normalisation is folded into the first layer. Where torch is installed the whole chain runs
+    there on one thread (``addmm`` per layer, the activation in place, into buffers kept per
+    batch size), else in numpy. One thread, because the batch is one task of a Monte-Carlo or a
+    training run and the cores run other tasks: numpy's products go to OpenBLAS, whose threads
+    spin against every other process of the machine; on the shared 2-core host a (1024, 16)
+    block of S200 took 1.2 ms with them and 0.26 ms on one thread (measured in one run). The
+    voltages agree with the single-vector evaluator to round-off (about 1e-13 V), not bit for
+    bit.
     """
 
     def __init__(self, onnx_path: str | Path) -> None:
@@ -74,25 +76,49 @@ class BatchPolicy:
         self._torch = _torch()
         self._weights_t = [np.ascontiguousarray(w.T) for w in weights]
         self._biases = [np.ascontiguousarray(b) for b in biases]
+        self._buffers: dict[int, list[Any]] = {}
+        if self._torch is not None:
+            self._tw = [self._torch.from_numpy(w) for w in self._weights_t]
+            self._tb = [self._torch.from_numpy(b) for b in self._biases]
 
     def __call__(self, X: FloatArray) -> FloatArray:
         """Voltages (V), (P,), for a (P, L) block of regressors in the sidecar's units."""
+        h = np.ascontiguousarray(X, dtype=np.float64)
+        if self._torch is None:
+            return self._numpy(h)
         torch = self._torch
-        h = np.asarray(X, dtype=np.float64)
+        buffers = self._buffers.get(h.shape[0])
+        if buffers is None:  # one output per layer, reused by every call of this batch size
+            buffers = [torch.empty((h.shape[0], w.shape[1]), dtype=torch.float64)
+                       for w in self._tw]
+            self._buffers = {h.shape[0]: buffers}
+        t = torch.from_numpy(h)
+        for w, b, act, out in zip(self._tw, self._tb, self.activations, buffers):
+            t = torch.addmm(b, t, w, out=out)
+            if act == "Sigmoid":
+                t.sigmoid_()
+            elif act == "Tanh":
+                t.tanh_()
+            elif act == "Relu":
+                t.relu_()
+        return self._output(t.numpy()[:, 0])
+
+    def _numpy(self, h: FloatArray) -> FloatArray:
+        """The chain in numpy (no torch)."""
         for w, b, act in zip(self._weights_t, self._biases, self.activations):
             h = h @ w
             h += b
             if act == "Sigmoid":
-                if torch is not None:
-                    torch.sigmoid_(torch.from_numpy(h))
-                else:
-                    with np.errstate(over="ignore"):
-                        h = 1.0 / (1.0 + np.exp(-h))
+                with np.errstate(over="ignore"):
+                    h = 1.0 / (1.0 + np.exp(-h))
             elif act == "Tanh":
                 np.tanh(h, out=h)
             elif act == "Relu":
                 np.maximum(h, 0.0, out=h)
-        y = h[:, 0]
+        return self._output(h[:, 0])
+
+    def _output(self, y: FloatArray) -> FloatArray:
+        """The output affine on the last layer's (P,) column: a new array."""
         for op, value in self.output_affine:
             y = y * value if op == "Mul" else y + value
-        return y
+        return y if self.output_affine else y.copy()

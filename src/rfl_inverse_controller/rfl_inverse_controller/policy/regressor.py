@@ -335,37 +335,50 @@ class BatchRegressorWindow:
         take: slice | NDArray[np.bool_] = slice(None) if every else np.asarray(accept, bool)
         e_int = self._e_int + (ref[:, 0] - y_deg[:, 0]) * self.dt_s
         self._e_int = e_int if every else np.where(take, e_int, self._e_int)
+        hist = self._hist
+        if every and self._all_started:  # the common case: the sample straight into age 0
+            if self._depth > 1:
+                hist[:, :, 1:] = hist[:, :, :-1]
+            now = hist[:, :, 0]
+            now[:, 0:2] = y_deg
+            now[:, 2:4] = ydot_deg_s
+            now[:, 4] = u_prev_v
+            now[:, 5] = ref[:, 0]
+            now[:, 6] = e_int
+            self._push_preview(ref, every, take)
+            self.counts += 1
+            return
         current = self._current
         current[:, 0:2] = y_deg
         current[:, 2:4] = ydot_deg_s
         current[:, 4] = u_prev_v
         current[:, 5] = ref[:, 0]
         current[:, 6] = self._e_int
-        hist = self._hist
-        if every and self._all_started:
+        mask = np.ones(self.size, dtype=bool) if every else np.asarray(take)
+        first = mask & (self.counts == 0)
+        later = mask & (self.counts > 0)
+        if later.any():
             if self._depth > 1:
-                hist[:, :, 1:] = hist[:, :, :-1]
-            hist[:, :, 0] = current
-        else:
-            mask = np.ones(self.size, dtype=bool) if every else np.asarray(take)
-            first = mask & (self.counts == 0)
-            later = mask & (self.counts > 0)
-            if later.any():
-                if self._depth > 1:
-                    hist[later, :, 1:] = hist[later, :, :-1]
-                hist[later, :, 0] = current[later]
-            if first.any():
-                hist[first] = current[first, :, None]
-        if self._preview_at.size:
-            if every and ref.strides[0] == 0:  # one reference broadcast to every loop
-                self._preview[:] = ref[0, self._preview_at]
-            elif every:
-                self._preview[:] = np.take(ref, self._preview_at, axis=1)
-            else:
-                self._preview[take] = ref[take][:, self._preview_at]
+                hist[later, :, 1:] = hist[later, :, :-1]
+            hist[later, :, 0] = current[later]
+        if first.any():
+            hist[first] = current[first, :, None]
+        self._push_preview(ref, every, take)
         self.counts[take] += 1
         if not self._all_started:
             self._all_started = bool(np.all(self.counts > 0))
+
+    def _push_preview(self, ref: FloatArray, every: bool,
+                      take: slice | NDArray[np.bool_]) -> None:
+        """The previewed reference values of the loops ``take`` selects (all when ``every``)."""
+        if not self._preview_at.size:
+            return
+        if every and ref.strides[0] == 0:  # one reference broadcast to every loop
+            self._preview[:] = ref[0, self._preview_at]
+        elif every:
+            self._preview[:] = np.take(ref, self._preview_at, axis=1)
+        else:
+            self._preview[take] = ref[take][:, self._preview_at]
 
     def vectors(self) -> FloatArray:
         """phi(k) of every loop, (P, L), in the spec's order and units."""

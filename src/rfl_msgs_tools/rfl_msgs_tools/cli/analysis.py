@@ -91,7 +91,8 @@ def add_parser(sub: Any) -> None:
                    help="Monte-Carlo seed S: plant i is --profile-seed S+i")
     p.add_argument("--chunk", type=int, default=None, help="plants per batch (task)")
     p.add_argument("--workers", type=int, default=None,
-                   help="run the Monte-Carlo's chunks on a local Dask cluster of N processes")
+                   help="run the Monte-Carlo's chunks on a local Dask cluster of N processes "
+                        "(default: one per core; 1: in this process)")
     p.add_argument("--scheduler", default=None, help="or on the Dask cluster at this address")
     p.set_defaults(func=_cmd_robustness)
 

@@ -61,8 +61,9 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 #: Noise samples drawn ahead per plant and refill (a block of draws equals that many single
-#: draws of the same generator).
-NOISE_BLOCK = 4096
+#: draws of the same generator). The sample-major block of a batch holds P x 512 pairs: 8 MB for
+#: a Monte-Carlo chunk of 1024 plants (4096 held 64 MB, and the refill's copy strode through it).
+NOISE_BLOCK = 512
 #: The rate scale ``w_s`` of the smooth Coulomb law ``Fc tanh(rate / w_s)``, deg/s: at 1 deg/s
 #: the friction is 76 % of ``Fc``, at 3 deg/s 99.5 %. Its slope at rest, ``Fc / w_s`` V per
 #: deg/s, stays far below what destabilises the explicit one-sample law on the paper model
@@ -179,6 +180,49 @@ def _check_spec(i: int, spec: PlantSpec, n: int) -> FloatArray:
     return x0
 
 
+class _Products:
+    """``M_p @ v_p (+ b_p * u_p)`` for every plant p at once, to the bit of the rule's products.
+
+    Structure of arrays: the (P, r, n) matrices are kept as (n, r, P) and the vectors come as
+    (n, P) or, with ``b``, (n + 1, P) with u as the last row, so that every operation runs over
+    rows of P contiguous values: one product of all terms, then their sums. The terms add up in
+    the order of the per-plant products the batch took before (numpy's einsum on (P, r, n)):
+    even terms in order, odd terms in order, then the two; ``b * u`` last, as in
+    ``A @ x + b * u``. That order is also ``A @ x`` of one plant for the order-4 models (the
+    bit-for-bit test of the rule).
+
+    Parameters
+    ----------
+    matrices
+        (P, r, n) one matrix per plant.
+    inputs
+        (P, r) the input column per plant, or None.
+    """
+
+    def __init__(self, matrices: FloatArray, inputs: FloatArray | None = None) -> None:
+        full = matrices if inputs is None else np.concatenate([matrices, inputs[:, :, None]], 2)
+        self._m = np.ascontiguousarray(full.transpose(2, 1, 0))
+        self._n = matrices.shape[2]
+        self._terms = np.empty_like(self._m)
+        self._odd = np.empty(self._m.shape[1:])
+
+    def __call__(self, v: FloatArray, out: FloatArray) -> FloatArray:
+        """``out`` (r, P) from ``v`` (n, P) or (n + 1, P)."""
+        terms, n, odd = self._terms, self._n, self._odd
+        np.multiply(self._m, v[:, None, :], out=terms)
+        out[...] = terms[0]
+        for j in range(2, n, 2):
+            out += terms[j]
+        if n > 1:
+            odd[...] = terms[1]
+            for j in range(3, n, 2):
+                odd += terms[j]
+            out += odd
+        if terms.shape[0] > n:
+            out += terms[n]
+        return out
+
+
 class BatchPlant:
     """A batch of P plants of one order n, stepped together (module docstring for the rule).
 
@@ -232,6 +276,10 @@ class BatchPlant:
         self._C = np.stack([p.model.C for p in plants])
         self._A = np.stack([p.model.A for p in plants])
         self._b = np.stack([p.model.B[:, 0] for p in plants])
+        # the batch's products, plant index last (_Products)
+        self._C_soa = _Products(self._C)
+        self._Ab_soa = _Products(self._A, self._b)
+        self._Adbd_soa = _Products(self._Ad, self._bd)
         self._rows = np.arange(self.size)
 
         def column(name: str, dtype: type = np.float64) -> NDArray:
@@ -271,7 +319,13 @@ class BatchPlant:
     # -- state ---------------------------------------------------------------------------
     def reset(self) -> None:
         """Every plant back to ``x(0)``, ``k = 0``, ``u(-1) = 0``; delay lines and noise too."""
-        self.x = self._x0.copy()
+        if self.size == 1:
+            self.x = self._x0.copy()
+        else:  # [x(k); u_eff(k-1)] by rows, and the buffer of the next sample's
+            self._z = np.zeros((self._x0.shape[1] + 1, self.size))
+            self._z[:-1] = self._x0.T
+            self._z_next = np.empty_like(self._z)
+            self.x = self._z[:-1].T
         self.u_prev_v = np.zeros(self.size)
         self._u_eff = np.zeros(self.size)
         self.k = 0
@@ -279,6 +333,9 @@ class BatchPlant:
         self.saturated_commands = np.zeros(self.size, dtype=np.int64)
         self._rngs = {int(i): np.random.default_rng(self.plants[i].noise_seed) for i in self._noisy}
         self._noise = np.empty((NOISE_BLOCK, self._noisy.size, 2))  # sample-major
+        self._noise_scales = np.array(
+            [np.broadcast_to(self._noise_scale[int(i)], (2,)) for i in self._noisy]
+        ).reshape(self._noisy.size, 1, 2)
         self._noise_at = NOISE_BLOCK  # drawn at the first measurement
         self._v_line = np.zeros((self.size, self._depth_in))
         if self._depth_meas > 1:  # every slot holds sample 0 until overwritten
@@ -290,25 +347,28 @@ class BatchPlant:
         """``y_true(k)`` and ``ydot_true(k)``, each (P, 2): step 1 without delay, noise or
         quantisation.
         """
-        x = self.x
-        u = self._u_eff if self._effects else self.u_prev_v
         if self.size == 1:  # the products of the rule, without the batch's overhead
+            x = self.x
+            u = self._u_eff if self._effects else self.u_prev_v
             c = self._C[0]
             y = (c @ x[0])[None]
             ydot = (c @ (self._A[0] @ x[0] + self._b[0] * u[0]))[None]
             return y, ydot
-        y = np.einsum("pij,pj->pi", self._C, x)
-        xdot = np.einsum("pij,pj->pi", self._A, x) + self._b * u[:, None]
-        return y, np.einsum("pij,pj->pi", self._C, xdot)
+        z = self._z  # its last row is u: the batch keeps it there (step)
+        y = self._C_soa(z[:-1], np.empty((2, self.size)))
+        xdot = self._Ab_soa(z, np.empty((z.shape[0] - 1, self.size)))
+        return y.T, self._C_soa(xdot, np.empty((2, self.size))).T
 
     def _next_noise(self) -> FloatArray:
         if self._noise_at >= NOISE_BLOCK:
-            # scale x standard normal is bit for bit what normal(0, scale) draws, in place
+            # scale x standard normal is bit for bit what normal(0, scale) draws; each plant
+            # draws into its own contiguous rows, then one transposing copy (writing a plant's
+            # column of the sample-major block directly strides across all of it)
+            drawn = np.empty((self._noisy.size, NOISE_BLOCK, 2))
             for j, i in enumerate(self._noisy):
-                block = np.empty((NOISE_BLOCK, 2))
-                self._rngs[int(i)].standard_normal(out=block)
-                block *= self._noise_scale[int(i)]
-                self._noise[:, j] = block
+                self._rngs[int(i)].standard_normal(out=drawn[j])
+            drawn *= self._noise_scales
+            self._noise[:] = drawn.transpose(1, 0, 2)
             self._noise_at = 0
         draw = self._noise[self._noise_at]
         self._noise_at += 1
@@ -375,10 +435,19 @@ class BatchPlant:
             self.saturated_commands += finite & (applied != u)
         if self._effects:
             return self._advance(applied)
-        self.x = np.einsum("pij,pj->pi", self._Ad, self.x) + self._bd * applied[:, None]
+        self._next_state(applied)
         self.u_prev_v = applied
         self.k += 1
         return applied
+
+    def _next_state(self, w: FloatArray) -> None:
+        """Step 6 of a batch: ``x(k+1) = Ad x(k) + Bd w(k)``; ``w`` stays as the input row."""
+        z, z_next = self._z, self._z_next
+        z[-1] = w
+        self._Adbd_soa(z, z_next[:-1])
+        z_next[-1] = w
+        self._z, self._z_next = z_next, z
+        self.x = z_next[:-1].T
 
     def step_one(self, command_v: float) -> float:
         """:meth:`step` of a batch of one plant, on a scalar; returns the applied V."""
@@ -416,7 +485,7 @@ class BatchPlant:
         if self.size == 1:
             self.x = (self._Ad[0] @ self.x[0] + self._bd[0] * w[0])[None]
         else:
-            self.x = np.einsum("pij,pj->pi", self._Ad, self.x) + self._bd * w[:, None]
+            self._next_state(w)
         self.u_prev_v = v
         self._u_eff = w
         self.k = k + 1

@@ -9,12 +9,14 @@ The corners of the profile (every combination of the ends of its ranges) follow 
 every plant on every scenario with the batched closed loop
 (:func:`rfl_inverse_controller.loop.batched.simulate_batch`), a chunk of plants at a time, and
 scores each run with the tracking metrics (docs/metrics.md). The chunks are independent tasks:
-they run here one after the other, or on a Dask cluster (:func:`rfl_msgs_tools.scale.run_tasks`,
-``workers`` or ``scheduler``) with the same results.
+by default they run on a local Dask cluster of one worker per core of this machine
+(:func:`local_workers`), with ``workers=1`` here one after the other, or on a running Dask
+cluster (``scheduler``); the results are the same (:func:`rfl_msgs_tools.scale.run_tasks`).
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -34,6 +36,7 @@ __all__ = [
     "MonteCarloPlants",
     "MonteCarloResult",
     "even_chunk",
+    "local_workers",
     "run_chunk",
     "run_monte_carlo",
     "sample_plants",
@@ -165,8 +168,9 @@ def run_monte_carlo(
     chunk
         How many plants one batch (one task) holds.
     workers, scheduler
-        Run the chunks on a local Dask cluster of this many workers, or on the cluster at
-        this address (:func:`rfl_msgs_tools.scale.run_tasks`); neither: here.
+        Run the chunks on a local Dask cluster of this many workers (None: one per core,
+        :func:`local_workers`; 1: here, in this process), or on the cluster at this address
+        (:func:`rfl_msgs_tools.scale.run_tasks`).
     progress
         Show a progress bar over the chunks.
     """
@@ -185,6 +189,8 @@ def run_monte_carlo(
     # the longest first: the workers then finish together (longest-processing-time order)
     order = sorted(range(len(tasks)),
                    key=lambda i: -samples[tasks[i].scenario] * len(tasks[i].profiles))
+    if scheduler is None:
+        workers = local_workers(len(tasks), workers)
     results = run_tasks([tasks[i] for i in order], run_chunk, workers=workers,
                         scheduler=scheduler, progress=progress,
                         names=[tasks[i].name for i in order], desc=f"monte-carlo {sidecar.name}")
@@ -193,6 +199,24 @@ def run_monte_carlo(
     for i, task in enumerate(tasks):
         result.metrics.setdefault(task.scenario, []).extend(by_task[i])
     return result
+
+
+def local_workers(tasks: int, workers: int | None = None) -> int | None:
+    """The worker processes of a local run of ``tasks`` tasks, as :func:`run_tasks` takes them:
+    ``workers`` (None: the cores this process may run on), at most one per task; None where
+    that is one, which runs the tasks here without a cluster.
+
+    Raises
+    ------
+    RobustnessError
+        ``workers`` not a whole number of 1 or more.
+    """
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise RobustnessError(f"workers must be a whole number of 1 or more, got {workers!r}")
+    wanted = len(os.sched_getaffinity(0)) if workers is None else workers
+    count = min(wanted, tasks)
+    return count if count > 1 else None
 
 
 def even_chunk(count: int, chunk: int) -> int:
