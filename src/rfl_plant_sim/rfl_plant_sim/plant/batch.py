@@ -314,6 +314,13 @@ class BatchPlant:
         q = self.quantization_deg[self._quantized]
         self._q_on = q > 0
         self._q_safe = np.where(self._q_on, q, 1.0)
+        self._q_every_channel = bool(self._q_on.all())
+        # the input delay line by sample slot: phase k % depth reads v(k - d) of plant p at
+        # flat position ((k - d) % depth) * P + p
+        depth = self._depth_in
+        self._v_taps = np.array(
+            [((r - self.input_delay_samples) % depth) * self.size + self._rows
+             for r in range(depth)], dtype=np.intp)
         self.reset()
 
     # -- state ---------------------------------------------------------------------------
@@ -337,7 +344,7 @@ class BatchPlant:
             [np.broadcast_to(self._noise_scale[int(i)], (2,)) for i in self._noisy]
         ).reshape(self._noisy.size, 1, 2)
         self._noise_at = NOISE_BLOCK  # drawn at the first measurement
-        self._v_line = np.zeros((self.size, self._depth_in))
+        self._v_line = np.zeros((self._depth_in, self.size))  # slot k % depth holds v(k)
         if self._depth_meas > 1:  # every slot holds sample 0 until overwritten
             y, ydot = self._true_measurement()
             self._y_line = np.repeat(y[:, None, :], self._depth_meas, axis=1)
@@ -399,7 +406,11 @@ class BatchPlant:
             y[self._noisy] += self._next_noise()
         if self._all_quantized:
             q = self._q_safe
-            y = np.where(self._q_on, np.round(y / q) * q, y)
+            if self._q_every_channel:
+                y = np.round(y / q)
+                y *= q
+            else:
+                y = np.where(self._q_on, np.round(y / q) * q, y)
         elif self._quantized.size:
             q, raw = self._q_safe, y[self._quantized]
             y[self._quantized] = np.where(self._q_on, np.round(raw / q) * q, raw)
@@ -472,8 +483,9 @@ class BatchPlant:
         """Steps 3-6 on the amplifier voltages ``v(k)`` (P,); returns ``v(k - d)``."""
         k = self.k
         if self._depth_in > 1:
-            self._v_line[:, k % self._depth_in] = v
-            v = self._v_line[self._rows, (k - self.input_delay_samples) % self._depth_in]
+            phase = k % self._depth_in
+            self._v_line[phase] = v
+            v = np.take(self._v_line, self._v_taps[phase])
         w = v
         if self._deadzone:
             dz = self.deadzone_v
