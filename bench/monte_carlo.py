@@ -2,13 +2,13 @@
 
 Usage::
 
-    .venv/bin/python bench/monte_carlo.py [--plants 1000] [--controller S200] [--serial 12] \
-        [--workers 2]
+    .venv/bin/python bench/monte_carlo.py [--plants 1000] [--large 10000] [--controller S200] \
+        [--serial 12] [--workers N]
 
 1. The Monte-Carlo: ``--plants`` plants drawn from the ``uncertain`` plant profile (seed 0,
-   no corners), the three paper scenarios, one controller, batched (``run_monte_carlo``),
-   metrics included.
-   Wall time and peak resident memory.
+   no corners), the three paper scenarios, one controller, batched (``run_monte_carlo`` with
+   its local default, one worker per core, unless ``--workers``), metrics included.
+   Wall time and peak resident memory; with ``--large``, the same for that many plants.
 2. The serial simulator (``simulate_closed_loop``) on the first ``--serial`` of the same
    plants and scenarios, in the same run; its time per plant is scaled to ``--plants``.
 3. Throughput (plant-steps per second) of the Monte-Carlo's batched run against the batch
@@ -36,6 +36,8 @@ from rfl_inverse_controller.policy.batch import BatchPolicy
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_msgs_tools.analysis.robustness.monte_carlo import (
     DEFAULT_CHUNK,
+    even_chunk,
+    local_workers,
     run_monte_carlo,
     sample_plants,
 )
@@ -49,11 +51,33 @@ from rfl_reference.tracking.metrics import compute_metrics
 RESULTS = Path(__file__).resolve().parent / "results" / "monte_carlo.json"
 DOC = Path(__file__).resolve().parents[1] / "docs" / "benchmarks_monte_carlo.md"
 BATCH_SIZES = (1, 4, 16, 64, 256, 1024, 4096)
-#: Goals: the whole Monte-Carlo within this many seconds, this much faster than serial, and
-#: within this much memory.
-GOAL_WALL_S = 30.0
+#: Goals: the whole Monte-Carlo within this many seconds (``--plants 1000`` on 2 cores; ten times
+#: that for ``--large 10000``), this much faster than serial, within this much memory per process,
+#: and at most this many ns of one core per plant-step (half of the 1018 ns of 2026-12-22: 28.5 s
+#: for the 56 M plant-steps on two workers).
+GOAL_WALL_S = 15.0
+GOAL_LARGE_WALL_S = 150.0
 GOAL_RATIO = 25.0
 GOAL_MEMORY_MB = 2048.0
+GOAL_CORE_NS_PER_STEP = 509.0
+
+
+def _monte_carlo(controller: str, count: int, model, chunk: int,
+                 workers: int | None) -> tuple[object, dict[str, float]]:
+    """One Monte-Carlo of ``count`` plants: its result and its wall time, worker processes and
+    one core's ns per plant-step (wall x workers / plant-steps).
+    """
+    plants = sample_plants(load_profile("uncertain"), count, seed=0, corners=False)
+    tasks = len(PAPER_SCENARIOS) * -(-count // even_chunk(count, chunk))
+    used = local_workers(tasks, workers) or 1
+    start = time.perf_counter()
+    result = run_monte_carlo(controller, plants, PAPER_SCENARIOS, model, chunk=chunk,
+                             workers=workers, progress=True)
+    wall = time.perf_counter() - start
+    steps = count * sum(load_scenario(s).sample_count(model.dt) for s in PAPER_SCENARIOS)
+    return result, {"plants": count, "wall_s": wall, "workers": used,
+                    "core_ns_per_step": wall * used / steps * 1e9,
+                    "plant_steps_per_s": steps / wall}
 
 
 def _peak_rss_mb() -> float:
@@ -118,7 +142,9 @@ def main() -> None:
     parser.add_argument("--serial", type=int, default=12, help="plants run serially")
     parser.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help="plants per task")
     parser.add_argument("--workers", type=int, default=None,
-                        help="run the Monte-Carlo's chunks on a local cluster of N workers")
+                        help="worker processes (default: the Monte-Carlo's, one per core)")
+    parser.add_argument("--large", type=int, default=None,
+                        help="also a Monte-Carlo of this many plants (wall time, memory)")
     parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--doc", type=Path, default=DOC)
     args = parser.parse_args()
@@ -127,11 +153,13 @@ def main() -> None:
     gflops = matmul_gflops()
     model = load_model_file(paper_model_path())
     plants = sample_plants(load_profile("uncertain"), args.plants, seed=0, corners=False)
-    start = time.perf_counter()
-    result = run_monte_carlo(args.controller, plants, PAPER_SCENARIOS, model,
-                             chunk=args.chunk, workers=args.workers, progress=True)
-    batched_s = time.perf_counter() - start
+    result, run = _monte_carlo(args.controller, args.plants, model, args.chunk, args.workers)
+    batched_s = run["wall_s"]
     memory_mb = _peak_rss_mb()
+    large = None
+    if args.large:
+        large = _monte_carlo(args.controller, args.large, model, args.chunk, args.workers)[1]
+        large["peak_memory_mb"] = _peak_rss_mb()
     serial_s = serial_seconds(args.controller, plants, args.serial, model)
     serial_full_s = serial_s * args.plants / args.serial
     samples = sum(
@@ -148,13 +176,16 @@ def main() -> None:
         "load_average": list(load_start),
         "controller": args.controller,
         "plants": args.plants,
-        "workers": args.workers or 1,
+        "workers": run["workers"],
         "chunk": args.chunk,
         "scenarios": list(PAPER_SCENARIOS),
         "samples_per_plant": samples,
         "monte_carlo_s": batched_s,
         "plant_steps_per_s": args.plants * samples / batched_s,
+        "core_ns_per_step": run["core_ns_per_step"],
         "peak_memory_mb": memory_mb,
+        "large": large,
+        "load_average_end": list(os.getloadavg()),
         "serial_plants": args.serial,
         "serial_s": serial_s,
         "serial_scaled_s": serial_full_s,
@@ -164,8 +195,9 @@ def main() -> None:
         "profile": {"batch": profile_batch, "policy_us_per_step": policy_us,
                     "total_us_per_step": next(r["us_per_step"] for r in curve
                                               if r["batch"] == profile_batch)},
-        "goals": {"monte_carlo_s": GOAL_WALL_S, "ratio": GOAL_RATIO,
-                  "peak_memory_mb": GOAL_MEMORY_MB},
+        "goals": {"monte_carlo_s": GOAL_WALL_S, "large_s": GOAL_LARGE_WALL_S,
+                  "ratio": GOAL_RATIO, "peak_memory_mb": GOAL_MEMORY_MB,
+                  "core_ns_per_step": GOAL_CORE_NS_PER_STEP},
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=2) + "\n")
@@ -184,13 +216,20 @@ def render_markdown(r: dict) -> str:
     lines = [
         "# Monte-Carlo benchmark (`bench/monte_carlo.py`)",
         "",
-        f"Generated by `bench/monte_carlo.py --plants {r['plants']} --controller "
-        f"{r['controller']} --serial {r['serial_plants']} --workers {r['workers']} --chunk "
-        f"{r['chunk']}`; raw data in "
+        f"Generated by `bench/monte_carlo.py --plants {r['plants']}"
+        + (f" --large {r['large']['plants']}" if r.get("large") else "")
+        + f" --controller {r['controller']} --serial {r['serial_plants']} --chunk "
+        f"{r['chunk']}` (the Monte-Carlo's local default: {r['workers']} worker processes, one "
+        "per core); raw data in "
         "`bench/results/monte_carlo.json`. Both simulators run in the same run, one after "
-        f"the other, on {r['machine']['cores']} cores (load average at start "
-        f"{r['load_average'][0]:.2f}; a float64 2000² matmul at "
-        f"{r['machine']['matmul_gflops']:g} GFLOP/s, `bench.machine.matmul_gflops`).",
+        f"the other, on {r['machine']['cores']} cores (load average "
+        f"{r['load_average'][0]:.2f} at start and "
+        f"{r.get('load_average_end', r['load_average'])[0]:.2f} at the end; a float64 2000² "
+        f"matmul at {r['machine']['matmul_gflops']:g} GFLOP/s, `bench.machine.matmul_gflops`)."
+        + (" The machine was shared with other engineers' jobs: a load above the "
+           f"{r['machine']['cores']} cores means this run had less than the whole machine."
+           if max(r["load_average"][0], r.get("load_average_end", [0.0])[0])
+           > 0.5 * r["machine"]["cores"] else ""),
         "",
         f"{r['plants']} plants drawn from the `uncertain` plant profile (flexible-mode "
         "frequency ×[0.85, 1.15] and damping ×[0.8, 1.2], input gain ×[0.8, 1.2], 0–2 samples "
@@ -212,6 +251,22 @@ def render_markdown(r: dict) -> str:
         f"≤ {goals['peak_memory_mb']:g} MB "
         f"| {_verdict(r['peak_memory_mb'] <= goals['peak_memory_mb'])} |",
         f"| batched throughput | {r['plant_steps_per_s'] / 1e6:.2f} M plant-steps/s | | |",
+        f"| one core's time per plant-step (wall × workers / plant-steps) | "
+        f"{r['core_ns_per_step']:.0f} ns | ≤ {goals['core_ns_per_step']:g} ns | "
+        f"{_verdict(r['core_ns_per_step'] <= goals['core_ns_per_step'])} |",
+    ]
+    big = r.get("large")
+    if big:
+        lines += [
+            f"| Monte-Carlo of {big['plants']} plants ({big['workers']} process(es)) | "
+            f"{big['wall_s']:.1f} s | ≤ {goals['large_s']:g} s | "
+            f"{_verdict(big['wall_s'] <= goals['large_s'])} |",
+            f"| its one core's time per plant-step | {big['core_ns_per_step']:.0f} ns | | |",
+            f"| peak resident memory, largest process, both runs | "
+            f"{big['peak_memory_mb']:.0f} MB | ≤ {goals['peak_memory_mb']:g} MB | "
+            f"{_verdict(big['peak_memory_mb'] <= goals['peak_memory_mb'])} |",
+        ]
+    lines += [
         "",
         "Pass rate of the acceptance criteria over the sampled plants: "
         + ", ".join(f"{k} {v:.1%}" for k, v in r["pass_rate"].items()) + ".",
@@ -246,7 +301,21 @@ def render_markdown(r: dict) -> str:
         f"cores at full use and a per-step cost below "
         f"{goals['monte_carlo_s'] * cores / steps * 1e9:.0f} ns. The measured run used "
         f"{r['workers']} worker process(es) at "
-        f"{core_s / (r['monte_carlo_s'] * r['workers']):.0%} of that single-core rate each.",
+        f"{core_s / (r['monte_carlo_s'] * r['workers']):.0%} of that single-core rate each "
+        "(the rest: the cluster's start, the tasks' imports and the scenario lengths' "
+        "imbalance).",
+        "",
+        "What the batched loop does per sample, for the batch as a whole "
+        "(`rfl_inverse_controller.loop.batched`): the controller's layers run in torch on one "
+        "thread into buffers kept for the batch (numpy's products went to OpenBLAS, whose "
+        "threads spin against the other processes of a shared machine: in one process the "
+        "whole loop ran 3-4x slower with them); the plants' products run in a plant-last "
+        "layout, each term over rows of P contiguous values and summed in the order of the "
+        "rule's own products, so every plant stays equal to the rule bit for bit "
+        "(`tests/rfl_plant_sim/plant/test_batch.py`); each plant's noise is drawn into its own "
+        "rows 512 samples at a time and transposed once into sample-major order. The "
+        "controller's two 32-wide sigmoid layers remain the largest single share; float64 "
+        "throughout, as the rule requires.",
     ]
     return "\n".join(lines) + "\n"
 
