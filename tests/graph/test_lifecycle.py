@@ -150,15 +150,17 @@ def test_plant_process_through_its_lifecycle() -> None:
 
 
 def test_plant_parameters_at_run_time() -> None:
-    plant = plant_process()  # unmanaged (the default): it starts by itself
+    plant = plant_process("watchdog_s:=0.5")  # unmanaged (the default): it starts by itself
     user = User()
     try:
         user.wait_samples(100)
+        refused = user.set("watchdog_s", 1.0)  # the run is active: a safety limit only tightens
+        assert not refused.successful and "may only be tightened" in refused.reason
         assert user.set("watchdog_s", 0.2).successful
         refused = user.set("mode", "lockstep")
         assert not refused.successful and "read-only" in refused.reason
-        refused = user.set("safe_voltage_v", 20.0)
-        assert not refused.successful and "within +-saturation_v (10 V)" in refused.reason
+        refused = user.set("safe_voltage_v", 2.0)
+        assert not refused.successful and "may only move toward 0 V" in refused.reason
         deadline = time.monotonic() + START_TIMEOUT_S
         while not any(d.get("watchdog_s") == "0.2" for d in user.diagnostics):
             assert time.monotonic() < deadline, user.diagnostics[-1:]

@@ -56,9 +56,11 @@ def test_controller_transitions(controller) -> None:
     sent: list[float] = []
     controller.pub.publish = lambda msg: sent.append(msg.data)  # type: ignore[method-assign]
     assert controller._state_sub is None  # inactive: no samples taken
+    assert controller.set_parameters([Parameter("safe_voltage_v", value=1.5)])[0].successful
     assert controller.trigger_activate() == SUCCESS
     assert controller._state_sub is not None  # the handshake (0 subscribers) is done at once
-    controller.set_parameters([Parameter("safe_voltage_v", value=1.5)])
+    (refused,) = controller.set_parameters([Parameter("safe_voltage_v", value=-2.0)])
+    assert not refused.successful and "may only move toward 0 V" in refused.reason  # active
     controller._on_state(state(0))
     assert sent == [1.5]  # before the first reference: the safe voltage
     for k in range(1, 20):

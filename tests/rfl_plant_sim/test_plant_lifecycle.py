@@ -46,15 +46,29 @@ def test_transitions_of_a_managed_plant(context) -> None:
         efforts = capture(plant)
         plant._on_voltage(Float64(data=1.0))  # inactive: ignored
         assert efforts == [] and plant.ignored_commands == 1
+        # inactive, no run: any safe voltage within the amplifier limit
+        assert plant.set_parameters([Parameter("safe_voltage_v", value=-1.0)])[0].successful
         assert plant.trigger_activate() == SUCCESS and state(plant) == "active"
         assert plant.started and efforts == [0.0]  # activating started the run: sample 0
         for _ in range(3):
             plant._on_voltage(Float64(data=1.0))
         assert efforts == [0.0, 1.0, 1.0, 1.0]
-        # a live change, then deactivate: one more step with the safe voltage, then none
+        # while the run is active the safe voltage only moves toward 0 V, the limits tighten
+        (refused,) = plant.set_parameters([Parameter("safe_voltage_v", value=-2.0)])
+        assert not refused.successful and "may only move toward 0 V" in refused.reason
+        for name, value in (("alpha_limit_rad", 0.0), ("alpha_limit_rad", 0.3),
+                            ("watchdog_s", -1.0), ("watchdog_s", 2.0)):
+            (refused,) = plant.set_parameters([Parameter(name, value=value)])
+            assert not refused.successful and "may only be tightened" in refused.reason, name
+        assert plant.supervisor.alpha_limit_rad == 0.15 and plant.supervisor.watchdog_s == 1.0
         assert plant.set_parameters([Parameter("safe_voltage_v", value=-0.5)])[0].successful
+        assert plant.set_parameters([Parameter("watchdog_s", value=0.5)])[0].successful
+        assert plant.changes == ["parameter safe_voltage_v = -0.5", "parameter watchdog_s = 0.5"]
+        # deactivate: one more step with the safe voltage, then none
         assert plant.trigger_deactivate() == SUCCESS and state(plant) == "inactive"
         assert efforts[-1] == -0.5 and plant.finished and plant.fault is None
+        assert plant.stopped_by == "deactivate" and plant.changes[-1] == "deactivate"
+        assert plant.final_stats["stopped_by"] == "deactivate"
         assert plant.finished_future.done() and plant.sim.k == 4
         plant._on_voltage(Float64(data=1.0))
         assert len(efforts) == 5 and plant.ignored_commands == 2

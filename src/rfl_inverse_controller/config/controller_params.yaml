@@ -39,7 +39,7 @@ rfl_controller:
     stats_period_s: 1.0
     # Real time: the command sent before the first reference, and once on deactivate (lock-step
     # sends neither: one command per sample). Unit: V. Range: [-10, 10]. Applies at run time
-    # (ros2 param set).
+    # (ros2 param set). While a run is active it may only move toward 0 V (|new| <= |in force|).
     safe_voltage_v: 0.0
     # Lifecycle: false = configure and activate by itself at start (ros2 run, rfl hil); true =
     # wait unconfigured for a manager: ros2 lifecycle set NODE configure, then activate (rfl hil

@@ -48,9 +48,10 @@ Lifecycle (:class:`~rfl_plant_sim.common.managed_node.ManagedNode`; docs/convent
     inactive ROS 2 node does (in real time it sends ``safe_voltage_v`` once first; the plant's
     watchdog covers the silence that follows, docs/faults.md); a new activate starts with an
     empty window. ``managed: false`` (default): the node activates itself at start.
-    ``safe_voltage_v`` applies at run time (``ros2 param set``), every other parameter is
-    read-only. ``/diagnostics`` carries the compute time and the fault counts with their levels
-    (docs/diagnostics.md).
+    ``safe_voltage_v`` applies at run time (``ros2 param set``; while active only toward 0 V),
+    every other parameter is read-only. An inactive (or shut down) controller ignores a sample
+    still delivered after its transition: it commands nothing. ``/diagnostics`` carries the
+    compute time and the fault counts with their levels (docs/diagnostics.md).
 """
 
 from __future__ import annotations
@@ -89,7 +90,7 @@ from rfl_plant_sim.common.node_main import (
     run_node,
     stamp_to_ns,
 )
-from rfl_plant_sim.common.parameters import ParameterError, ParameterSpec
+from rfl_plant_sim.common.parameters import RUNNING_TOWARD_ZERO, ParameterError, ParameterSpec
 from rfl_plant_sim.common.publisher_binding import (
     PublisherBinding,
     bound_callback,
@@ -174,6 +175,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "Real time: the command sent before the first reference, and once on deactivate "
         "(lock-step sends neither: one command per sample)",
         unit="V", minimum=-SATURATION_V, maximum=SATURATION_V, read_only=False,
+        while_running=RUNNING_TOWARD_ZERO,
     ),
     MANAGED_PARAMETER,
 )
@@ -310,7 +312,7 @@ class ControllerNode(ManagedNode):
             return
         self.reference[index] = rad_to_deg(float(msg.position[0]))  # NaN: held, counted
         self.newest_reference = max(self.newest_reference, index)
-        while self.pending and self._reference_ready(self.pending[0]):
+        while self.active and self.pending and self._reference_ready(self.pending[0]):
             self._control(self.pending.popleft())
 
     def _sample_index(self, msg: JointState) -> int:
@@ -320,6 +322,8 @@ class ControllerNode(ManagedNode):
         return self.newest_reference >= self._sample_index(msg) + self.lead
 
     def _on_state(self, msg: JointState) -> None:
+        if not self.active:  # delivered after a deactivate or shutdown: not answered
+            return
         problem = joint_state_problem(msg)
         if problem is not None:
             self.bad.add(JOINT_STATES_TOPIC, problem)
@@ -447,7 +451,8 @@ class ControllerNode(ManagedNode):
         else:
             state = "waiting for its command subscribers" if self.active else "inactive"
         context = {"mode": LOCKSTEP if self.lockstep else REALTIME,
-                   "controller": self.policy.name, "safe_voltage_v": self.safe_voltage_v}
+                   "controller": self.policy.name, "safe_voltage_v": self.safe_voltage_v,
+                   **self.change_context()}
         statuses = evaluate(self.get_name(), CONTROLLER_CHECKS,
                             controller_values(stats, self.non_finite_inputs), not self.lockstep,
                             context, state)

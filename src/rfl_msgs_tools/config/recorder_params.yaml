@@ -11,7 +11,7 @@ rfl_recorder:
     # Topics to record (names); only the RFL topics, whose types are known, are accepted. /clock
     # is published by the plant in lockstep mode only; /diagnostics is recorded once a node
     # publishes it.
-    topics: [/rfl/joint_states, /rfl/voltage, /rfl/reference, /clock, /diagnostics]
+    topics: [/rfl/joint_states, /rfl/voltage, /rfl/reference, /clock, /diagnostics, /parameter_events, /rfl_plant/transition_event, /rfl_controller/transition_event]
     # More topics to record (names; [''] = none), of any standard ROS 2 message type: each is
     # subscribed once a publisher appears, with the type it publishes (rfl hil --record-topic).
     extra_topics: ['']

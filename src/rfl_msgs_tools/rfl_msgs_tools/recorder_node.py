@@ -23,6 +23,16 @@ in ``extra_topics``, are subscribed once a publisher appears, with its type from
 a QoS that matches every publisher (rosbag2's rule: reliable and transient-local only when every
 publisher offers them); a bag can hold any standard ROS 2 message type.
 
+What changed the run
+--------------------
+``/parameter_events`` and the plant's and the controller's ``transition_event`` topics
+(:data:`~rfl_msgs_tools.bag.format.GRAPH_EVENT_TOPICS`, in the default ``topics``) are
+subscribed at once, with the QoS ROS 2 publishes them with. A message is written only when it
+announces a change (:func:`rfl_msgs_tools.graph_events.changes_of`: a parameter changed or
+deleted, a transition other than configure and activate); each change is kept
+(:attr:`RecorderNode.changes`) and the first transition out of the active state is announced to
+the listeners of :meth:`RecorderNode.on_stop_from_outside` (``rfl hil`` ends the run on it).
+
 One publisher per loop topic
 ----------------------------
 Each loop topic is bound to its first publisher (by GID,
@@ -63,8 +73,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from rfl_msgs_tools.bag import COMPRESSIONS, RFL_TOPIC_TYPES, BagError, BagWriter
+from rfl_msgs_tools.bag.format import GRAPH_EVENT_TOPICS, ROOT_TOPICS
 from rfl_msgs_tools.bag.provenance import run_provenance
 from rfl_msgs_tools.bag.qos import adapt_request_to_offers, profile_from_endpoint
+from rfl_msgs_tools.graph_events import GraphChange, changes_of
 from rfl_plant_sim.common.node_main import EXECUTOR_PARAMETER, call_when_ready, run_node
 from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
 from rfl_plant_sim.common.publisher_binding import (
@@ -207,7 +219,8 @@ class RecorderNode(Node):
         # Every topic the bag may hold is declared now; a discovered one's type may still be
         # unknown (None): the writer takes it when its publisher appears.
         self._discover: dict[str, str | None] = {
-            t: RFL_TOPIC_TYPES.get(t) for t in [*topics, *extra] if t not in LOOP_TOPICS
+            t: RFL_TOPIC_TYPES.get(t) for t in [*topics, *extra]
+            if t not in LOOP_TOPICS and t not in GRAPH_EVENT_TOPICS
         }
         self.writer = BagWriter(
             str(p("output").value),
@@ -235,6 +248,11 @@ class RecorderNode(Node):
         self._foreign_listeners: list[Callable[[], None]] = []
         self._subs = {t: self._subscribe(t) for t in topics
                       if t not in self._deferred and t in LOOP_TOPICS}
+        self.changes: list[GraphChange] = []
+        self._stop_listeners: list[Callable[[], None]] = []
+        for topic in topics:
+            if topic in GRAPH_EVENT_TOPICS:
+                self._subs[topic] = self._subscribe_events(topic)
         if self._deferred:
             call_when_ready(self, self._commands_matched, self._subscribe_deferred)
         self._init_log_clock()
@@ -311,6 +329,46 @@ class RecorderNode(Node):
             self._command_qos if topic == VOLTAGE_TOPIC else self._qos,
             raw=True,
         )
+
+    def _subscribe_events(self, topic: str) -> object:
+        """Subscribe to graph event topic ``topic`` with the QoS ROS 2 publishes it with."""
+        from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
+
+        message_class = _message_class(GRAPH_EVENT_TOPICS[topic])
+        qos = qos_profile_parameter_events if topic in ROOT_TOPICS else QoSProfile(
+            depth=QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+        name = topic if topic in ROOT_TOPICS else relative(topic)
+        return self.create_subscription(
+            message_class, name,
+            lambda data, topic=topic, cls=message_class: self._on_event(topic, cls, data),
+            qos, raw=True)
+
+    def _on_event(self, topic: str, message_class: type, data: bytes) -> None:
+        """Write and keep a graph event that announces a change (else drop it)."""
+        from rclpy.serialization import deserialize_message
+
+        time_ns = self._log_time_ns(topic, data)
+        changes = changes_of(topic, deserialize_message(data, message_class), time_ns,
+                             self.get_namespace())
+        if not changes:
+            return
+        self._on_message(topic, data)
+        first_stop = not any(c.stops_run for c in self.changes)
+        self.changes.extend(changes)
+        for change in changes:
+            self.get_logger().warning(f"changed during the run: {change.line()}")
+        if first_stop and any(c.stops_run for c in changes):
+            for listener in self._stop_listeners:
+                listener()
+
+    def on_stop_from_outside(self, listener: Callable[[], None]) -> None:
+        """Call ``listener()`` when the first transition out of the active state arrives."""
+        self._stop_listeners.append(listener)
+
+    @property
+    def stop_from_outside(self) -> GraphChange | None:
+        """The first transition out of the active state received, None while there is none."""
+        return next((c for c in self.changes if c.stops_run), None)
 
     def _on_foreign(self, line: str) -> None:
         first = self._first_foreign is None

@@ -46,14 +46,17 @@ rfl_plant:
     # Controller-silence watchdog. 0.0 = the mode's default: 0.05 s in realtime (then the plant
     # applies safe_voltage_v until commands return), 1 s in lockstep (then the plant ends the
     # run with an error: it cannot step without commands). Negative = off. Unit: s. Applies at
-    # run time (ros2 param set).
+    # run time (ros2 param set). While a run is active it may only be tightened (a limit at or
+    # below the one in force; switching it off is refused).
     watchdog_s: 0.0
     # Voltage applied by the watchdog, before the first command, after the alpha limit and on
     # deactivate; within +-saturation_v of the profile. Unit: V. Applies at run time (ros2 param
-    # set).
+    # set). While a run is active it may only move toward 0 V (|new| <= |in force|).
     safe_voltage_v: 0.0
     # Stop the run safely when |alpha| exceeds this (0.15 rad = 8.6 deg, paper eq. 17). 0.0 =
-    # off. Unit: rad. Range: [0, inf]. Applies at run time (ros2 param set).
+    # off. Unit: rad. Range: [0, inf]. Applies at run time (ros2 param set). While a run is
+    # active it may only be tightened (a limit at or below the one in force; switching it off is
+    # refused).
     alpha_limit_rad: 0.15
     # Real-time tick: loop (absolute time.perf_counter deadlines, driven by the node's main or
     # rfl hil) | timer (an rclpy wall timer, drifts and jitters more: measured;

@@ -45,7 +45,10 @@ cleanup, shutdown
     forget the run; ``shutdown`` also ends the process.
 
 ``watchdog_s``, ``safe_voltage_v`` and ``alpha_limit_rad`` apply at run time (``ros2 param
-set``); every other parameter is read-only. ``/diagnostics`` carries the loop statistics and the
+set``); every other parameter is read-only. While the run is active (from activate until it
+ends) the two limits may only be tightened and the safe voltage only moved toward 0 V
+(``while_running`` in the table; :meth:`PlantNode.in_force` reads a value as the limit it
+means). ``/diagnostics`` carries the loop statistics and the
 fault counts with their levels (:mod:`rfl_plant_sim.common.diagnostics`, docs/diagnostics.md).
 """
 
@@ -76,7 +79,11 @@ from rfl_plant_sim.common.diagnostics import (
 from rfl_plant_sim.common.loop_stats import LoopStats
 from rfl_plant_sim.common.managed_node import MANAGED_PARAMETER, ManagedNode, TransitionRefused
 from rfl_plant_sim.common.node_main import EXECUTOR_PARAMETER, RT_PRIORITY_PARAMETER, run_node
-from rfl_plant_sim.common.parameters import ParameterSpec
+from rfl_plant_sim.common.parameters import (
+    RUNNING_TIGHTER,
+    RUNNING_TOWARD_ZERO,
+    ParameterSpec,
+)
 from rfl_plant_sim.common.publisher_binding import (
     PublisherBinding,
     bound_callback,
@@ -120,6 +127,7 @@ from rfl_plant_sim.plant.supervisor import (
     DeadlineSchedule,
     LogLine,
     PlantSupervisor,
+    watchdog_in_force_s,
 )
 
 __all__ = ["PARAMETERS", "PlantNode", "main"]
@@ -204,19 +212,19 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "Controller-silence watchdog. 0.0 = the mode's default: 0.05 s in realtime (then the "
         "plant applies safe_voltage_v until commands return), 1 s in lockstep (then the plant "
         "ends the run with an error: it cannot step without commands). Negative = off",
-        unit="s", read_only=False,
+        unit="s", read_only=False, while_running=RUNNING_TIGHTER,
     ),
     ParameterSpec(
         "safe_voltage_v", 0.0,
         "Voltage applied by the watchdog, before the first command, after the alpha limit and "
         "on deactivate; within +-saturation_v of the profile",
-        unit="V", read_only=False,
+        unit="V", read_only=False, while_running=RUNNING_TOWARD_ZERO,
     ),
     ParameterSpec(
         "alpha_limit_rad", ALPHA_LIMIT_RAD,
         "Stop the run safely when |alpha| exceeds this (0.15 rad = 8.6 deg, paper eq. 17). "
         "0.0 = off",
-        unit="rad", minimum=0.0, read_only=False,
+        unit="rad", minimum=0.0, read_only=False, while_running=RUNNING_TIGHTER,
     ),
     ParameterSpec(
         "tick_source", TICK_SOURCES[0],
@@ -264,6 +272,8 @@ class PlantNode(ManagedNode):
         self.fault: str | None = None
         self.fault_kind: str | None = None
         self.supervisor: PlantSupervisor | None = None
+        #: The final loop statistics of the last run (kept after cleanup and shutdown).
+        self.final_stats: dict | None = None
         self._timer = self._watchdog_timer = self._start_timer = None
         super().__init__("rfl_plant", PARAMETERS, **kwargs)
         self.start_unless_managed()
@@ -425,6 +435,21 @@ class PlantNode(ManagedNode):
             self.get_logger().info(f"parameter {name} = {value} applies from now")
         if "watchdog_s" in values:
             self._arm_lockstep_watchdog()
+
+    def run_active(self) -> bool:
+        """The run is active from activate until it ends (also while it waits for peers)."""
+        return self.active and not self.finished
+
+    def in_force(self, name: str, value: object) -> float:
+        """The limit a value of ``watchdog_s`` or ``alpha_limit_rad`` means (s, rad; inf when
+        it switches the limit off; a 0 s watchdog is the mode's default), else the value.
+        """
+        number = float(value)  # type: ignore[arg-type]
+        if name == "watchdog_s":
+            return watchdog_in_force_s(self.mode, number)
+        if name == "alpha_limit_rad":
+            return number if number > 0 else math.inf
+        return number
 
     def _arm_lockstep_watchdog(self) -> None:
         """(Re)create the lock-step silence check at the supervisor's period (none when off)."""
@@ -621,7 +646,7 @@ class PlantNode(ManagedNode):
                 self.publish_loop_stats()
 
     def _on_tick(self) -> None:
-        if self.finished:
+        if self.finished or not self.started:  # ended, or cleaned up since the tick was due
             return
         self.loop_stats.tick(self.sim.k)
         if not self.command_fresh:
@@ -695,7 +720,8 @@ class PlantNode(ManagedNode):
         """The loop statistics so far (see :mod:`rfl_plant_sim.common.loop_stats`)."""
         out = self.loop_stats.summary(final=final)
         out.update(mode=self.mode, tick_source=self.tick_source, executor=self.executor_kind,
-                   deadline_resyncs=self.schedule.resyncs, final=final)
+                   deadline_resyncs=self.schedule.resyncs, final=final,
+                   changes=list(self.changes), stopped_by=self.stopped_by)
         out["faults"] = self.fault_counts()
         return out
 
@@ -704,6 +730,7 @@ class PlantNode(ManagedNode):
         if final:
             data = self.loop_summary(final=True)
             data["final"] = True
+            self.final_stats = data
         else:
             data = self.loop_stats.snapshot()
             data.update(mode=self.mode, tick_source=self.tick_source, final=False)
@@ -733,7 +760,8 @@ class PlantNode(ManagedNode):
                               self.bad.total, sup.watchdog_active)
         context = {"mode": self.mode, "samples": self.samples_published,
                    "watchdog_s": faults["watchdog_s"], "safe_voltage_v": sup.safe_voltage_v,
-                   "alpha_limit_rad": sup.alpha_limit_rad, "profile": self.profile.name}
+                   "alpha_limit_rad": sup.alpha_limit_rad, "profile": self.profile.name,
+                   **self.change_context()}
         statuses = evaluate(self.get_name(), PLANT_CHECKS, values, self.mode == REALTIME,
                             context, self._state_text())
         self.pub_diagnostics.publish(

@@ -23,7 +23,11 @@ from rfl_plant_sim.common.wire import (
 __all__ = [
     "COMPRESSIONS",
     "DIAGNOSTICS_TOPIC",
+    "GRAPH_EVENT_TOPICS",
+    "PARAMETER_EVENTS_TOPIC",
     "RFL_TOPIC_TYPES",
+    "ROOT_TOPICS",
+    "TRANSITION_EVENT_TOPICS",
     "MessageDefinition",
     "message_definition",
     "stamp_ns",
@@ -33,6 +37,22 @@ __all__ = [
 #: The ROS diagnostics topic (diagnostic_msgs/DiagnosticArray), recorded by default.
 DIAGNOSTICS_TOPIC = "/diagnostics"
 
+#: Where ROS 2 announces every node's parameter changes (rcl_interfaces/ParameterEvent). It is
+#: a root name in any namespace.
+PARAMETER_EVENTS_TOPIC = "/parameter_events"
+#: Where the plant's and the controller's lifecycle transitions are announced
+#: (``<node>/transition_event``, lifecycle_msgs/TransitionEvent; in the node's namespace).
+TRANSITION_EVENT_TOPICS = ("/rfl_plant/transition_event", "/rfl_controller/transition_event")
+#: The topics on which the graph says what changed a run: parameter changes and lifecycle
+#: transitions, whoever made them (:mod:`rfl_msgs_tools.graph_events` says which messages of
+#: theirs a bag keeps).
+GRAPH_EVENT_TOPICS: dict[str, str] = {
+    PARAMETER_EVENTS_TOPIC: "rcl_interfaces/msg/ParameterEvent",
+    **{topic: "lifecycle_msgs/msg/TransitionEvent" for topic in TRANSITION_EVENT_TOPICS},
+}
+#: Topics that keep their root name in a namespace (the recorder subscribes them as they are).
+ROOT_TOPICS = frozenset({PARAMETER_EVENTS_TOPIC})
+
 #: The message type of every topic an RFL bag may hold.
 RFL_TOPIC_TYPES: dict[str, str] = {
     JOINT_STATES_TOPIC: "sensor_msgs/msg/JointState",
@@ -40,6 +60,7 @@ RFL_TOPIC_TYPES: dict[str, str] = {
     REFERENCE_TOPIC: "sensor_msgs/msg/JointState",
     CLOCK_TOPIC: "rosgraph_msgs/msg/Clock",
     DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
+    **GRAPH_EVENT_TOPICS,
 }
 #: Chunk compressions a bag may use: none, or zstd-compressed MCAP chunks.
 COMPRESSIONS = ("none", "zstd")

@@ -12,6 +12,7 @@ from rfl_plant_sim.common.exit_codes import (
     EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_SAFETY_STOP,
+    EXIT_STOPPED_FROM_OUTSIDE,
 )
 from rfl_plant_sim.plant.limits import ALPHA_LIMIT_RAD
 
@@ -102,6 +103,8 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     print(summary.line())
     if args.summary_json:
         write_json(args.summary_json, summary.to_dict())
+    if summary.stopped_by:
+        return EXIT_STOPPED_FROM_OUTSIDE
     if summary.fault:
         return EXIT_SAFETY_STOP
     return EXIT_INTERRUPTED if summary.interrupted else EXIT_OK

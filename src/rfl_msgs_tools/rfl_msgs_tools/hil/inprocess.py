@@ -15,6 +15,9 @@ readable up to that sample; a first command that never comes ends it after
 returns a summary with ``fault`` set. With ``managed`` the run drives the plant's and the
 controller's lifecycle (:mod:`rfl_msgs_tools.hil.lifecycle`): the plant's activation starts it.
 With ``--live`` the live view (:mod:`rfl_msgs_tools.live_view_node`) joins the executor.
+A transition out of the active state of the plant or the controller from outside (deactivate,
+shutdown) ends the run at once (:mod:`rfl_msgs_tools.hil.outside`); the plant's statistics
+of the run are the ones it kept when it ended (a shut down plant has destroyed its topics).
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ from rfl_msgs_tools.hil.node_parameters import (
     REFERENCE,
 )
 from rfl_msgs_tools.hil.one_publisher import check_one_publisher, check_sole_commander
+from rfl_msgs_tools.hil.outside import changes_of_run, wait_for_stop_event
 from rfl_msgs_tools.hil.request import HilPlan
 from rfl_msgs_tools.hil.session import (
     DRAIN_TIMEOUT_S,
@@ -78,6 +82,13 @@ def _external_peers(plan: HilPlan, plant: Any, reference: Any) -> list[Peer]:
         Peer(f"publishers of {topic_in(ns, VOLTAGE_TOPIC)}",
              plant.sub_voltage.get_publisher_count, 1),
     ]
+
+
+def _published(plant: Any) -> int:
+    """Samples the plant published in the run, also after a cleanup or shutdown."""
+    if plant.started:
+        return int(plant.samples_published)
+    return int((plant.final_stats or {}).get("samples", 0))
 
 
 def _check_first_command(plan: HilPlan, plant: Any, waited_s: float) -> None:
@@ -182,10 +193,15 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
         plant.finished_future.add_done_callback(lambda _f: _complete(run_over))
         session.on_stop(lambda: _complete(run_over))
         recorder.on_first_foreign(lambda: _complete(run_over))  # a second publisher: below
+        recorder.on_stop_from_outside(lambda: _complete(run_over))  # deactivate, shutdown
+
+        def over() -> bool:
+            return session.stopped or run_over.done()
+
         if not lockstep:  # real time: the plant's deadline loop (or its timer) drives the run
-            drive_plant(session.executor, plant, lambda: session.stopped,
-                        busy_wait_s=plant.busy_wait_s)
-        while not session.stopped and not plant.finished:
+            drive_plant(session.executor, plant, over, busy_wait_s=plant.busy_wait_s)
+        check_one_publisher(recorder, lockstep)
+        while not over():
             session.executor.spin_until_future_complete(run_over, timeout_sec=SPIN_TIMEOUT_S)
             check_one_publisher(recorder, lockstep)
             now = time.monotonic()
@@ -201,19 +217,23 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
             else:
                 _check_first_command(plan, plant, now - last_change)
         wall = time.monotonic() - t_start
-        if plant.fault_kind in ERROR_FAULTS:
-            raise HilError(plant.fault)  # the bag is closed on the way out, readable up to it
         plant.halt()  # after a signal: no sample after it; the recorder takes all before it
-        want_volts = plant.sim.k if lockstep else 0
+        node_stops = {n.get_name(): n.stopped_by for n in (plant, ctrl) if n is not None}
+        wait_for_stop_event(session.spin_while, recorder, node_stops)
+        changes = changes_of_run(recorder, node_stops)
+        stopped = any(c.stops_run for c in changes)
+        if plant.fault_kind in ERROR_FAULTS and not stopped:
+            raise HilError(plant.fault)  # the bag is closed on the way out, readable up to it
+        want_volts = plant.commands_received if lockstep else 0
         session.spin_while(
-            lambda: recorder.counts.get(JOINT_STATES_TOPIC, 0) < plant.samples_published
+            lambda: recorder.counts.get(JOINT_STATES_TOPIC, 0) < _published(plant)
             or recorder.counts.get(VOLTAGE_TOPIC, 0) < want_volts,
             DRAIN_TIMEOUT_S,
         )
         late = plant.late_commands
         interrupted = session.stopped
         faults = plant.fault_counts()
-        stats = {"plant": plant.loop_summary(final=True),
+        stats = {"plant": plant.final_stats or plant.loop_summary(final=True),
                  "controller": ctrl.compute_stats() if ctrl is not None else None,
                  "recorder_refused": recorder.foreign_messages}
-    return summarize_run(plan, wall, late, interrupted, faults, stats)
+    return summarize_run(plan, wall, late, interrupted, faults, stats, changes)

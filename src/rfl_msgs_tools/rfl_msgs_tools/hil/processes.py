@@ -11,6 +11,9 @@ until the outside node is connected. In a namespace every node, the processes' t
 With ``--live`` the live view (:mod:`rfl_msgs_tools.live_view_node`) is a process too.
 With ``managed`` the monitor drives the processes' lifecycle over their ``change_state``
 services (:mod:`rfl_msgs_tools.hil.lifecycle`) and the plant's activation starts the run.
+A transition out of the active state of the plant or the controller from outside (deactivate,
+shutdown) ends the run at once (:mod:`rfl_msgs_tools.hil.outside`): the node processes are
+stopped, and a process that ended after its own shutdown is not an error.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ from rfl_msgs_tools.hil.node_parameters import (
 )
 from rfl_msgs_tools.hil.one_publisher import check_one_publisher, check_sole_commander
 from rfl_msgs_tools.hil.options import LAYOUT_MULTI
+from rfl_msgs_tools.hil.outside import STOP_EVENT_WAIT_S, changes_of_run, wait_for_stop_event
 from rfl_msgs_tools.hil.request import HilPlan
 from rfl_msgs_tools.hil.scratch import scratch_dir
 from rfl_msgs_tools.hil.session import DRAIN_TIMEOUT_S, STALL_TIMEOUT_S, GraphSession
@@ -184,6 +188,11 @@ def run_in_processes(
         def check_children(when: str) -> None:
             for p in procs:
                 if p.poll() is not None:
+                    # a lifecycle shutdown ends its process: its event may still be on the way
+                    session.spin_while(lambda: recorder.stop_from_outside is None,
+                                       STOP_EVENT_WAIT_S if p.returncode == 0 else 0.0)
+                    if recorder.stop_from_outside is not None:
+                        return  # the run ends on it (below)
                     raise HilError(f"a node process exited {when} with code {p.returncode}")
 
         managed = plan.request.managed
@@ -226,7 +235,8 @@ def run_in_processes(
                              lambda: check_children("at start"))
         last_request = math.inf if managed else -math.inf  # managed: activated, not requested
         last_count, last_change = -1, t_start
-        while not session.stopped and latest["final"] is None:
+        while (not session.stopped and latest["final"] is None
+               and recorder.stop_from_outside is None):
             now = time.monotonic()
             count = recorder.counts.get(JOINT_STATES_TOPIC, 0)
             if count == 0:  # not started: the plant waits while a second node commands
@@ -245,24 +255,31 @@ def run_in_processes(
                 )
             check_children("during the run")
         t_end = time.monotonic()
+        if recorder.stop_from_outside is not None and latest["final"] is None:
+            stop_children(reversed(procs))  # stopped from outside: no sample after it
+            session.spin_while(lambda: latest["final"] is None, DRAIN_TIMEOUT_S)
         final = latest["final"] or latest["plant"] or {}
+        node_stops = {PLANT: final.get("stopped_by")}
+        wait_for_stop_event(session.spin_while, recorder, node_stops)
+        cut_short = recorder.stop_from_outside is not None  # its last samples got no command
         samples = int(final.get("samples", 0))
         session.spin_while(
             lambda: recorder.counts.get(JOINT_STATES_TOPIC, 0) < samples
-            or (lockstep and recorder.counts.get(VOLTAGE_TOPIC, 0) < samples),
+            or (lockstep and not cut_short and recorder.counts.get(VOLTAGE_TOPIC, 0) < samples),
             DRAIN_TIMEOUT_S,
         )
         if external is None:  # an outside controller publishes no statistics
             session.spin_while(
                 lambda: (latest["controller"] or {}).get("commands_sent", 0) < samples
-                and not session.stopped,
+                and not session.stopped and not cut_short,
                 CONTROLLER_REPORT_WAIT_S,
             )
         stats = {"plant": final, "controller": latest["controller"], "layout": LAYOUT_MULTI,
                  "recorder_refused": recorder.foreign_messages}
         faults = final.get("faults") or {}
         interrupted = session.stopped
-    if faults.get("fault_kind") in ERROR_FAULTS:
+        changes = changes_of_run(recorder, node_stops)
+    if faults.get("fault_kind") in ERROR_FAULTS and not any(c.stops_run for c in changes):
         raise HilError(str(faults.get("fault")))
     return summarize_run(plan, t_end - t_start, int(final.get("late_commands", 0)), interrupted,
-                         faults, stats)
+                         faults, stats, changes)

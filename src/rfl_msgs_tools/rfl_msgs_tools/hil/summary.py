@@ -1,9 +1,16 @@
-"""What one ``rfl hil`` run did: the summary built from its bag, and its statistics JSON."""
+"""What one ``rfl hil`` run did: the summary built from its bag, and its statistics JSON.
+
+A run changed from outside says so: every parameter change and lifecycle transition the
+recorder received during it (:mod:`rfl_msgs_tools.graph_events`) is in ``changes`` and counted
+in the summary line; one that stopped it (a transition out of the active state of the plant or
+the controller) is ``stopped_by``, named in the line, and ``rfl hil`` exits with
+:data:`~rfl_plant_sim.common.exit_codes.EXIT_STOPPED_FROM_OUTSIDE`.
+"""
 
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -12,6 +19,7 @@ import numpy as np
 
 from rfl_msgs_tools.bag import bag_info, read_run
 from rfl_msgs_tools.bag.errors import BagError
+from rfl_msgs_tools.graph_events import GraphChange
 from rfl_msgs_tools.hil.request import HilPlan
 from rfl_plant_sim.common.wire import JOINT_STATES_TOPIC
 from rfl_plant_sim.plant.limits import COMMAND_SANITY_V
@@ -57,6 +65,12 @@ class HilSummary:
         (applied saturated), real-time commands beyond one per sample (dropped).
     stats
         The loop statistics of the plant and the controller.
+    changes
+        Every parameter change and lifecycle transition of the run's nodes during the run,
+        whoever made it (:meth:`~rfl_msgs_tools.graph_events.GraphChange.to_dict`), in order.
+    stopped_by
+        The transition that stopped the run (``/rfl_plant: active -> deactivating
+        (deactivate)``), else None.
     """
 
     bag: str
@@ -76,6 +90,8 @@ class HilSummary:
     out_of_range_commands: int = 0
     excess_commands: int = 0
     stats: dict[str, Any] | None = None
+    changes: tuple[dict[str, Any], ...] = ()
+    stopped_by: str | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -97,14 +113,19 @@ class HilSummary:
                if self.out_of_range_commands else "")
             + (f", commands beyond one per sample {self.excess_commands}"
                if self.excess_commands else "")
+            + (f", changed from outside {len(self.changes)} times (last "
+               f"{self.changes[-1]['node']}: {self.changes[-1]['what']})"
+               if self.changes and not self.stopped_by else "")
             + (" (interrupted)" if self.interrupted else "")
+            + (f" (stopped from outside: {self.stopped_by})" if self.stopped_by else "")
             + (f" (stopped: {self.fault})" if self.fault else "")
             + f" -> {self.bag}"
         )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
-        return {**self.__dict__, "real_time_factor": self.real_time_factor}
+        return {**self.__dict__, "changes": list(self.changes),
+                "real_time_factor": self.real_time_factor}
 
 
 def _samples_and_rmse(plan: HilPlan, interrupted: bool) -> tuple[int, float]:
@@ -130,6 +151,7 @@ def summarize_run(
     interrupted: bool,
     faults: Mapping[str, Any],
     stats: dict[str, Any],
+    changes: Sequence[GraphChange] = (),
 ) -> HilSummary:
     """The summary of a finished run, its samples and tracking error read from its bag.
 
@@ -147,11 +169,15 @@ def summarize_run(
         The plant's fault counters (``fault``, ``watchdog_trips``, ``non_finite_commands``).
     stats
         The loop statistics to keep in the summary.
+    changes
+        The changes of the run (:func:`rfl_msgs_tools.hil.outside.changes_of_run`); the
+        first that stops the run is its ``stopped_by``.
 
-    A run interrupted before its second sample has no record to read: its summary counts the
-    samples of the (closed, readable) bag and has no tracking error.
+    A run interrupted (or stopped from outside) before its second sample has no record to read:
+    its summary counts the samples of the (closed, readable) bag and has no tracking error.
     """
-    samples, rmse = _samples_and_rmse(plan, interrupted)
+    stopped_by = next((c.line() for c in changes if c.stops_run), None)
+    samples, rmse = _samples_and_rmse(plan, interrupted or stopped_by is not None)
     return HilSummary(
         **plan.summary_fields(),
         samples=samples,
@@ -167,6 +193,8 @@ def summarize_run(
         out_of_range_commands=int(faults.get("out_of_range_commands", 0)),
         excess_commands=int(faults.get("excess_commands", 0)),
         stats=stats,
+        changes=tuple(c.to_dict() for c in changes),
+        stopped_by=stopped_by,
     )
 
 

@@ -9,6 +9,7 @@ __all__ = [
     "EXIT_INTERRUPTED",
     "EXIT_OK",
     "EXIT_SAFETY_STOP",
+    "EXIT_STOPPED_FROM_OUTSIDE",
 ]
 
 #: The run or the command finished as asked.
@@ -22,5 +23,9 @@ EXIT_SAFETY_STOP = 3
 #: An offline closed loop (``rfl sim``) diverged: its outputs left every plausible bound
 #: (:mod:`rfl_inverse_controller.loop.divergence`); the record was written, no metric was.
 EXIT_DIVERGED = 4
+#: A run stopped or cut short from outside ``rfl hil``: a lifecycle transition of the plant or
+#: the controller (deactivate, shutdown) during the run, whoever asked for it; the summary line
+#: names it (``stopped from outside: ...``) and the bag holds it.
+EXIT_STOPPED_FROM_OUTSIDE = 5
 #: Stopped by SIGINT (128 + 2, as shells report it).
 EXIT_INTERRUPTED = 130

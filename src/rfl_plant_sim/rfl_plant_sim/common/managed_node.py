@@ -26,7 +26,15 @@ has the states and the commands.
 
 The parameters whose spec is not read-only apply at run time, in any state, through
 :meth:`ManagedNode.apply_live_parameters`
-(:func:`~rfl_plant_sim.common.parameters.live_parameter_callback`).
+(:func:`~rfl_plant_sim.common.parameters.live_parameter_callback`). While the node's run is
+active (:meth:`ManagedNode.run_active`) a safety limit may only be tightened and a safe voltage
+only moved toward 0 V (each spec's ``while_running``; the node says what a value means through
+:meth:`ManagedNode.in_force`); a refused change is logged as a warning with its reason.
+
+What changed the node during its run is kept: every parameter change accepted and every
+transition made while the run is active, whoever asked for it (:attr:`ManagedNode.changes`,
+reported on ``/diagnostics`` by :meth:`ManagedNode.change_context`). ROS 2 itself publishes them
+on ``/parameter_events`` and ``~/transition_event``, which the recorder records.
 """
 
 from __future__ import annotations
@@ -90,6 +98,11 @@ class ManagedNode(LifecycleNode):
         then exits 2.
     done
         True after ``shutdown``: the node main ends the process.
+    changes
+        One line per parameter change accepted and per transition made while the run was
+        active (``parameter safe_voltage_v = 0.0``, ``deactivate``), in order.
+    stopped_by
+        The transition that ended the node's run (``deactivate``, ``shutdown``), else None.
     """
 
     def __init__(self, node_name: str, parameters: Sequence[ParameterSpec],
@@ -104,8 +117,12 @@ class ManagedNode(LifecycleNode):
         self.start_error: BaseException | None = None
         self._last_error: BaseException | None = None
         self._owned: list[Any] = []
-        self.add_on_set_parameters_callback(
-            live_parameter_callback(self.parameter_table, self.apply_live_parameters))
+        self.changes: list[str] = []
+        self.stopped_by: str | None = None
+        self._check_parameters = live_parameter_callback(
+            self.parameter_table, self.apply_live_parameters, running=self.run_active,
+            in_force=self.in_force, current=lambda name: self.get_parameter(name).value)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
 
     # -- what a subclass fills in --------------------------------------------------------------
     def configure(self) -> None:
@@ -124,6 +141,43 @@ class ManagedNode(LifecycleNode):
         """Apply run-time parameter changes, checked against the table already; raise an
         :class:`~rfl_plant_sim.common.errors.RflError` (before changing anything) to refuse.
         """
+
+    def run_active(self) -> bool:
+        """Whether the node's run is active (the ``while_running`` policies apply): by default
+        while the node is active.
+        """
+        return self.active
+
+    def in_force(self, name: str, value: Any) -> float:
+        """What ``value`` of live parameter ``name`` means, as its ``while_running`` policy
+        compares it: the limit (``math.inf`` when it switches the limit off) or the voltage.
+        By default the value itself.
+        """
+        return float(value)
+
+    # -- what changed the run -------------------------------------------------------------
+    def _on_set_parameters(self, parameters: list[Any]) -> Any:
+        """The table's checks (:func:`live_parameter_callback`); a refusal is logged, a change
+        accepted during the run is kept in :attr:`changes`.
+        """
+        result = self._check_parameters(parameters)
+        asked = ", ".join(f"{p.name} = {p.value!r}" for p in parameters)
+        if not result.successful:
+            self.get_logger().warning(f"refused parameter change {asked}: {result.reason}")
+        elif self.run_active():
+            self._note_change(f"parameter {asked}")
+        return result
+
+    def _note_change(self, text: str, stops: bool = False) -> None:
+        if stops and self.stopped_by is None:
+            self.stopped_by = text
+        self.changes.append(text)
+        self.get_logger().warning(f"changed during the run: {text}")
+
+    def change_context(self) -> dict[str, Any]:
+        """``/diagnostics`` key/values: how many changes the run had and the latest."""
+        return {"changes_during_run": len(self.changes),
+                "last_change": self.changes[-1] if self.changes else ""}
 
     # -- helpers ------------------------------------------------------------------------------
     def own(self, entity: Any) -> Any:
@@ -209,6 +263,8 @@ class ManagedNode(LifecycleNode):
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop working (:meth:`deactivate`)."""
+        if self.run_active():
+            self._note_change("deactivate", stops=True)
         self.active = False
         self.deactivate()
         self._log_transition("deactivated (inactive)")
@@ -222,6 +278,8 @@ class ManagedNode(LifecycleNode):
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Deactivate and clean up as needed; the node main then ends the process."""
+        if self.run_active():
+            self._note_change("shutdown", stops=True)
         if self.active:
             self.active = False
             self.deactivate()

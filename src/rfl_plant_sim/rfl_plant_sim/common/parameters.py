@@ -13,7 +13,10 @@ Each node module defines its parameters once, as a tuple of :class:`ParameterSpe
   (:func:`read_parameter_file`, :func:`check_parameter_file`);
 - a parameter with ``read_only=False`` applies at run time: :func:`live_parameter_callback`
   checks a ``ros2 param set`` against its spec before the node applies it, and refuses it with
-  a reason otherwise (rclpy refuses a read-only one itself, from its descriptor).
+  a reason otherwise (rclpy refuses a read-only one itself, from its descriptor);
+- its ``while_running`` policy says what may change while a run is active
+  (:data:`WHILE_RUNNING`): tuning anything in range, a safety limit only tighter, a safe
+  voltage only nearer 0 V (:func:`check_running_change`); the description says it.
 
 This module imports rclpy only inside :func:`declare_parameters`, so the tables can be read
 without ROS. docs/conventions.md lists how parameters are named and documented.
@@ -37,7 +40,12 @@ __all__ = [
     "ParameterError",
     "ParameterSpec",
     "LIVE_NOTE",
+    "RUNNING_ANY",
+    "RUNNING_TIGHTER",
+    "RUNNING_TOWARD_ZERO",
+    "WHILE_RUNNING",
     "check_live_values",
+    "check_running_change",
     "check_parameter_file",
     "check_parameter_value",
     "declare_parameters",
@@ -50,6 +58,23 @@ __all__ = [
 
 #: The sentence that ends the description of a parameter that applies at run time.
 LIVE_NOTE = "Applies at run time (ros2 param set)."
+
+#: ``while_running``: any value the spec allows may be set while a run is active (tuning).
+RUNNING_ANY = "any"
+#: ``while_running``: a safety limit; while a run is active only a limit at or below the one in
+#: force may be set (its node reads the value as the limit it means: off is infinite).
+RUNNING_TIGHTER = "tighter"
+#: ``while_running``: a safe voltage; while a run is active only a value at most as far from
+#: 0 V as the one in force may be set.
+RUNNING_TOWARD_ZERO = "toward_zero"
+#: The ``while_running`` policies and the sentence each adds to a live parameter's description.
+WHILE_RUNNING: dict[str, str] = {
+    RUNNING_ANY: "",
+    RUNNING_TIGHTER: "While a run is active it may only be tightened (a limit at or below the "
+                     "one in force; switching it off is refused).",
+    RUNNING_TOWARD_ZERO: "While a run is active it may only move toward 0 V (|new| <= |in "
+                         "force|).",
+}
 
 
 class ParameterError(RflError):
@@ -84,6 +109,9 @@ class ParameterSpec:
     built_in
         True for a parameter rclpy declares on every node itself (``use_sim_time``): listed so
         the parameter files document it, never declared by :func:`declare_parameters`.
+    while_running
+        What a live parameter may become while its node's run is active: one of
+        :data:`WHILE_RUNNING` (:func:`check_running_change`); :data:`RUNNING_ANY` for tuning.
     """
 
     name: str
@@ -95,8 +123,16 @@ class ParameterSpec:
     choices: tuple[str, ...] = ()
     read_only: bool = True
     built_in: bool = False
+    while_running: str = RUNNING_ANY
 
     def __post_init__(self) -> None:
+        if self.while_running not in WHILE_RUNNING:
+            raise ParameterError(
+                f"parameter {self.name}: while_running {self.while_running!r} is not one of "
+                f"{tuple(WHILE_RUNNING)}")
+        if self.read_only and self.while_running != RUNNING_ANY:
+            raise ParameterError(f"parameter {self.name}: a read-only parameter has no "
+                                 "while_running policy")
         if self.choices and self.default not in self.choices:
             raise ParameterError(
                 f"parameter {self.name}: default {self.default!r} is not one of {self.choices}"
@@ -132,6 +168,8 @@ class ParameterSpec:
             parts.append(f"Range: [{lo}, {hi}].")
         if not self.read_only and not self.built_in:
             parts.append(LIVE_NOTE)
+            if WHILE_RUNNING[self.while_running]:
+                parts.append(WHILE_RUNNING[self.while_running])
         return " ".join(parts)
 
 
@@ -268,8 +306,47 @@ def check_live_values(specs: Iterable[ParameterSpec], values: Mapping[str, Any])
         check_parameter_value(spec, value)
 
 
+def check_running_change(spec: ParameterSpec, in_force: float, new: float) -> None:
+    """Refuse a change that ``spec.while_running`` does not allow while a run is active.
+
+    Parameters
+    ----------
+    spec
+        The parameter's spec.
+    in_force, new
+        The value in force and the one asked for, as the node reads them: for
+        :data:`RUNNING_TIGHTER` the limit each means (``math.inf`` when off), for
+        :data:`RUNNING_TOWARD_ZERO` the voltage, V.
+
+    Raises
+    ------
+    ParameterError
+        ``parameter <name> is a safety limit: while a run is active it may only be tightened
+        (in force ..., asked ...)``, or the same for a safe voltage.
+    """
+    unit = f" {spec.unit}" if spec.unit else ""
+
+    def text(value: float) -> str:
+        return "off" if math.isinf(value) else f"{value:g}{unit}"
+
+    if spec.while_running == RUNNING_TIGHTER and not new <= in_force:
+        raise ParameterError(
+            f"parameter {spec.name} is a safety limit: while a run is active it may only be "
+            f"tightened (in force {text(in_force)}, asked {text(new)}); deactivate the node "
+            "first (docs/security.md, Parameters during a run)")
+    if spec.while_running == RUNNING_TOWARD_ZERO and not abs(new) <= abs(in_force):
+        raise ParameterError(
+            f"parameter {spec.name} is a safe voltage: while a run is active it may only move "
+            f"toward 0 V (in force {in_force:g} V, asked {new:g} V); deactivate the node first "
+            "(docs/security.md, Parameters during a run)")
+
+
 def live_parameter_callback(
-    specs: Sequence[ParameterSpec], apply: Callable[[dict[str, Any]], None]
+    specs: Sequence[ParameterSpec],
+    apply: Callable[[dict[str, Any]], None],
+    running: Callable[[], bool] | None = None,
+    in_force: Callable[[str, Any], float] | None = None,
+    current: Callable[[str], Any] | None = None,
 ) -> Callable[[list[Any]], Any]:
     """An rclpy ``add_on_set_parameters_callback`` callback for a node's live parameters.
 
@@ -279,9 +356,17 @@ def live_parameter_callback(
         The node's parameter table.
     apply
         Takes ``{name: value}`` of the table's parameters in one request, after
-        :func:`check_live_values`; it checks what depends on the node's state (a safe voltage
-        within the plant's amplifier limit) before it changes anything, and raises an
+        :func:`check_live_values` (and, while a run is active, :func:`check_running_change`);
+        it checks what depends on the node's state (a safe voltage within the plant's
+        amplifier limit) before it changes anything, and raises an
         :class:`~rfl_plant_sim.common.errors.RflError` to refuse the whole request.
+    running
+        Whether the node's run is active now (None: never, no ``while_running`` check).
+    in_force
+        ``in_force(name, value)``: what a value of the parameter means to the node, as
+        :func:`check_running_change` compares it (None: ``float(value)``).
+    current
+        ``current(name)``: the parameter's value now (needed with ``running``).
 
     Returns
     -------
@@ -289,7 +374,8 @@ def live_parameter_callback(
         ``callback(parameters) -> SetParametersResult``: successful, or refused with the
         error's one line as ``reason`` (``ros2 param set`` prints it).
     """
-    table = {spec.name for spec in specs}
+    by_name = {spec.name: spec for spec in specs}
+    table = set(by_name)
 
     def on_set(parameters: list[Any]) -> Any:
         from rcl_interfaces.msg import SetParametersResult
@@ -297,6 +383,13 @@ def live_parameter_callback(
         values = {p.name: p.value for p in parameters if p.name in table}
         try:
             check_live_values(specs, values)
+            if running is not None and current is not None and values and running():
+                meaning = in_force or (lambda _name, value: float(value))
+                for name, value in values.items():
+                    spec = by_name[name]
+                    if spec.while_running != RUNNING_ANY:
+                        check_running_change(spec, meaning(name, current(name)),
+                                             meaning(name, value))
             if values:
                 apply(values)
         except RflError as exc:

@@ -64,6 +64,7 @@ __all__ = [
     "LogLine",
     "PlantSupervisor",
     "SupervisorError",
+    "watchdog_in_force_s",
 ]
 
 REALTIME = "realtime"
@@ -72,6 +73,17 @@ LOCKSTEP = "lockstep"
 MODES = (REALTIME, LOCKSTEP)
 #: Controller-silence watchdog per mode when ``watchdog_s`` is 0, s.
 WATCHDOG_DEFAULT_S = {REALTIME: 0.05, LOCKSTEP: 1.0}
+
+
+def watchdog_in_force_s(mode: str, watchdog_s: float) -> float:
+    """The controller-silence timeout a ``watchdog_s`` value means in ``mode``, s: 0 the mode's
+    default (:data:`WATCHDOG_DEFAULT_S`), negative off (``math.inf``).
+    """
+    if watchdog_s == 0.0:
+        return WATCHDOG_DEFAULT_S[mode]
+    return watchdog_s if watchdog_s > 0 else math.inf
+
+
 #: Watchdog trips logged individually; later ones are only counted.
 MAX_LOGGED_TRIPS = 10
 #: ``Fault.kind`` of a lock-step run ended by the watchdog.
@@ -216,10 +228,8 @@ class PlantSupervisor:
         watchdog = float(watchdog_s)
         if not math.isfinite(watchdog):
             raise SupervisorError(f"parameter watchdog_s must be finite, got {watchdog}")
-        if watchdog == 0.0:
-            watchdog = WATCHDOG_DEFAULT_S[self.mode]
         #: The watchdog in use, s (inf: off).
-        self.watchdog_s = watchdog if watchdog > 0 else math.inf
+        self.watchdog_s = watchdog_in_force_s(self.mode, watchdog)
         self._watchdog_ticks = (
             math.ceil(self.watchdog_s * NS_PER_S / self.dt_ns - WATCHDOG_TICKS_TOLERANCE)
             if math.isfinite(self.watchdog_s) else 0

@@ -1,0 +1,236 @@
+"""An outsider changes a running ``rfl hil`` run through the services every ROS 2 node offers:
+the plant's and the controller's lifecycle (``change_state``, what ``ros2 lifecycle set`` calls)
+and their parameters (``set_parameters``, what ``ros2 param set`` calls), from this test
+process on the run's domain.
+
+A run stopped by a transition ends with its own exit code, a line naming it, a summary that
+lists it and a closed bag that holds the transition events; the safety limits cannot be loosened
+while the run is active; a change the run accepts is in the summary and the bag.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+
+import pytest
+from node_processes import BIN, START_TIMEOUT_S, Proc
+
+from rfl_msgs_tools.bag import bag_info, iter_messages
+from rfl_plant_sim.common.exit_codes import EXIT_STOPPED_FROM_OUTSIDE
+
+pytestmark = pytest.mark.graph
+
+#: How long the test waits for one service answer (a loaded 2-core machine), s.
+CALL_TIMEOUT_S = 20.0
+#: How long a stopped run may take to end, with its bag closed and its summary written, s.
+END_TIMEOUT_S = 30.0
+
+
+class Outsider:
+    """A node of the test's own on the run's domain: lifecycle and parameter clients of any
+    node, and a count of the plant's samples.
+    """
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("outsider", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def wait_samples(self, n: int) -> None:
+        """Until ``n`` plant samples arrived (subscribed now: after the run's start, so that this
+        subscriber never counts among the plant's ``min_subscribers``).
+        """
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+
+        seen = []
+        self.node.create_subscription(
+            JointState, "/rfl/joint_states", seen.append,
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while len(seen) < n:
+            assert time.monotonic() < deadline, f"only {len(seen)} samples arrived"
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _result(self, future):
+        deadline = time.monotonic() + CALL_TIMEOUT_S
+        while not future.done():
+            assert time.monotonic() < deadline, "no answer"
+            self.executor.spin_once(timeout_sec=0.05)
+        return future.result()
+
+    def transition(self, node: str, label: str) -> bool:
+        """``ros2 lifecycle set NODE LABEL``: whether the node took it."""
+        from lifecycle_msgs.srv import ChangeState
+
+        client = self.node.create_client(ChangeState, f"{node}/change_state")
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while not client.service_is_ready():
+            assert time.monotonic() < deadline, f"no {node}/change_state"
+            self.executor.spin_once(timeout_sec=0.05)
+        request = ChangeState.Request()
+        request.transition.label = label
+        return bool(self._result(client.call_async(request)).success)
+
+    def set(self, node: str, name: str, value: object):
+        """``ros2 param set NODE NAME VALUE``: the SetParametersResult."""
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+
+        client = AsyncParameterClient(self.node, node)
+        assert client.wait_for_services(timeout_sec=START_TIMEOUT_S)
+        (result,) = self._result(client.set_parameters([Parameter(name, value=value)])).results
+        return result
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def outsider():
+    user = Outsider()
+    yield user
+    user.close()
+
+
+#: Samples the outsider waits for before it changes the run.
+STEPPING_SAMPLES = 100
+
+
+def start_hil(tmp_path, mode: str, layout: str, outsider: Outsider) -> Proc:
+    """A long ``rfl hil`` run, once :data:`STEPPING_SAMPLES` of its samples arrived."""
+    hil = Proc([str(BIN / "rfl"), "hil", "--controller", "lqr", "--scenario", "step", "--mode",
+                mode, "--layout", layout, "--duration", "100000", "--out", str(tmp_path / "bag"),
+                "--summary-json", str(tmp_path / "summary.json")])
+    try:
+        hil.wait_for(f"lqr/step {mode} for 100000 s")
+        outsider.wait_samples(STEPPING_SAMPLES)
+    except BaseException:
+        hil.stop()
+        raise
+    return hil
+
+
+def finish(hil: Proc) -> int:
+    """The run's exit code once it ended (it is killed past :data:`END_TIMEOUT_S`)."""
+    try:
+        return hil.p.wait(timeout=END_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        hil.stop()
+        raise AssertionError(
+            f"rfl hil did not end within {END_TIMEOUT_S:g} s:\n{hil.log}") from None
+
+
+def transition_events(bag) -> list[str]:
+    """``node: start -> goal`` of every transition event in the bag."""
+    out = []
+    for topic, _t, msg in iter_messages(bag, topics=["/rfl_plant/transition_event",
+                                                     "/rfl_controller/transition_event"]):
+        node = topic.removesuffix("/transition_event")
+        out.append(f"{node}: {msg.start_state.label} -> {msg.goal_state.label}")
+    return out
+
+
+def assert_stopped_from_outside(tmp_path, hil: Proc, code: int, node: str, label: str) -> dict:
+    """The run ended with its own code, a line naming the transition, a summary and a bag
+    holding it; the summary's JSON.
+    """
+    err = "".join(hil.lines)
+    assert code == EXIT_STOPPED_FROM_OUTSIDE, err[-3000:]
+    assert "Traceback" not in err and "FATAL" not in err and "rfl: error" not in err, err[-3000:]
+    assert f"(stopped from outside: {node}: active -> " in hil.stdout, hil.stdout
+    assert f"({label})" in hil.stdout, hil.stdout
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["stopped_by"].startswith(f"{node}: active -> ")
+    assert summary["interrupted"] is False
+    assert any(c["node"] == node and c["stops_run"] for c in summary["changes"])
+    bag = tmp_path / "bag"
+    info = bag_info(bag)  # closed: metadata written, the standard readers open it
+    assert info.topics["/rfl/joint_states"]["count"] == summary["samples"] >= STEPPING_SAMPLES
+    assert any(e.startswith(f"{node}: active -> ") for e in transition_events(bag))
+    return summary
+
+
+@pytest.mark.parametrize("mode,layout", [("realtime", "single"), ("lockstep", "single"),
+                                         ("realtime", "multi")])
+def test_a_deactivated_plant_ends_the_run_with_its_own_code(tmp_path, outsider, mode, layout):
+    hil = start_hil(tmp_path, mode, layout, outsider)
+    try:
+        assert outsider.transition("/rfl_plant", "deactivate")
+        code = finish(hil)
+    finally:
+        hil.stop()
+    assert_stopped_from_outside(tmp_path, hil, code, "/rfl_plant", "deactivate")
+
+
+@pytest.mark.parametrize("mode,layout", [("lockstep", "single"), ("realtime", "single"),
+                                         ("realtime", "multi")])
+def test_a_plant_shut_down_from_outside_ends_the_run_with_its_own_code(tmp_path, outsider,
+                                                                      mode, layout):
+    hil = start_hil(tmp_path, mode, layout, outsider)
+    try:
+        assert outsider.transition("/rfl_plant", "shutdown")
+        code = finish(hil)  # it hung in a lock-step single-layout run, memory growing
+    finally:
+        hil.stop()
+    assert_stopped_from_outside(tmp_path, hil, code, "/rfl_plant", "shutdown")
+
+
+@pytest.mark.parametrize("mode,layout", [("realtime", "single"), ("lockstep", "single"),
+                                         ("realtime", "multi")])
+def test_a_controller_shut_down_from_outside_ends_the_run_with_its_own_code(
+        tmp_path, outsider, mode, layout):
+    hil = start_hil(tmp_path, mode, layout, outsider)
+    try:
+        assert outsider.transition("/rfl_controller", "shutdown")
+        code = finish(hil)
+    finally:
+        hil.stop()
+    assert_stopped_from_outside(tmp_path, hil, code, "/rfl_controller", "shutdown")
+
+
+#: Changes that would loosen a safety limit of the running plant, and what it keeps.
+LOOSENING = [("watchdog_s", -1.0), ("alpha_limit_rad", 0.0), ("alpha_limit_rad", 1e308),
+             ("safe_voltage_v", 10.0)]
+
+
+def test_safety_limits_cannot_be_loosened_while_the_run_is_active(tmp_path, outsider):
+    hil = start_hil(tmp_path, "realtime", "single", outsider)
+    try:
+        for name, value in LOOSENING:
+            result = outsider.set("/rfl_plant", name, value)
+            assert not result.successful, (name, value)
+            assert "while a run is active it may only" in result.reason, result.reason
+            hil.wait_for(f"refused parameter change {name} = {value!r}")
+        result = outsider.set("/rfl_controller", "safe_voltage_v", 5.0)
+        assert not result.successful and "toward 0 V" in result.reason
+        assert outsider.set("/rfl_plant", "alpha_limit_rad", 0.14).successful  # tighter
+        assert outsider.set("/rfl_plant", "watchdog_s", 0.04).successful  # tighter: accepted
+        hil.wait_for("changed during the run: /rfl_plant: watchdog_s = 0.04")  # the recorder
+        assert outsider.transition("/rfl_controller", "deactivate")
+        code = finish(hil)
+    finally:
+        hil.stop()
+    summary = assert_stopped_from_outside(tmp_path, hil, code, "/rfl_controller", "deactivate")
+    whats = [(c["node"], c["what"]) for c in summary["changes"]]
+    assert ("/rfl_plant", "watchdog_s = 0.04") in whats
+    assert not [w for w in whats if "safe_voltage_v" in w[1] or "-1.0" in w[1]]
+    assert summary["stats"]["plant"]["faults"]["safe_voltage_v"] == 0.0  # never 10 V
+    assert summary["stats"]["plant"]["faults"]["watchdog_s"] == 0.04
+    events = [msg for _topic, _t, msg in iter_messages(tmp_path / "bag",
+                                                       topics=["/parameter_events"])]
+    changed = [(e.node, p.name, p.value.double_value) for e in events
+               for p in e.changed_parameters]
+    assert ("/rfl_plant", "watchdog_s", 0.04) in changed
+    assert not [c for c in changed if c[1] == "safe_voltage_v"]
