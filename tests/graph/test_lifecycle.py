@@ -173,3 +173,28 @@ def test_plant_parameters_at_run_time() -> None:
     finally:
         user.close()
         plant.stop()
+
+
+def test_a_plant_deactivated_before_its_run_started_activates_again() -> None:
+    """As any ROS 2 lifecycle node: inactive -> active again, as long as no sample was stepped
+    (a run that started does not resume: test_plant_process_through_its_lifecycle).
+    """
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    plant = plant_process("managed:=true", "min_subscribers:=2")  # waits for a 2nd subscriber
+    user = User()
+    try:
+        assert user.transition("configure") and user.transition("activate")
+        plant.wait_for("activated")  # active, waiting for its second subscriber: no run yet
+        assert user.transition("deactivate") and user.state() == "inactive"
+        assert user.transition("activate") and user.state() == "active"  # no run had started
+        assert user.efforts == []
+        user.node.create_subscription(JointState, "/rfl/joint_states", lambda _msg: None,
+                                      QoSProfile(depth=10,
+                                                 reliability=ReliabilityPolicy.BEST_EFFORT))
+        user.wait_samples(100)  # the re-activated plant started once its peers were there
+        assert VOLTS in user.efforts[-50:]
+    finally:
+        user.close()
+        plant.stop()

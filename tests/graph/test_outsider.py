@@ -124,8 +124,11 @@ def start_hil(tmp_path, mode: str, layout: str, outsider: Outsider) -> Proc:
 
 def finish(hil: Proc) -> int:
     """The run's exit code once it ended (it is killed past :data:`END_TIMEOUT_S`)."""
+    start = time.monotonic()
     try:
-        return hil.p.wait(timeout=END_TIMEOUT_S)
+        code = hil.p.wait(timeout=END_TIMEOUT_S)
+        print(f"rfl hil ended {time.monotonic() - start:.2f} s after the change")  # docs/faults.md
+        return code
     except subprocess.TimeoutExpired:
         hil.stop()
         raise AssertionError(
