@@ -59,6 +59,33 @@ class Outsider:
             assert time.monotonic() < deadline, f"only {len(seen)} samples arrived"
             self.executor.spin_once(timeout_sec=0.05)
 
+    def wait_diagnostics(self, name: str, done) -> dict[str, str]:
+        """The values of the first ``/diagnostics`` status ``name`` for which ``done(values)``
+        holds (subscribed now).
+        """
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from rfl_plant_sim.common.qos import diagnostics_qos
+
+        seen: list[dict[str, str]] = []
+
+        def on_message(msg) -> None:
+            seen.extend({kv.key: kv.value for kv in s.values} | {"level": str(s.level[0])}
+                        for s in msg.status if s.name == name)
+
+        sub = self.node.create_subscription(DiagnosticArray, "/diagnostics", on_message,
+                                            diagnostics_qos())
+        deadline = time.monotonic() + START_TIMEOUT_S
+        try:
+            while True:
+                found = next((v for v in seen if done(v)), None)
+                if found is not None:
+                    return found
+                assert time.monotonic() < deadline, seen[-1:]
+                self.executor.spin_once(timeout_sec=0.05)
+        finally:
+            self.node.destroy_subscription(sub)
+
     def _result(self, future):
         deadline = time.monotonic() + CALL_TIMEOUT_S
         while not future.done():
@@ -221,6 +248,11 @@ def test_safety_limits_cannot_be_loosened_while_the_run_is_active(tmp_path, outs
         assert outsider.set("/rfl_plant", "alpha_limit_rad", 0.14).successful  # tighter
         assert outsider.set("/rfl_plant", "watchdog_s", 0.04).successful  # tighter: accepted
         hil.wait_for("changed during the run: /rfl_plant: watchdog_s = 0.04")  # the recorder
+        faults = outsider.wait_diagnostics(  # /diagnostics says it too, as a warning
+            "rfl_plant: faults", lambda v: v.get("changes_during_run") == "2")
+        assert faults["level"] == "1"  # WARN
+        loop = outsider.wait_diagnostics("rfl_plant: loop", lambda v: "last_change" in v)
+        assert loop["last_change"] == "parameter watchdog_s = 0.04"
         assert outsider.transition("/rfl_controller", "deactivate")
         code = finish(hil)
     finally:

@@ -453,8 +453,8 @@ class ControllerNode(ManagedNode):
         context = {"mode": LOCKSTEP if self.lockstep else REALTIME,
                    "controller": self.policy.name, "safe_voltage_v": self.safe_voltage_v,
                    **self.change_context()}
-        statuses = evaluate(self.get_name(), CONTROLLER_CHECKS,
-                            controller_values(stats, self.non_finite_inputs), not self.lockstep,
+        values = {**controller_values(stats, self.non_finite_inputs), **self.change_values()}
+        statuses = evaluate(self.get_name(), CONTROLLER_CHECKS, values, not self.lockstep,
                             context, state)
         self.pub_diagnostics.publish(
             to_message(statuses, self.get_clock().now().nanoseconds, self.policy.name))

@@ -758,6 +758,7 @@ class PlantNode(ManagedNode):
         saturation = self._saturation.update(self.sim.saturated_commands, self.sim.k)
         values = plant_values(stats or self.loop_stats.summary(), faults, saturation,
                               self.bad.total, sup.watchdog_active)
+        values.update(self.change_values())
         context = {"mode": self.mode, "samples": self.samples_published,
                    "watchdog_s": faults["watchdog_s"], "safe_voltage_v": sup.safe_voltage_v,
                    "alpha_limit_rad": sup.alpha_limit_rad, "profile": self.profile.name,

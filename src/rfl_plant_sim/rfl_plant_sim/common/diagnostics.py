@@ -81,6 +81,11 @@ class Check:
 
 #: The plant's checks (docs/diagnostics.md). Window values are those of the last statistics
 #: period; counts are since the run started.
+#: What ``changes_during_run`` counts (both nodes; the ``loop`` status's ``last_change`` names
+#: the latest).
+CHANGES_MEANING = ("parameter changes and lifecycle transitions during the run, whoever made "
+                   "them (count; docs/security.md)")
+
 PLANT_CHECKS: tuple[Check, ...] = (
     Check("loop", "rate_hz", "achieved step rate, last window, Hz"),
     Check("loop", "rate_error_pct", "\\|achieved − nominal rate\\| / nominal, last window, %",
@@ -106,6 +111,7 @@ PLANT_CHECKS: tuple[Check, ...] = (
     Check("faults", "bad_messages", "messages from the wire ignored (count, every topic)", 0.0),
     Check("faults", "stopped_by_fault", "1 once the alpha limit or the lock-step watchdog "
           "ended the run", None, 0.0),
+    Check("faults", "changes_during_run", CHANGES_MEANING, 0.0),
 )
 
 #: The controller's checks (docs/diagnostics.md); counts since the node was configured.
@@ -117,6 +123,7 @@ CONTROLLER_CHECKS: tuple[Check, ...] = (
     Check("faults", "bad_messages", "messages from the wire ignored (count, every topic)", 0.0),
     Check("faults", "foreign_messages", "samples and references from a second publisher, "
           "refused (count)", 0.0),
+    Check("faults", "changes_during_run", CHANGES_MEANING, 0.0),
 )
 
 

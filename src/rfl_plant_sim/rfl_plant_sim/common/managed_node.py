@@ -33,8 +33,9 @@ only moved toward 0 V (each spec's ``while_running``; the node says what a value
 
 What changed the node during its run is kept: every parameter change accepted and every
 transition made while the run is active, whoever asked for it (:attr:`ManagedNode.changes`,
-reported on ``/diagnostics`` by :meth:`ManagedNode.change_context`). ROS 2 itself publishes them
-on ``/parameter_events`` and ``~/transition_event``, which the recorder records.
+reported on ``/diagnostics``: :meth:`ManagedNode.change_values`,
+:meth:`ManagedNode.change_context`). ROS 2 itself publishes them on ``/parameter_events`` and
+``~/transition_event``, which the recorder records.
 """
 
 from __future__ import annotations
@@ -174,10 +175,15 @@ class ManagedNode(LifecycleNode):
         self.changes.append(text)
         self.get_logger().warning(f"changed during the run: {text}")
 
+    def change_values(self) -> dict[str, float]:
+        """The ``changes_during_run`` check of ``/diagnostics`` (WARN above 0,
+        :mod:`rfl_plant_sim.common.diagnostics`).
+        """
+        return {"changes_during_run": float(len(self.changes))}
+
     def change_context(self) -> dict[str, Any]:
-        """``/diagnostics`` key/values: how many changes the run had and the latest."""
-        return {"changes_during_run": len(self.changes),
-                "last_change": self.changes[-1] if self.changes else ""}
+        """The ``loop`` status's ``last_change`` on ``/diagnostics`` ("" for none)."""
+        return {"last_change": self.changes[-1] if self.changes else ""}
 
     # -- helpers ------------------------------------------------------------------------------
     def own(self, entity: Any) -> Any:
