@@ -50,3 +50,28 @@ def test_a_run_interrupted_before_its_second_sample_has_a_summary(tmp_path) -> N
         summary.line())
     with pytest.raises(BagError, match="need at least 2"):  # not interrupted: an error
         summarize_run(plan, 0.1, 0, False, {}, {})
+
+
+def test_a_run_changed_from_outside_says_so(tmp_path) -> None:
+    from rfl_msgs_tools.graph_events import GraphChange
+
+    plan = HilRequest("lqr", "step", "lockstep", tmp_path / "bag", duration_s=N * 0.002).resolve()
+    zeros = np.zeros(N)
+    record_to_bag(RunRecord(plan.model.dt * np.arange(N), zeros, zeros, zeros, zeros, zeros,
+                            zeros, zeros), plan.out)
+    tuned = GraphChange("/rfl_plant", "parameter", "watchdog_s = 0.5", 10)
+    summary = summarize_run(plan, 0.5, 0, False, {}, {}, [tuned])
+    assert summary.stopped_by is None and summary.changes == (tuned.to_dict(),)
+    assert "changed from outside 1 times (last /rfl_plant: watchdog_s = 0.5)" in summary.line()
+    stop = GraphChange("/rfl_controller", "transition", "active -> shuttingdown (shutdown)", 20,
+                       stops_run=True)
+    summary = summarize_run(plan, 0.5, 0, False, {}, {}, [tuned, stop])
+    assert summary.stopped_by == "/rfl_controller: active -> shuttingdown (shutdown)"
+    assert "(stopped from outside: /rfl_controller: active -> shuttingdown (shutdown))" in (
+        summary.line())
+    assert json.loads(json.dumps(summary.to_dict()))["changes"][1]["stops_run"] is True
+    one = tmp_path / "one"  # stopped before its second sample: a summary, not an error
+    plan_one = HilRequest("lqr", "step", "lockstep", one, duration_s=1.0).resolve()
+    zero = np.zeros(1)
+    record_to_bag(RunRecord(zero, zero, zero, zero, zero, zero, zero, zero), one)
+    assert summarize_run(plan_one, 0.1, 0, False, {}, {}, [stop]).samples == 1

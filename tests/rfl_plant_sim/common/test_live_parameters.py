@@ -82,3 +82,52 @@ def test_supervisor_settings_apply_at_run_time() -> None:
     assert lockstep.silence_check_period_s == 0.2
     lockstep.set_watchdog_s(0.1)
     assert lockstep.silence_check_period_s == 0.02
+
+
+def test_while_running_policies() -> None:
+    from rfl_plant_sim.common.parameters import (
+        RUNNING_TIGHTER,
+        RUNNING_TOWARD_ZERO,
+        WHILE_RUNNING,
+        check_running_change,
+    )
+
+    limit = ParameterSpec("limit_rad", 0.15, "a limit", unit="rad", read_only=False,
+                          while_running=RUNNING_TIGHTER)
+    volts = ParameterSpec("safe_v", 0.0, "a safe voltage", unit="V", read_only=False,
+                          while_running=RUNNING_TOWARD_ZERO)
+    assert limit.full_description.endswith(WHILE_RUNNING[RUNNING_TIGHTER])
+    check_running_change(limit, 0.15, 0.1)
+    check_running_change(limit, math.inf, 0.3)  # off -> on: tighter
+    with pytest.raises(ParameterError, match=r"in force 0.15 rad, asked off"):
+        check_running_change(limit, 0.15, math.inf)
+    with pytest.raises(ParameterError, match="may only be tightened"):
+        check_running_change(limit, 0.15, 0.2)
+    check_running_change(volts, -2.0, 1.0)
+    with pytest.raises(ParameterError, match="may only move toward 0 V"):
+        check_running_change(volts, 0.0, 10.0)
+    with pytest.raises(ParameterError, match="no while_running policy"):
+        ParameterSpec("mode", "a", "read-only", while_running=RUNNING_TIGHTER)
+    with pytest.raises(ParameterError, match="is not one of"):
+        ParameterSpec("x", 0.0, "x", read_only=False, while_running="sometimes")
+
+
+def test_the_callback_applies_the_policy_only_while_running() -> None:
+    from rfl_plant_sim.common.parameters import RUNNING_TIGHTER
+
+    table = (ParameterSpec("watchdog_s", 0.5, "w", unit="s", read_only=False,
+                           while_running=RUNNING_TIGHTER),
+             ParameterSpec("gain", 1.0, "g", read_only=False))
+    state = {"running": True, "watchdog_s": 0.5}
+    applied: list[dict] = []
+    callback = live_parameter_callback(
+        table, applied.append, running=lambda: state["running"],
+        in_force=lambda name, v: math.inf if name == "watchdog_s" and v < 0 else float(v),
+        current=state.__getitem__)
+    refused = callback([Parameter("watchdog_s", value=-1.0)])
+    assert not refused.successful and "asked off" in refused.reason and applied == []
+    assert callback([Parameter("gain", value=2.0)]).successful  # tuning: any value in range
+    assert callback([Parameter("watchdog_s", value=0.2)]).successful
+    state["running"] = False
+    assert callback([Parameter("watchdog_s", value=-1.0)]).successful  # no run: any value
+    assert applied == [{"gain": 2.0}, {"watchdog_s": 0.2}, {"watchdog_s": -1.0}]
