@@ -151,15 +151,17 @@ def test_plant_process_through_its_lifecycle() -> None:
 
 
 def test_plant_parameters_at_run_time() -> None:
-    plant = plant_process()  # unmanaged (the default): it starts by itself
+    plant = plant_process("watchdog_s:=0.5")  # unmanaged (the default): it starts by itself
     user = User()
     try:
         user.wait_samples(100)
+        refused = user.set("watchdog_s", 1.0)  # the run is active: a safety limit only tightens
+        assert not refused.successful and "may only be tightened" in refused.reason
         assert user.set("watchdog_s", 0.2).successful
         refused = user.set("mode", "lockstep")
         assert not refused.successful and "read-only" in refused.reason
-        refused = user.set("safe_voltage_v", 20.0)
-        assert not refused.successful and "within +-saturation_v (10 V)" in refused.reason
+        refused = user.set("safe_voltage_v", 2.0)
+        assert not refused.successful and "may only move toward 0 V" in refused.reason
         deadline = time.monotonic() + START_TIMEOUT_S
         while not any(d.get("watchdog_s") == "0.2" for d in user.diagnostics):
             assert time.monotonic() < deadline, user.diagnostics[-1:]
@@ -201,3 +203,26 @@ def test_a_plant_configured_again_is_followed_by_the_running_controller() -> Non
         user.close()
         for proc in (controller, reference, plant):
             proc.stop()
+def test_a_plant_deactivated_before_its_run_started_activates_again() -> None:
+    """As any ROS 2 lifecycle node: inactive -> active again, as long as no sample was stepped
+    (a run that started does not resume: test_plant_process_through_its_lifecycle).
+    """
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    plant = plant_process("managed:=true", "min_subscribers:=2")  # waits for a 2nd subscriber
+    user = User()
+    try:
+        assert user.transition("configure") and user.transition("activate")
+        plant.wait_for("activated")  # active, waiting for its second subscriber: no run yet
+        assert user.transition("deactivate") and user.state() == "inactive"
+        assert user.transition("activate") and user.state() == "active"  # no run had started
+        assert user.efforts == []
+        user.node.create_subscription(JointState, "/rfl/joint_states", lambda _msg: None,
+                                      QoSProfile(depth=10,
+                                                 reliability=ReliabilityPolicy.BEST_EFFORT))
+        user.wait_samples(100)  # the re-activated plant started once its peers were there
+        assert VOLTS in user.efforts[-50:]
+    finally:
+        user.close()
+        plant.stop()
