@@ -111,10 +111,18 @@ CASES = [
          "--out {fx}/hil_short", EXIT_BAD_INPUT,
          "the reference node's preview of 50 samples (0.1 s) is shorter than the 200 samples"),
     Case("certificate-delay-1e6", "certificate --controller lqr --delay 1000000",
-         EXIT_BAD_INPUT, "delay_samples must be in [0, 1000] samples"),
+         EXIT_BAD_INPUT, "--delay must be at most 1000 (docs/conventions.md, Limits)"),
     Case("robustness-delay-1e9", "robustness --controllers lqr --sweeps delay --values "
          "delay=1e9 --out {fx}/robustness --quiet --no-plots --no-linear",
          EXIT_BAD_INPUT, "delay_samples must be in [0, 1000] samples"),
+    # -- counts, seeds and names of the command line (every other option: cli/test_cli_limits)
+    Case("robustness-monte-carlo-1e9", "robustness --controllers lqr --monte-carlo 1000000000 "
+         "--out {fx}/mc", EXIT_BAD_INPUT, "--monte-carlo must be at most 100000"),
+    Case("hil-profile-seed-2**70", "hil --controller lqr --scenario step --profile-seed "
+         "1180591620717411303424 --out {fx}/hil_seed", EXIT_BAD_INPUT,
+         "--profile-seed must be at most 9223372036854775807"),
+    Case("hil-namespace-300", "hil --controller lqr --scenario step --namespace /" + "n" * 300
+         + " --out {fx}/hil_ns", EXIT_BAD_INPUT, "characters) is refused by ROS"),
     # -- outputs ---------------------------------------------------------------------------
     Case("sim-out-dangling", "sim --controller lqr --scenario step --out {fx}/dangling.npz",
          EXIT_BAD_INPUT, "dangling.npz: --out is a dangling symlink"),

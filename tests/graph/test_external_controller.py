@@ -20,7 +20,7 @@ from numpy.testing import assert_allclose
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_inverse_controller.policy.onnx_graph import read_layered_graph
 from rfl_msgs_tools.bag import bag_info, read_run
-from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT
+from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT
 from rfl_plant_sim.common.records import SIGNAL_FIELDS
 
 pytestmark = pytest.mark.graph
@@ -152,10 +152,10 @@ def test_campaign_runs_the_example_as_the_onnx_lqr(tmp_path) -> None:
     assert "py_lqr" in (out / "tables.md").read_text()
 
 
-def _hil_error(bag: Path, external: str, *extra: str) -> str:
+def _hil_error(bag: Path, external: str, *extra: str, code: int = EXIT_BAD_INPUT) -> str:
     done = run_rfl(["hil", "--external", external, "--scenario", "step", "--duration", "0.1",
                     "--out", bag, *extra], HIL_TIMEOUT_S)
-    assert done.returncode == EXIT_BAD_INPUT, done.stderr[-3000:]
+    assert done.returncode == code, done.stderr[-3000:]
     last = done.stderr.strip().splitlines()[-1]
     assert last.startswith("rfl: error: ") and "Traceback" not in done.stderr
     return last
@@ -191,7 +191,7 @@ except BaseException:
 def test_a_connected_controller_that_never_answers_ends_the_run(tmp_path) -> None:
     script = tmp_path / "mute.py"
     script.write_text(MUTE)
-    line = _hil_error(tmp_path / "bag", f"mute={sys.executable} {script}")
+    line = _hil_error(tmp_path / "bag", f"mute={sys.executable} {script}", code=EXIT_FAULT)
     assert "lock-step stalled at sample 0: the outside controller sent no command within 10 s" \
         in line
     assert bag_info(tmp_path / "bag").topics["/rfl/joint_states"]["count"] == 1

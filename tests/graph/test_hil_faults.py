@@ -17,7 +17,11 @@ from node_processes import BIN, START_TIMEOUT_S, Proc
 from rfl_inverse_controller.controller_node import ControllerNode
 from rfl_msgs_tools.bag import bag_info, read_run
 from rfl_msgs_tools.cli import main as cli
-from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_SAFETY_STOP
+from rfl_plant_sim.common.exit_codes import (
+    EXIT_FAULT,
+    EXIT_INTERRUPTED,
+    EXIT_SAFETY_STOP,
+)
 
 pytestmark = pytest.mark.graph
 
@@ -34,7 +38,8 @@ def test_lockstep_controller_going_silent_fails_with_one_line(tmp_path, capfd, m
     code = cli.main(["hil", "--controller", "lqr", "--scenario", "step", "--mode", "lockstep",
                      "--duration", "4", "--out", str(bag)])
     err = capfd.readouterr().err
-    assert code == EXIT_BAD_INPUT and "Traceback" not in err
+    # a fault at run time, not bad input (docs/conventions.md, Exit codes and errors)
+    assert code == EXIT_FAULT and "Traceback" not in err, err[-2000:]
     last = err.strip().splitlines()[-1]
     assert last.startswith("rfl: error: lock-step watchdog: no command for sample 301 within 1 s")
     info = bag_info(bag)  # closed, standard readers open it

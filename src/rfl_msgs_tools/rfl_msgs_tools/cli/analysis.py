@@ -11,8 +11,17 @@ import argparse
 from collections.abc import Sequence
 from typing import Any
 
+from rfl_msgs_tools.cli.limits import limited
 from rfl_msgs_tools.cli.output import npz_path, write_json, write_npz
-from rfl_plant_sim.common.bounds import MAX_MODEL_ORDER
+from rfl_plant_sim.common.bounds import (
+    MAX_DELAY_SAMPLES,
+    MAX_DT_S,
+    MAX_MODEL_ORDER,
+    MAX_PLANTS,
+    MAX_SEED,
+    MAX_WORKERS,
+    MIN_DT_S,
+)
 from rfl_plant_sim.common.errors import RflError
 from rfl_plant_sim.common.exit_codes import EXIT_OK
 from rfl_plant_sim.plant.limits import NOMINAL_DT_S, SATURATION_V
@@ -24,6 +33,17 @@ __all__ = ["EXCITE_NOISE_DEG", "EXCITE_SECONDS", "add_parser", "parse_orders",
 EXCITE_SECONDS = 120.0
 #: ... and its measurement noise (standard deviation on theta and alpha), deg.
 EXCITE_NOISE_DEG = 0.01
+#: The largest measurement noise sigma of ``rfl excite --noise-deg``, deg (a full turn).
+MAX_NOISE_DEG = 360.0
+#: The largest operating point of ``rfl certificate --theta-ref``, deg (a full turn).
+MAX_THETA_REF_DEG = 360.0
+#: The largest amplifier limit of ``rfl certificate --saturation``, V (the amplifier's 10 V x 10).
+MAX_SATURATION_V = 100.0
+#: The limits shared by several options (:func:`~rfl_msgs_tools.cli.limits.limited`).
+_DT = {"low": MIN_DT_S, "high": MAX_DT_S, "unit": "s"}
+_ORDER = {"low": 1, "high": MAX_MODEL_ORDER}
+_DELAY = {"low": 0, "high": MAX_DELAY_SAMPLES}
+_SEED = {"low": 0, "high": MAX_SEED}
 
 
 def add_parser(sub: Any) -> None:
@@ -31,24 +51,25 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("metrics", help="tracking metrics of a closed-loop bag (docs/metrics.md)")
     p.add_argument("bag")
     p.add_argument("--json", default=None, help="write the metrics JSON here")
-    p.add_argument("--dt", type=float, default=NOMINAL_DT_S, help="sample period, s")
+    limited(p, "--dt", type=float, default=NOMINAL_DT_S, help="sample period, s", **_DT)
     p.set_defaults(func=_cmd_metrics)
 
     p = sub.add_parser("bibo", help="fit G(z) theta_ref -> theta of a closed-loop bag")
     p.add_argument("bag")
     p.add_argument("--json", default=None)
     p.add_argument("--plot", default=None, help="unit-circle pole plot PNG")
-    p.add_argument("--na", type=int, default=None)
-    p.add_argument("--nb", type=int, default=None)
-    p.add_argument("--delay", type=int, default=None)
-    p.add_argument("--dt", type=float, default=NOMINAL_DT_S)
+    limited(p, "--na", type=int, default=None, help="denominator order", **_ORDER)
+    limited(p, "--nb", type=int, default=None, help="numerator order", **_ORDER)
+    limited(p, "--delay", type=int, default=None, help="input delay, samples", **_DELAY)
+    limited(p, "--dt", type=float, default=NOMINAL_DT_S, help="sample period, s", **_DT)
     p.set_defaults(func=_cmd_bibo)
 
     p = sub.add_parser("identify", help="prediction-error identification of orders 2-6 from a bag")
     p.add_argument("bag")
     p.add_argument("--json", default=None)
     p.add_argument("--orders", default=None)
-    p.add_argument("--split", type=float, default=None, help="identification fraction (time)")
+    limited(p, "--split", type=float, default=None, help="identification fraction (time)",
+            low=0.0, high=1.0, low_open=True, high_open=True)
     p.add_argument("--discretization", choices=("euler", "zoh"), default="euler")
     p.add_argument("--model-out", default=None, help="write the selected model (plant format)")
     p.add_argument("--plot", default=None, help="validation PNG, measured vs simulated")
@@ -57,10 +78,11 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("excite", help="open-loop excitation bag of the plant (identification data)")
     p.add_argument("--signal", choices=("prbs", "random_step"), default="prbs",
                    help="pseudo-random square voltage (paper 2.3) or the 2 s random steps (2.4)")
-    p.add_argument("--seconds", type=float, default=EXCITE_SECONDS)
-    p.add_argument("--noise-deg", type=float, default=EXCITE_NOISE_DEG,
-                   help="measurement noise sigma, deg")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seconds", type=float, default=EXCITE_SECONDS,
+                   help="length, s (limit > 0 to 4000 s at 2 ms: 2000000 samples)")
+    limited(p, "--noise-deg", type=float, default=EXCITE_NOISE_DEG,
+            help="measurement noise sigma, deg", low=0.0, high=MAX_NOISE_DEG, unit="deg")
+    limited(p, "--seed", type=int, default=0, help="seed", **_SEED)
     p.add_argument("--model", default=None)
     p.add_argument("--compression", choices=("none", "zstd"), default="zstd")
     p.add_argument("--arrays", default=None, help="also save the signals and regressor (.npz)")
@@ -78,31 +100,35 @@ def add_parser(sub: Any) -> None:
                    help="override a sweep's values, e.g. delay=0,1,2,3,4 (repeatable)")
     p.add_argument("--duration", type=float, default=None, help="s (default: the scenario's)")
     p.add_argument("--model", default=None, help="nominal plant model YAML (default: paper)")
-    p.add_argument("--noise-seed", type=int, default=0)
+    limited(p, "--noise-seed", type=int, default=0, help="seed of the measurement noise",
+            **_SEED)
     p.add_argument("--no-linear", action="store_true", help="skip the per-point certificate")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--monte-carlo", type=int, default=None, metavar="N",
-                   help="instead of the sweeps: N plants drawn from --profile plus its corners, "
-                        "every controller on all three scenarios (monte_carlo.json, .md, PNGs)")
+    limited(p, "--monte-carlo", type=int, default=None, metavar="N", low=1, high=MAX_PLANTS,
+            help="instead of the sweeps: N plants drawn from --profile plus its corners, every "
+            "controller on all three scenarios (monte_carlo.json, .md, PNGs)")
     p.add_argument("--profile", default="uncertain",
                    help="plant profile of the Monte-Carlo: shipped name or path")
-    p.add_argument("--seed", type=int, default=0,
-                   help="Monte-Carlo seed S: plant i is --profile-seed S+i")
-    p.add_argument("--chunk", type=int, default=None, help="plants per batch (task)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="run the Monte-Carlo's chunks on a local Dask cluster of N processes")
+    limited(p, "--seed", type=int, default=0,
+            help="Monte-Carlo seed S: plant i is --profile-seed S+i", **_SEED)
+    limited(p, "--chunk", type=int, default=None, help="plants per batch (task)", low=1,
+            high=MAX_PLANTS)
+    limited(p, "--workers", type=int, default=None, metavar="N", low=1, high=MAX_WORKERS,
+            help="run the Monte-Carlo's chunks on a local Dask cluster of N processes")
     p.add_argument("--scheduler", default=None, help="or on the Dask cluster at this address")
     p.set_defaults(func=_cmd_robustness)
 
     p = sub.add_parser("certificate", help="local stability certificate of a controller")
     p.add_argument("--controller", required=True, help="shipped name or path")
-    p.add_argument("--theta-ref", type=float, default=None,
-                   help="operating point: the constant reference, deg (step final value)")
+    limited(p, "--theta-ref", type=float, default=None, low=-MAX_THETA_REF_DEG,
+            high=MAX_THETA_REF_DEG, unit="deg",
+            help="operating point: the constant reference, deg (step final value)")
     p.add_argument("--origin", action="store_true", help="also certify at theta_ref = 0")
-    p.add_argument("--delay", type=int, default=0, help="computation delay, samples")
+    limited(p, "--delay", type=int, default=0, help="computation delay, samples", **_DELAY)
     p.add_argument("--jacobian", choices=("auto", "analytic", "fd"), default="auto")
-    p.add_argument("--saturation", type=float, default=SATURATION_V, help="amplifier limit, V")
+    limited(p, "--saturation", type=float, default=SATURATION_V, help="amplifier limit, V",
+            low=0.0, low_open=True, high=MAX_SATURATION_V, unit="V")
     p.add_argument("--model", default=None, help="plant model YAML (default: paper model)")
     p.add_argument("--json", default=None, help="write the certificate JSON here (- = stdout)")
     p.set_defaults(func=_cmd_certificate)

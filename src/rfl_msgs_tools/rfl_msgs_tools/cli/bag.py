@@ -6,11 +6,12 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import math
 from pathlib import Path
 from typing import Any
 
+from rfl_msgs_tools.cli.limits import limited
 from rfl_msgs_tools.cli.output import write_json
+from rfl_plant_sim.common.bounds import MAX_DURATION_S
 from rfl_plant_sim.common.exit_codes import EXIT_INTERRUPTED, EXIT_OK
 
 __all__ = ["REPAIRED_SUFFIX", "add_parser"]
@@ -24,29 +25,12 @@ DEFAULT_CLOCK_HZ = 40.0
 DEFAULT_WAIT_FOR_ACKED_MS = 5000
 #: ``--wait-for-all-acked 0`` waits "forever": this long, s.
 FOREVER_S = 1e6
+#: The fastest ``rfl bag play --rate``, times the recorded speed.
+MAX_RATE = 1000.0
+#: The highest ``rfl bag play --clock`` rate, Hz.
+MAX_CLOCK_HZ = 1000.0
 #: Width of the labels of ``rfl bag info`` (``ros2 bag info``'s 19 columns).
 LABEL = 19
-
-
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def _non_negative_float(text: str) -> float:
-    value = float(text)
-    if not (value >= 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
 
 
 def add_parser(sub: Any) -> None:
@@ -69,26 +53,28 @@ def add_parser(sub: Any) -> None:
     p = bag.add_parser("play", help="replay a bag (ros2 bag play's options)")
     p.add_argument("bag_path", metavar="bag")
     p.add_argument("-s", "--storage", choices=("mcap",), default="mcap")
-    p.add_argument("-r", "--rate", type=_positive_float, default=1.0,
-                   help="playback speed factor (> 0)")
+    limited(p, "-r", "--rate", type=float, default=1.0, low=0.0, low_open=True,
+            high=MAX_RATE, help="playback speed factor")
     p.add_argument("--topics", nargs="+", default=[], metavar="topic",
                    help="only these topics (default: all)")
     p.add_argument("--exclude-topics", nargs="+", default=[], metavar="topic")
     p.add_argument("-l", "--loop", action="store_true", help="start again at the end")
-    p.add_argument("--clock", type=_positive_float, nargs="?", const=DEFAULT_CLOCK_HZ,
-                   default=0.0, metavar="HZ",
-                   help=f"publish /clock at HZ (default {DEFAULT_CLOCK_HZ:g}); the bag's /clock "
-                   "is then not played")
-    p.add_argument("-d", "--delay", type=_non_negative_float, default=0.0,
-                   help="wait this long before playing, each loop, s")
-    p.add_argument("--start-offset", type=_non_negative_float, default=0.0,
-                   help="start this many seconds into the bag")
-    p.add_argument("--playback-duration", type=float, default=-1.0,
-                   help="play this many seconds of the bag (negative: all)")
-    p.add_argument("--wait-for-all-acked", type=_non_negative_int,
-                   default=DEFAULT_WAIT_FOR_ACKED_MS, metavar="TIMEOUT",
-                   help="ms to wait for every subscriber to acknowledge every message at the "
-                   f"end (default {DEFAULT_WAIT_FOR_ACKED_MS}; 0 = until they all did)")
+    limited(p, "--clock", type=float, nargs="?", const=DEFAULT_CLOCK_HZ, default=None,
+            metavar="HZ", low=0.0, low_open=True, high=MAX_CLOCK_HZ, unit="Hz",
+            help=f"publish /clock at HZ (default {DEFAULT_CLOCK_HZ:g}); the bag's /clock is "
+            "then not played")
+    seconds = {"low": 0.0, "high": MAX_DURATION_S, "unit": "s"}
+    limited(p, "-d", "--delay", type=float, default=0.0,
+            help="wait this long before playing, each loop, s", **seconds)
+    limited(p, "--start-offset", type=float, default=0.0,
+            help="start this many seconds into the bag", **seconds)
+    limited(p, "--playback-duration", type=float, default=-1.0, low=-MAX_DURATION_S,
+            high=MAX_DURATION_S, unit="s",
+            help="play this many seconds of the bag (negative: all)")
+    limited(p, "--wait-for-all-acked", type=int, default=DEFAULT_WAIT_FOR_ACKED_MS,
+            metavar="TIMEOUT", low=0, high=int(MAX_DURATION_S * 1000), unit="ms",
+            help="ms to wait for every subscriber to acknowledge every message at the end "
+            f"(default {DEFAULT_WAIT_FOR_ACKED_MS}; 0 = until they all did)")
     p.set_defaults(func=_cmd_play)
 
     p = bag.add_parser("repair", help="a closed bag from every chunk that verifies")

@@ -8,6 +8,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from rfl_msgs_tools.cli.limits import limited
+from rfl_plant_sim.common.bounds import MAX_PLANTS, MAX_SEED, MAX_WORKERS
 from rfl_plant_sim.common.exit_codes import EXIT_OK
 
 __all__ = ["DEMO_OUT", "add_parser"]
@@ -28,9 +30,8 @@ def add_parser(sub: Any) -> None:
                    "(docs/external_controller.md); repeatable")
     p.add_argument("--scenarios", nargs="+", default=None)
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=None, metavar="N",
-                       help="run the runs on a local cluster of N worker processes "
-                       "(docs/scale_out.md)")
+    limited(where, "--workers", type=int, default=None, metavar="N", low=1, high=MAX_WORKERS,
+            help="run the runs on a local cluster of N worker processes (docs/scale_out.md)")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run the runs on the Dask cluster at ADDRESS (tcp://host:8786)")
     _robust_arguments(p, None)
@@ -50,11 +51,11 @@ def add_parser(sub: Any) -> None:
 
 def _robust_arguments(p: Any, plants: int | None) -> None:
     """``--monte-carlo N``, ``--profile`` and ``--seed`` of the robust evaluation."""
-    p.add_argument("--monte-carlo", type=int, default=plants, metavar="N",
-                   help="also evaluate the exported controllers over N plants drawn from "
-                        f"--profile and its corners (default: {plants or 'not'})")
+    limited(p, "--monte-carlo", type=int, default=plants, metavar="N", low=1, high=MAX_PLANTS,
+            help="also evaluate the exported controllers over N plants drawn from --profile "
+            f"and its corners (default: {plants or 'not'})")
     p.add_argument("--profile", default="uncertain", help="plant profile of the Monte-Carlo")
-    p.add_argument("--seed", type=int, default=0, help="Monte-Carlo seed")
+    limited(p, "--seed", type=int, default=0, help="Monte-Carlo seed", low=0, high=MAX_SEED)
 
 
 def _externals(specs: list[str]) -> dict[str, str]:

@@ -11,7 +11,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from rfl_msgs_tools.cli.limits import limited
 from rfl_msgs_tools.hil.external import EXTERNAL_WAIT_S, ExternalController, parse_external
+from rfl_plant_sim.common.bounds import MAX_DURATION_S, MAX_EXTERNAL_WAIT_S
 
 __all__ = ["add_controller_arguments", "add_namespace_argument", "controller_fields"]
 
@@ -26,12 +28,14 @@ def add_controller_arguments(parser: argparse.ArgumentParser) -> None:
                        help="no controller node: wait for an outside controller node (named "
                        "NAME in the summary); with =CMD, rfl hil starts CMD and ends it after "
                        "the run (docs/external_controller.md)")
-    parser.add_argument("--external-wait", type=float, default=EXTERNAL_WAIT_S, metavar="S",
-                        help="how long to wait for the outside controller to connect, s "
-                        f"(default {EXTERNAL_WAIT_S:g})")
-    parser.add_argument("--preview", type=float, default=None, metavar="S",
-                        help="reference preview, s (default: what the controller's sidecar "
-                        "needs; 0 for an outside controller)")
+    limited(parser, "--external-wait", type=float, default=EXTERNAL_WAIT_S, metavar="S",
+            low=0.0, low_open=True, high=MAX_EXTERNAL_WAIT_S, unit="s",
+            help="how long to wait for the outside controller to connect, s "
+            f"(default {EXTERNAL_WAIT_S:g})")
+    limited(parser, "--preview", type=float, default=None, metavar="S", low=0.0,
+            high=MAX_DURATION_S, unit="s",
+            help="reference preview, s (default: what the controller's sidecar needs; 0 for an "
+            "outside controller; at most 500 samples, docs/conventions.md)")
 
 
 def add_namespace_argument(parser: argparse.ArgumentParser) -> None:

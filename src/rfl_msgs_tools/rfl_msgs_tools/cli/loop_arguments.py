@@ -8,7 +8,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from rfl_msgs_tools.hil.options import LAYOUTS, LoopOptions
+from rfl_msgs_tools.cli.limits import limited
+from rfl_msgs_tools.hil.options import LAYOUTS, MAX_RT_PRIORITY, LoopOptions
 from rfl_plant_sim.common.realtime import DEFAULT_RT_PRIORITY, EXECUTORS, TICK_SOURCES
 
 __all__ = ["BACKEND_CHOICES", "RELIABILITY_CHOICES", "add_loop_arguments", "loop_options"]
@@ -37,10 +38,10 @@ def add_loop_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", choices=BACKEND_CHOICES, default=None,
                         help="controller inference: numpy evaluation of the ONNX weights where "
                         "the graph allows, else onnxruntime (auto, default)")
-    parser.add_argument("--rt-priority", nargs="?", type=int, const=DEFAULT_RT_PRIORITY,
-                        default=_DEFAULTS.rt_priority, metavar="PRIO",
-                        help=f"try SCHED_FIFO (default priority {DEFAULT_RT_PRIORITY}) for the "
-                        "plant")
+    limited(parser, "--rt-priority", nargs="?", type=int, const=DEFAULT_RT_PRIORITY,
+            default=_DEFAULTS.rt_priority, metavar="PRIO", low=0, high=MAX_RT_PRIORITY,
+            help=f"try SCHED_FIFO (default priority {DEFAULT_RT_PRIORITY}) for the plant; 0 = "
+            "normal scheduling")
     parser.add_argument("--stats-json", default=None,
                         help="write the loop statistics (rate, period deviation, round trip, "
                         "late/missing commands, controller compute time) as JSON")

@@ -2,10 +2,11 @@
 
 Every subcommand reports bad input as one line ``rfl: error: ...`` on stderr with exit code 2
 and no traceback; ``--debug`` shows the traceback. Exit codes (docs/conventions.md, Exit codes
-and errors): 0 done, 1 unexpected internal error (also one line), 2 bad input or a failed run
-(a lock-step controller that went silent), 3 a run the plant stopped at its alpha safety limit,
-4 an ``rfl sim`` closed loop that diverged, 130 interrupted by SIGINT or SIGTERM (the bag is
-closed).
+and errors): 0 done, 1 a fault at run time (a lock-step controller that went silent, a second
+publisher of commands, a stalled lock-step: :class:`~rfl_plant_sim.common.errors.RunFaultError`)
+or an unexpected internal error (both one line), 2 bad input (nothing was run), 3 a run the
+plant stopped at its alpha safety limit, 4 an ``rfl sim`` closed loop that diverged, 130
+interrupted by SIGINT or SIGTERM (the bag is closed).
 
 Each command group is a module of this package with ``add_parser(subparsers)`` and its
 handlers: :mod:`.run`, :mod:`.bench`, :mod:`.bag`, :mod:`.analysis`, :mod:`.design`,
@@ -21,7 +22,8 @@ import threading
 from collections.abc import Sequence
 
 from rfl_msgs_tools.cli import analysis, bag, bench, campaign, design, run, train
-from rfl_plant_sim.common.errors import RflError
+from rfl_msgs_tools.cli.limits import check_limits
+from rfl_plant_sim.common.errors import RflError, RunFaultError
 from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_INTERRUPTED
 
 __all__ = ["BAD_INPUT_ERRORS", "COMMAND_GROUPS", "build_parser", "main"]
@@ -66,15 +68,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     # SIGINT too: a process started in the background of a script inherits it ignored
     previous = {s: signal.signal(s, _interrupt) for s in _STOP_SIGNALS} if in_main_thread else {}
     try:
+        check_limits(args)  # every numeric option within its stated limit, before any work
         return int(args.func(args))
     except KeyboardInterrupt as exc:
         print(f"rfl: interrupted{f': {exc}' if str(exc) else ''}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except RunFaultError as exc:  # the run ran and failed: one line, exit 1
+        if args.debug:
+            raise
+        print(f"rfl: error: {_first_line(exc)}", file=sys.stderr)
+        return EXIT_FAULT
     except (*BAD_INPUT_ERRORS, *_rclpy_input_errors()) as exc:
         if args.debug:
             raise
-        message = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
-        print(f"rfl: error: {message}", file=sys.stderr)
+        print(f"rfl: error: {_first_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Exception as exc:  # a bug, or input nobody validated: still one line, no traceback
         if args.debug:
@@ -86,6 +93,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def _first_line(exc: BaseException) -> str:
+    """The first line of ``exc``'s message, or its class name without one."""
+    return str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
 
 
 def _rclpy_input_errors() -> tuple[type[BaseException], ...]:

@@ -25,10 +25,14 @@ NPZ_SUFFIX = ".npz"
 def write_json(path: str | None, data: dict[str, Any]) -> None:
     """Write ``data`` as indented JSON to ``path`` (creating its folder), or print it.
 
-    ``None`` or :data:`STDOUT` prints it. Non-finite numbers are refused
-    (``allow_nan=False``): every command hands over JSON-ready data.
+    ``None`` or :data:`STDOUT` prints it. A NaN or infinite number is written as ``null``
+    (:func:`~rfl_plant_sim.common.numeric.json_ready`: the theta RMSE of a run interrupted
+    before its first sample, the real-time factor of a run of no wall time); JSON has no such
+    numbers, and the file stays standard JSON (``allow_nan=False``).
     """
-    text = json.dumps(data, indent=2, allow_nan=False)
+    from rfl_plant_sim.common.numeric import json_ready
+
+    text = json.dumps(json_ready(data), indent=2, allow_nan=False)
     if path is None or path == STDOUT:
         print(text)
     else:

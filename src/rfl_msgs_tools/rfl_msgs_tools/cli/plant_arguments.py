@@ -10,6 +10,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from rfl_msgs_tools.cli.limits import limited
+from rfl_plant_sim.common.bounds import MAX_SEED
+
 __all__ = ["add_profile_arguments", "profile_fields"]
 
 
@@ -28,9 +31,9 @@ def add_profile_arguments(parser: argparse.ArgumentParser, default: str | None) 
     parser.add_argument("--profile", default=default, metavar="NAME|PATH",
                         help="plant profile: nominal, realistic, uncertain or a YAML path "
                         f"(docs/profiles.md; default {shown})")
-    parser.add_argument("--profile-seed", type=int, default=None, metavar="S",
-                        help="seed of the measurement noise and of the plant drawn from a "
-                        "random profile (default: a fresh one, printed)")
+    limited(parser, "--profile-seed", type=int, default=None, metavar="S", low=0,
+            high=MAX_SEED, help="seed of the measurement noise and of the plant drawn from a "
+            "random profile (default: a fresh one, printed)")
 
 
 def profile_fields(args: Any) -> dict[str, Any]:

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import Any
 
+from rfl_msgs_tools.cli.limits import limited
 from rfl_msgs_tools.cli.output import npz_path, write_json, write_npz
+from rfl_plant_sim.common.bounds import MAX_PORT
 from rfl_plant_sim.common.exit_codes import (
     EXIT_DIVERGED,
     EXIT_INTERRUPTED,
@@ -40,9 +43,10 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--model", default=None, help="plant model YAML (default: paper model)")
     p.add_argument("--compression", choices=("none", "zstd"), default="none")
     p.add_argument("--summary-json", default=None, help="also write the summary as JSON")
-    p.add_argument("--alpha-limit", type=float, default=None, metavar="RAD",
-                   help=f"plant's |alpha| safety stop, rad (default {ALPHA_LIMIT_RAD:g}, paper "
-                   "eq. 17; 0 disables)")
+    limited(p, "--alpha-limit", type=float, default=None, metavar="RAD", low=0.0,
+            high=math.pi, unit="rad",
+            help=f"plant's |alpha| safety stop, rad (default {ALPHA_LIMIT_RAD:g}, paper eq. 17; "
+            "0 disables)")
     p.add_argument("--out", required=True, help="bag directory to create")
     p.add_argument("--record-topic", action="append", default=[], metavar="TOPIC",
                    help="also record TOPIC, of any standard ROS 2 type (repeatable; docs/bags.md)")
@@ -52,8 +56,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--live", action="store_true",
                    help="serve the run to Foxglove while it runs (ws://127.0.0.1:PORT; "
                    "docs/live_view.md)")
-    p.add_argument("--live-port", type=int, default=DEFAULT_PORT, metavar="PORT",
-                   help=f"TCP port of the live view with --live (default {DEFAULT_PORT})")
+    limited(p, "--live-port", type=int, default=DEFAULT_PORT, metavar="PORT", low=0,
+            high=MAX_PORT,
+            help=f"TCP port of the live view with --live (default {DEFAULT_PORT})")
     p.set_defaults(func=_cmd_hil)
     add_profile_arguments(p, default=None)
     add_namespace_argument(p)

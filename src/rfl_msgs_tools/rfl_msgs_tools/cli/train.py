@@ -8,11 +8,16 @@ import argparse
 import json
 from typing import Any
 
+from rfl_msgs_tools.cli.limits import limited
+from rfl_plant_sim.common.bounds import MAX_PREVIEW_SAMPLES, MAX_SAMPLES, MAX_SEED
 from rfl_plant_sim.common.errors import RflError
 from rfl_plant_sim.common.exit_codes import EXIT_OK
+from rfl_plant_sim.plant.limits import NOMINAL_DT_S
 
 __all__ = [
     "CLOSED_LOOP_RECIPE",
+    "MAX_DATA_S",
+    "MAX_EPOCHS",
     "PREVIEW_DATA_S",
     "PREVIEW_EPOCHS",
     "PREVIEW_HIDDEN",
@@ -26,6 +31,11 @@ TRAIN_DATA_S = 1000.0
 PREVIEW_DATA_S = 400.0
 PREVIEW_EPOCHS = 300
 PREVIEW_HIDDEN = "10"
+#: The longest generated training data, s: a record held in memory, at most
+#: :data:`~rfl_plant_sim.common.bounds.MAX_SAMPLES` at the paper's 2 ms.
+MAX_DATA_S = MAX_SAMPLES * NOMINAL_DT_S
+#: The most epochs of ``rfl train-preview --epochs``.
+MAX_EPOCHS = 100_000
 #: The shipped recipe of ``rfl train-specialized`` (``rfl_inverse_controller/config``).
 CLOSED_LOOP_RECIPE = "specialized.yaml"
 #: Recipes ``--config`` takes by name: the nominal S200 and the robust R200.
@@ -38,24 +48,30 @@ def add_parser(sub: Any) -> None:
     group = p.add_mutually_exclusive_group(required=True)
     group.add_argument("--arch", help="C1 ... C6 (paper Table 2)")
     group.add_argument("--all", action="store_true", help="all six architectures")
-    p.add_argument("--data-seconds", type=float, default=TRAIN_DATA_S)
+    limited(p, "--data-seconds", type=float, default=TRAIN_DATA_S, low=0.0, low_open=True,
+            high=MAX_DATA_S, unit="s", help="length of the generated training data, s")
     p.add_argument("--data-bag", default=None,
                    help="train on a recorded open-loop bag instead (e.g. from rfl excite)")
-    p.add_argument("--seed", type=int, default=0)
+    limited(p, "--seed", type=int, default=0, help="seed of the data and of the training",
+            low=0, high=MAX_SEED)
     p.add_argument("--model", default=None, help="plant model YAML (default: paper model)")
     p.add_argument("--out", required=True, help="folder for NAME.onnx + NAME.json")
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("train-preview",
                        help="train the preview inverse model P<h> (LM) from plant data to ONNX")
-    p.add_argument("--horizon", type=int, required=True, help="h, samples (desired theta(k+h))")
-    p.add_argument("--preview", type=int, default=None,
-                   help="reference preview p <= h fed as the desired theta (default min(h, 12))")
+    limited(p, "--horizon", type=int, required=True, low=1, high=MAX_PREVIEW_SAMPLES,
+            help="h, samples (desired theta(k+h))")
+    limited(p, "--preview", type=int, default=None, low=0, high=MAX_PREVIEW_SAMPLES,
+            help="reference preview p <= h fed as the desired theta (default min(h, 12))")
     p.add_argument("--hidden", default=PREVIEW_HIDDEN,
                    help="hidden logsig layer sizes, e.g. 10 or 12,2")
-    p.add_argument("--seed", type=int, default=0, help="seed of the data and of the training")
-    p.add_argument("--data-seconds", type=float, default=PREVIEW_DATA_S)
-    p.add_argument("--epochs", type=int, default=PREVIEW_EPOCHS)
+    limited(p, "--seed", type=int, default=0, help="seed of the data and of the training",
+            low=0, high=MAX_SEED)
+    limited(p, "--data-seconds", type=float, default=PREVIEW_DATA_S, low=0.0, low_open=True,
+            high=MAX_DATA_S, unit="s", help="length of the generated training data, s")
+    limited(p, "--epochs", type=int, default=PREVIEW_EPOCHS, low=1, high=MAX_EPOCHS,
+            help="Levenberg-Marquardt epochs")
     p.add_argument("--model", default=None, help="plant model file (default: the paper model)")
     p.add_argument("--settling-bound", action="store_true",
                    help="also record the LP minimum settling time of steps missing the goal")

@@ -9,7 +9,7 @@ absolute deadlines (:func:`rfl_plant_sim.common.realtime.drive_plant`).
 Faults: after a signal the plant stops stepping and the recorder takes every sample published
 before it, then the bag is closed (standard readers open it). In lock-step the plant's
 controller-silence watchdog (``watchdog_s``, 1 s) ends a run whose controller went silent:
-:class:`~rfl_msgs_tools.hil.errors.HilError` with the plant's message, the bag closed and
+:class:`~rfl_msgs_tools.hil.errors.HilFault` with the plant's message, the bag closed and
 readable up to that sample; a first command that never comes ends it after
 :data:`~rfl_msgs_tools.hil.session.STALL_TIMEOUT_S`. A run stopped by the plant's alpha limit
 returns a summary with ``fault`` set. With ``managed`` the run drives the plant's and the
@@ -25,7 +25,7 @@ from collections.abc import Callable
 from typing import Any
 
 from rfl_msgs_tools.hil import settings
-from rfl_msgs_tools.hil.errors import HilError
+from rfl_msgs_tools.hil.errors import HilFault
 from rfl_msgs_tools.hil.external import (
     Peer,
     check_started,
@@ -84,7 +84,7 @@ def _check_first_command(plan: HilPlan, plant: Any, waited_s: float) -> None:
     """Fail a lock-step run whose sample 0 got no command for :data:`STALL_TIMEOUT_S`."""
     if plan.lockstep and not plant.supervisor.armed and waited_s > STALL_TIMEOUT_S:
         who = "the outside controller" if plan.external is not None else "the controller"
-        raise HilError(f"lock-step stalled at sample 0: {who} sent no command within "
+        raise HilFault(f"lock-step stalled at sample 0: {who} sent no command within "
                        f"{STALL_TIMEOUT_S:g} s (docs/external_controller.md, Timing)")
 
 
@@ -194,7 +194,7 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
             elif lockstep and not math.isfinite(plant.supervisor.watchdog_s) and (
                 now - last_change > STALL_TIMEOUT_S
             ):
-                raise HilError(
+                raise HilFault(
                     f"lock-step stalled at sample {plant.sim.k}: no command for "
                     f"{STALL_TIMEOUT_S:g} s (is the controller alive?)"
                 )
@@ -202,7 +202,7 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
                 _check_first_command(plan, plant, now - last_change)
         wall = time.monotonic() - t_start
         if plant.fault_kind in ERROR_FAULTS:
-            raise HilError(plant.fault)  # the bag is closed on the way out, readable up to it
+            raise HilFault(plant.fault)  # the bag is closed on the way out, readable up to it
         plant.halt()  # after a signal: no sample after it; the recorder takes all before it
         want_volts = plant.sim.k if lockstep else 0
         session.spin_while(

@@ -26,7 +26,7 @@ import yaml
 
 from rfl_msgs_tools.hil import settings
 from rfl_msgs_tools.hil.children import spawn_node_module, stop_children
-from rfl_msgs_tools.hil.errors import HilError
+from rfl_msgs_tools.hil.errors import HilError, HilFault
 from rfl_msgs_tools.hil.external import (
     Peer,
     check_started,
@@ -239,7 +239,7 @@ def run_in_processes(
             if count != last_count:
                 last_count, last_change = count, now
             elif count > 0 and lockstep and now - last_change > STALL_TIMEOUT_S:
-                raise HilError(
+                raise HilFault(
                     f"lock-step stalled after {count} samples: no progress for "
                     f"{STALL_TIMEOUT_S:g} s (is the controller alive?)"
                 )
@@ -263,6 +263,6 @@ def run_in_processes(
         faults = final.get("faults") or {}
         interrupted = session.stopped
     if faults.get("fault_kind") in ERROR_FAULTS:
-        raise HilError(str(faults.get("fault")))
+        raise HilFault(str(faults.get("fault")))
     return summarize_run(plan, t_end - t_start, int(final.get("late_commands", 0)), interrupted,
                          faults, stats)

@@ -18,7 +18,7 @@ from rfl_msgs_tools.hil.namespace import check_namespace
 from rfl_msgs_tools.hil.node_parameters import PLANT, NodeFiles, node_settings, read_node_parameters
 from rfl_msgs_tools.hil.options import MODE_LOCKSTEP, MODES, LoopOptions
 from rfl_msgs_tools.hil.preview import check_preview
-from rfl_plant_sim.common.bounds import sample_count
+from rfl_plant_sim.common.bounds import MAX_PORT, check_seed, sample_count
 from rfl_plant_sim.common.files import check_output_path
 from rfl_plant_sim.plant.model import PlantModel, paper_model_path
 from rfl_plant_sim.plant.profile import PlantProfile, load_profile
@@ -27,7 +27,6 @@ from rfl_reference.scenarios import Scenario, load_scenario
 __all__ = ["MAX_PORT", "HilPlan", "HilRequest"]
 
 #: The largest TCP port (the live view's).
-MAX_PORT = 65535
 
 
 @dataclass(frozen=True)
@@ -153,8 +152,8 @@ class HilRequest:
         # a graph run streams to its bag: bounded by MAX_DURATION_S, not by a sample count
         n_samples = sample_count("duration", duration, model.dt, HilError, max_samples=None)
         duration = float(duration)
-        if self.profile_seed is not None and not int(self.profile_seed) >= 0:
-            raise HilError(f"profile seed must be >= 0, got {self.profile_seed}")
+        if self.profile_seed is not None:
+            check_seed("profile seed", self.profile_seed, HilError)
         plan = HilPlan(
             request=self, out=out, sidecar_path=sidecar_path, sidecar=sidecar,
             scenario=scenario, model_path=model_path, model=model, duration_s=duration,

@@ -12,7 +12,7 @@ outside controller (:func:`rfl_plant_sim.common.ros_env.isolated_environment`,
 docs/security.md). SIGINT and
 SIGTERM end the run early, also while it starts (:mod:`rfl_msgs_tools.hil.stop_latch`); the
 bag is closed either way. A lock-step run whose controller went silent raises
-:class:`~rfl_msgs_tools.hil.errors.HilError` with the plant's watchdog message; a run the
+:class:`~rfl_msgs_tools.hil.errors.HilFault` with the plant's watchdog message (exit 1); a run the
 plant's alpha limit stopped returns a summary with ``fault`` set.
 """
 

@@ -13,6 +13,7 @@ import numpy as np
 from rfl_msgs_tools.bag import bag_info, read_run
 from rfl_msgs_tools.bag.errors import BagError
 from rfl_msgs_tools.hil.request import HilPlan
+from rfl_plant_sim.common.numeric import json_ready
 from rfl_plant_sim.common.wire import JOINT_STATES_TOPIC
 from rfl_plant_sim.plant.limits import COMMAND_SANITY_V
 from rfl_plant_sim.plant.supervisor import FAULT_FOREIGN_PUBLISHER, FAULT_WATCHDOG
@@ -181,4 +182,6 @@ def write_stats_json(path: str | Path | None, summary: HilSummary) -> None:
     }
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2, default=str) + "\n")
+    # NaN and inf as null (standard JSON); what json cannot hold as text, as before
+    text = json.dumps(json_ready(data), indent=2, default=str, allow_nan=False)
+    path.write_text(text + "\n")

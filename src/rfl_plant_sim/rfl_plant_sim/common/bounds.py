@@ -12,6 +12,7 @@ far below what would exhaust a machine.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 from pathlib import Path
 
@@ -22,14 +23,19 @@ __all__ = [
     "MAX_DELAY_SAMPLES",
     "MAX_DT_S",
     "MAX_DURATION_S",
+    "MAX_EXTERNAL_WAIT_S",
     "MAX_JSON_BYTES",
     "MAX_MODEL_ORDER",
     "MAX_ONNX_BYTES",
+    "MAX_PLANTS",
+    "MAX_PORT",
     "MAX_PREVIEW_SAMPLES",
     "MAX_RATE_HZ",
     "MAX_REGRESSOR_TERMS",
     "MAX_SAMPLES",
+    "MAX_SEED",
     "MAX_STAMP_JUMP_SAMPLES",
+    "MAX_WORKERS",
     "MAX_YAML_ALIASES",
     "MAX_YAML_BYTES",
     "MAX_YAML_DEPTH",
@@ -41,6 +47,7 @@ __all__ = [
     "check_dt_s",
     "check_duration_s",
     "check_file_size",
+    "check_seed",
     "sample_count",
 ]
 
@@ -83,6 +90,19 @@ MAX_YAML_NODES = 1_000_000
 MAX_JSON_BYTES = 16 * MIB
 #: The largest ONNX file, bytes.
 MAX_ONNX_BYTES = 64 * MIB
+#: The largest seed (of a plant profile, the noise, a Monte-Carlo, training data): a ROS integer
+#: parameter (int64) holds it, and ``numpy.random.SeedSequence`` takes it.
+MAX_SEED = 2**63 - 1
+#: The most plants of one Monte-Carlo evaluation (``--monte-carlo``; the demo draws 200) and
+#: the most plants of one of its batches (``--chunk``).
+MAX_PLANTS = 100_000
+#: The most worker processes of a local Dask cluster (``--workers``): each is a Python process
+#: of 100-200 MiB, and a task of a campaign also starts its ROS graph.
+MAX_WORKERS = 64
+#: The highest TCP port (``rfl hil --live-port``).
+MAX_PORT = 65535
+#: The longest wait for an outside controller to connect (``rfl hil --external-wait``), s.
+MAX_EXTERNAL_WAIT_S = 3600.0
 #: ``{unit: bound}``: a ROS parameter with this unit must lie within [-bound, bound]
 #: (:func:`rfl_plant_sim.common.parameters.declare_parameters`), on top of its own range.
 PARAMETER_UNIT_BOUNDS: dict[str, float] = {"s": MAX_DURATION_S, "Hz": MAX_RATE_HZ}
@@ -121,6 +141,22 @@ def check_duration_s(
     if seconds > MAX_DURATION_S:
         raise error(f"{name} {seconds:g} s is longer than the limit of {MAX_DURATION_S:g} s")
     return seconds
+
+
+def check_seed(name: str, value: object, error: type[Exception] = LimitError) -> int:
+    """``value`` as a seed in [0, :data:`MAX_SEED`].
+
+    Raises
+    ------
+    error
+        Not a whole number, negative, or above the bound; the message names ``name``.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise error(f"{name} must be a whole number, got {value!r}")
+    if not 0 <= value <= MAX_SEED:
+        raise error(f"{name} must be in [0, {MAX_SEED}] (2**63 - 1, a ROS integer parameter), "
+                    f"got {value}")
+    return int(value)
 
 
 def check_dt_s(name: str, value: object, error: type[Exception] = LimitError) -> float:

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rfl_plant_sim.common.bounds import MAX_SEED
 from rfl_plant_sim.common.files import package_data_dir, read_yaml_mapping
 from rfl_plant_sim.plant.batch import PlantSpec
 from rfl_plant_sim.plant.limits import SATURATION_V
@@ -66,7 +67,7 @@ FloatArray = NDArray[np.float64]
 #: The profiles shipped in ``config/profiles/``.
 SHIPPED_PROFILES = ("nominal", "realistic", "uncertain")
 #: Fresh seeds of :func:`run_seed` lie in ``[0, SEED_LIMIT)`` (a ROS integer parameter holds them).
-SEED_LIMIT = 2**63
+SEED_LIMIT = MAX_SEED + 1
 #: The child of ``SeedSequence(seed)`` a plant is drawn with (:func:`profile_rng`); the noise
 #: generator takes ``seed`` itself, so the draw and the noise are independent streams.
 PROFILE_DRAW_STREAM = 0
