@@ -63,3 +63,22 @@ def test_a_folder_of_a_killed_launcher_is_removed(tmp_path: Path) -> None:
 def test_an_unknown_kind_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="kind must be one of"):
         new_scratch("bench", tmp_path)
+
+
+def test_any_rfl_command_removes_what_killed_runs_left(tmp_path: Path, monkeypatch,
+                                                       capsys) -> None:
+    """A kill -9'd multi-layout launcher's folder, or a Dask cluster's, is swept by the next
+    ``rfl`` command of any kind (here one that fails on its input), not only by the next
+    launcher of the same kind.
+    """
+    import tempfile
+
+    from rfl_msgs_tools.cli import main as cli
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    left = [tmp_path / f"rfl-{kind}-{_dead_pid()}-abcd1234" for kind in ("hil", "dask")]
+    for folder in left:
+        (folder / "dask-scratch-space" / "worker-x").mkdir(parents=True)
+    cli.main(["bag", "info", str(tmp_path / "no_such_bag")])
+    capsys.readouterr()
+    assert not any(folder.exists() for folder in left)

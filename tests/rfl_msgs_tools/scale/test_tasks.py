@@ -166,3 +166,20 @@ def test_an_unreachable_scheduler_is_one_line(monkeypatch: pytest.MonkeyPatch) -
                                          f"tcp://127.0.0.1:{port}") as info:
         run_tasks(TASKS, square, scheduler=f"tcp://127.0.0.1:{port}")
     assert "\n" not in str(info.value)
+
+
+def worker_directory(_: int) -> str:
+    from distributed import get_worker
+
+    return str(get_worker().local_directory)
+
+
+def test_an_embedded_cluster_keeps_its_files_in_a_scratch_folder_it_removes() -> None:
+    """Not in Dask's shared /tmp/dask-scratch-space (which SIGINT and kill -9 left full of
+    ``worker-*`` folders and ``.dirlock`` files): in an ``rfl-dask-PID-...`` scratch folder,
+    removed when the cluster has closed, by the next rfl command after a kill -9.
+    """
+    (folder,) = run_tasks([0], worker_directory, workers=1, progress=False)
+    ours = [p for p in Path(folder).parents if p.name.startswith(f"rfl-dask-{os.getpid()}-")]
+    assert len(ours) == 1, folder
+    assert not ours[0].exists()

@@ -23,6 +23,7 @@ from collections.abc import Sequence
 
 from rfl_msgs_tools.cli import analysis, bag, bench, campaign, design, run, train
 from rfl_msgs_tools.cli.limits import check_limits
+from rfl_msgs_tools.hil.scratch import sweep_dead
 from rfl_plant_sim.common.errors import RflError, RunFaultError
 from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_INTERRUPTED
 
@@ -64,6 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    sweep_dead()  # what killed runs of any kind left in the temp folder (hil.scratch)
     in_main_thread = threading.current_thread() is threading.main_thread()
     # SIGINT too: a process started in the background of a script inherits it ignored
     previous = {s: signal.signal(s, _interrupt) for s in _STOP_SIGNALS} if in_main_thread else {}

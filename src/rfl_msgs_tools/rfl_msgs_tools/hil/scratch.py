@@ -1,12 +1,15 @@
 """Temporary folders of launchers that a later start cleans when their launcher died.
 
 A launcher (``rfl hil --layout multi``, the launch file, a campaign task) writes its node
-parameter files into :func:`scratch_dir` (or :func:`new_scratch`):
+parameter files into :func:`scratch_dir` (or :func:`new_scratch`); an embedded Dask cluster
+(``--workers``) keeps its scheduler's and workers' folders in one
+(:func:`rfl_msgs_tools.scale.tasks.run_tasks`):
 ``TMPDIR/rfl-KIND-PID-XXXXXXXX``, holding the lock ``.owner``
 (:class:`~rfl_plant_sim.common.host_lock.HostLock`) while it runs. It removes the folder when it
 ends; a launcher killed with ``kill -9`` cannot, so every new scratch folder first removes the
 folders of :data:`KINDS` whose owner lock is free (their launcher is gone) or, without a lock
-file yet, whose pid no longer runs (:func:`sweep_dead`).
+file yet, whose pid no longer runs (:func:`sweep_dead`), and so does every ``rfl`` command as
+it starts (:func:`rfl_msgs_tools.cli.main.main`): the next run of any kind cleans up.
 """
 
 from __future__ import annotations
@@ -24,8 +27,9 @@ from rfl_plant_sim.common.host_lock import HostLock
 
 __all__ = ["KINDS", "OWNER_FILE", "Scratch", "new_scratch", "scratch_dir", "sweep_dead"]
 
-#: The launchers that make scratch folders: ``rfl hil``, the launch file, a campaign task.
-KINDS = ("hil", "launch", "task")
+#: The launchers that make scratch folders: ``rfl hil``, the launch file, a campaign task, an
+#: embedded Dask cluster.
+KINDS = ("hil", "launch", "task", "dask")
 #: The lock file inside a scratch folder, held by its launcher.
 OWNER_FILE = ".owner"
 _NAME = re.compile(rf"^rfl-(?:{'|'.join(KINDS)})-(?P<pid>\d+)-[A-Za-z0-9_]+$")

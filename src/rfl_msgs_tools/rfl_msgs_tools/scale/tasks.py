@@ -3,10 +3,13 @@
 :func:`run_tasks` is the one entry point. With neither ``workers`` nor ``scheduler`` it calls the
 function on each task in this process, in order. With ``workers=N`` it starts an embedded Dask
 cluster of N worker processes of one thread each, runs the tasks there and shuts the cluster
-down afterwards, whatever happens. With ``scheduler=ADDRESS`` it connects to a running Dask
-cluster (``dask scheduler`` and ``dask worker`` on one or several machines, docs/scale_out.md)
-and leaves it running. An interrupt (``KeyboardInterrupt``) or a failure ends an embedded
-cluster's workers at once, the tasks they were running with them. In every case:
+down afterwards, whatever happens; the cluster keeps its files in a scratch folder of its own
+(:mod:`rfl_msgs_tools.hil.scratch`, kind ``dask``), removed with it, or by the next ``rfl``
+command after a ``kill -9``, instead of Dask's shared ``/tmp/dask-scratch-space``. With
+``scheduler=ADDRESS`` it connects to a running Dask cluster (``dask scheduler`` and
+``dask worker`` on one or several machines, docs/scale_out.md) and leaves it running. An
+interrupt (``KeyboardInterrupt``) or a failure ends an embedded cluster's workers at once, the
+tasks they were running with them. In every case:
 
 - the results come back in task order, equal to the serial run's for a deterministic function;
 - a tqdm bar counts finished tasks;
@@ -31,6 +34,7 @@ from typing import Any, TypeVar
 
 from tqdm import tqdm
 
+from rfl_msgs_tools.hil.scratch import new_scratch
 from rfl_msgs_tools.scale.errors import ScaleError, TaskError
 
 __all__ = [
@@ -54,6 +58,9 @@ LOCAL_HOST = "127.0.0.1"
 #: 256 KiB), and ran 2x slower in such a worker than in a plain process (measured, 32 s
 #: against 15 s for 1000 plants on variable_periodic_step).
 MALLOC_TRIM_SETTING = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
+#: The Dask setting of the folder its scheduler, nannies and workers keep their files in
+#: (``dask-scratch-space/worker-*``, their ``.dirlock`` files ...).
+TEMPORARY_DIRECTORY_SETTING = "temporary-directory"
 #: Characters of a task's ``repr`` that name it when no names are given.
 NAME_CHARS = 60
 
@@ -234,11 +241,16 @@ def _run_on_cluster(tasks: list[T], fn: Callable[[T], R], labels: list[str],
 
     with contextlib.ExitStack() as stack:
         if workers is not None:
-            stack.enter_context(dask.config.set({MALLOC_TRIM_SETTING: None}))  # None: unset
+            # the cluster's files in a scratch folder of ours, removed after the cluster has
+            # closed (the stack unwinds in reverse); a kill -9'd run's by the next rfl command
+            scratch = new_scratch("dask")
+            stack.callback(scratch.remove)
+            stack.enter_context(dask.config.set({MALLOC_TRIM_SETTING: None,  # None: unset
+                                                 TEMPORARY_DIRECTORY_SETTING: str(scratch.path)}))
             cluster = stack.enter_context(LocalCluster(
                 n_workers=int(workers), threads_per_worker=1, processes=True,
                 host=LOCAL_HOST, dashboard_address=f"{LOCAL_HOST}:0",
-                silence_logs=logging.ERROR))
+                local_directory=str(scratch.path), silence_logs=logging.ERROR))
             client = stack.enter_context(cluster.get_client())
             stack.push(_end_workers_on_error(cluster))
         else:
