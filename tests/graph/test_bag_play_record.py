@@ -202,6 +202,36 @@ def test_loop_plays_again_until_stopped(one_second_bag, listener) -> None:
     assert player.grep("stopped after")
 
 
+def test_an_outsiders_use_sim_time_is_refused_and_the_player_plays_on(one_second_bag,
+                                                                      listener) -> None:
+    """``ros2 param set /rfl_player use_sim_time true`` while it plays: refused with the reason
+    (the player is the clock, and no node changes its time base mid-run); it crashed with
+    ``AttributeError: 'PlaybackClock' object has no attribute 'now'``, exit 1.
+    """
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    player = _play(one_second_bag, "--rate", "10", "--loop", "--topics", "/rfl/joint_states")
+    try:
+        listener.wait("/rfl/joint_states", N)
+        client = AsyncParameterClient(listener.node, "/rfl_player")
+        assert client.wait_for_services(timeout_sec=PLAY_TIMEOUT_S)
+        future = client.set_parameters([Parameter("use_sim_time", value=True)])
+        deadline = time.monotonic() + PLAY_TIMEOUT_S
+        while not future.done():
+            assert time.monotonic() < deadline, "no answer from rfl_player"
+            time.sleep(0.01)
+        (result,) = future.result().results
+        assert not result.successful and "use_sim_time is read-only" in result.reason
+        played = len(listener.got["/rfl/joint_states"])
+        listener.wait("/rfl/joint_states", played + N)  # it plays on
+        player.p.send_signal(signal.SIGINT)
+        assert player.p.wait(STOP_TIMEOUT_S) == EXIT_INTERRUPTED, player.log
+    finally:
+        player.stop()
+    assert not player.grep("Traceback")
+
+
 def test_recorder_records_diagnostics_and_extra_topics(tmp_path) -> None:
     """/diagnostics and an extra topic are recorded once published, with their publishers'
     QoS, and the provenance parameters land in custom_data.

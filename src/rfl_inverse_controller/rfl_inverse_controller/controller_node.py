@@ -103,6 +103,7 @@ from rfl_plant_sim.common.qos import (
     loop_qos,
     stats_qos,
 )
+from rfl_plant_sim.common.sim_time import fix_use_sim_time
 from rfl_plant_sim.common.stamp_guard import StampGuard
 from rfl_plant_sim.common.wire import (
     CONTROLLER_STATS_TOPIC,
@@ -187,6 +188,7 @@ class ControllerNode(ManagedNode):
         self._handshake = None
         self._was_active = False
         super().__init__("rfl_controller", PARAMETERS, **kwargs)
+        fix_use_sim_time(self, owns_clock=False)
         self.safe_voltage_v = float(self.get_parameter("safe_voltage_v").value)
         self.start_unless_managed()
 

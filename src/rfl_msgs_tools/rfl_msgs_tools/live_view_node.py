@@ -42,6 +42,7 @@ from rfl_plant_sim.common.cdr import joint_state_callback
 from rfl_plant_sim.common.node_main import run_node
 from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
 from rfl_plant_sim.common.qos import command_qos, diagnostics_qos, loop_qos, stats_qos
+from rfl_plant_sim.common.sim_time import fix_use_sim_time
 from rfl_plant_sim.common.wire import relative
 
 __all__ = ["NODE_NAME", "PARAMETERS", "LiveViewNode", "main"]
@@ -74,6 +75,7 @@ class LiveViewNode(Node):
     def __init__(self, **kwargs: object) -> None:
         super().__init__(NODE_NAME, **kwargs)
         declare_parameters(self, PARAMETERS)
+        fix_use_sim_time(self, owns_clock=False)
         p = self.get_parameter
         self.server = LiveServer(str(p("host").value), int(p("port").value), LIVE_CHANNELS)
         self.now = BenchTime()

@@ -36,6 +36,7 @@ from rfl_msgs_tools.recorder_node import _message_class
 from rfl_plant_sim.common.node_main import run_node
 from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
 from rfl_plant_sim.common.qos import rfl_qos
+from rfl_plant_sim.common.sim_time import fix_use_sim_time
 from rfl_plant_sim.common.wire import CLOCK_TOPIC, NS_PER_S, relative
 
 __all__ = ["PARAMETERS", "PlayerNode", "main"]
@@ -139,6 +140,7 @@ class PlayerNode(Node):
     def __init__(self, **kwargs: object) -> None:
         super().__init__("rfl_player", **kwargs)
         declare_parameters(self, PARAMETERS)
+        fix_use_sim_time(self, owns_clock=True)  # it publishes the bag's /clock
         p = self.get_parameter
         self.bag = Path(str(p("bag").value))
         self.options = PlaybackOptions(
@@ -181,7 +183,7 @@ class PlayerNode(Node):
             self.create_timer(1.0 / self.options.clock_hz, self._publish_clock,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._iter: Any = None
-        self._clock: PlaybackClock | None = None
+        self._playback: PlaybackClock | None = None
         self._next: Any = None
         self._resume_at = math.inf
         self.published = 0
@@ -196,7 +198,7 @@ class PlayerNode(Node):
         """Start a pass: after ``delay_s``, the clock at the start offset."""
         self._iter = iter(self._reader.messages(connections=self._conns, start=self.start_ns,
                                                 stop=self.stop_ns))
-        self._clock = PlaybackClock(self.start_ns, self.options.rate, now + self.options.delay_s)
+        self._playback = PlaybackClock(self.start_ns, self.options.rate, now + self.options.delay_s)
         self._next = None
         self.passes += 1
 
@@ -208,11 +210,11 @@ class PlayerNode(Node):
         if self.done:
             return
         now = time.monotonic()
-        if self._clock is None:
+        if self._playback is None:
             if self._waiting_for_subscribers():
                 return
             self._begin_pass(now)
-        assert self._clock is not None
+        assert self._playback is not None
         while True:
             if self._next is None:
                 self._next = next(self._iter, None)
@@ -223,7 +225,7 @@ class PlayerNode(Node):
                     self._finish()
                     return
             conn, t_ns, raw = self._next
-            if time.monotonic() < self._clock.due_s(t_ns):
+            if time.monotonic() < self._playback.due_s(t_ns):
                 return
             self.pubs[conn.topic].publish(bytes(raw))
             self.published += 1
@@ -232,7 +234,7 @@ class PlayerNode(Node):
     def _publish_clock(self) -> None:
         if self.done or self.pub_clock is None:
             return
-        t_ns = self.start_ns if self._clock is None else self._clock.now_ns(time.monotonic())
+        t_ns = self.start_ns if self._playback is None else self._playback.now_ns(time.monotonic())
         self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(t_ns, NS_PER_S)
         self.pub_clock.publish(self._clock_msg)
 

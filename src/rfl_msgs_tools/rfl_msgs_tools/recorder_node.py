@@ -74,6 +74,7 @@ from rfl_plant_sim.common.publisher_binding import (
     refused_summary,
 )
 from rfl_plant_sim.common.qos import RELIABILITIES, command_qos, loop_qos
+from rfl_plant_sim.common.sim_time import fix_use_sim_time
 from rfl_plant_sim.common.wire import (
     CLOCK_TOPIC,
     JOINT_STATES_TOPIC,
@@ -192,6 +193,7 @@ class RecorderNode(Node):
     def __init__(self, **kwargs: object) -> None:
         super().__init__("rfl_recorder", **kwargs)
         declare_parameters(self, PARAMETERS)
+        fix_use_sim_time(self, owns_clock=False)  # log times from /clock: at start only
         p = self.get_parameter
         chunk_interval = float(p("chunk_interval_s").value)
         if not chunk_interval > 0:

@@ -93,6 +93,7 @@ from rfl_plant_sim.common.qos import (
     stats_qos,
 )
 from rfl_plant_sim.common.realtime import DEFAULT_BUSY_WAIT_S, TICK_SOURCES
+from rfl_plant_sim.common.sim_time import fix_use_sim_time
 from rfl_plant_sim.common.wire import (
     CLOCK_TOPIC,
     CONTROLLER_STATS_TOPIC,
@@ -266,6 +267,7 @@ class PlantNode(ManagedNode):
         self.supervisor: PlantSupervisor | None = None
         self._timer = self._watchdog_timer = self._start_timer = None
         super().__init__("rfl_plant", PARAMETERS, **kwargs)
+        fix_use_sim_time(self, owns_clock=True)  # its sample clock is the run's /clock
         self.start_unless_managed()
 
     def configure(self) -> None:

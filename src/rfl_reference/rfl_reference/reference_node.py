@@ -36,6 +36,7 @@ from rfl_plant_sim.common.publisher_binding import (
     refused_summary,
 )
 from rfl_plant_sim.common.qos import RELIABILITIES, loop_qos, rfl_qos
+from rfl_plant_sim.common.sim_time import fix_use_sim_time
 from rfl_plant_sim.common.stamp_guard import StampGuard
 from rfl_plant_sim.common.wire import (
     CLOCK_TOPIC,
@@ -97,6 +98,7 @@ class ReferenceNode(Node):
     def __init__(self, **kwargs: object) -> None:
         super().__init__("rfl_reference", **kwargs)
         declare_parameters(self, PARAMETERS)
+        fix_use_sim_time(self, owns_clock=False)
         p = self.get_parameter
         self.scenario = load_scenario(
             str(p("scenario").value), str(p("scenarios_file").value) or None
