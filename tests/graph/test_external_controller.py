@@ -195,3 +195,66 @@ def test_a_connected_controller_that_never_answers_ends_the_run(tmp_path) -> Non
     assert "lock-step stalled at sample 0: the outside controller sent no command within 10 s" \
         in line
     assert bag_info(tmp_path / "bag").topics["/rfl/joint_states"]["count"] == 1
+
+
+#: The example controller, each command sent three times.
+REPEATER = """
+import importlib.util
+import sys
+
+spec = importlib.util.spec_from_file_location("lqr_example", {example!r})
+example = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(example)
+
+
+class Repeater(example.LqrController):
+    def __init__(self):
+        super().__init__()
+        self.real_pub, self.pub = self.pub, self
+
+    def publish(self, msg):
+        for _ in range({times}):
+            self.real_pub.publish(msg)
+
+    def get_subscription_count(self):
+        return self.real_pub.get_subscription_count()
+
+
+example.LqrController = Repeater
+example.main()
+"""
+
+
+def test_lockstep_refuses_and_counts_commands_beyond_one_per_sample(tmp_path) -> None:
+    """Three commands per sample: the first answers it, the two others (sent before the next
+    sample existed) are refused and counted. The run is the law's, every sample in the bag.
+    Before, they stepped the plant: exit 0, ``excess_commands: 0``, a re-timed run and a bag
+    short of the plant's samples.
+    """
+    from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+    from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+    from rfl_plant_sim.plant.simulator import PlantSimulator
+    from rfl_reference.scenarios import load_scenario
+
+    script = tmp_path / "repeater.py"
+    script.write_text(REPEATER.format(example=str(EXAMPLE), times=3))
+    bag, summary_json = tmp_path / "bag", tmp_path / "summary.json"
+    done = run_rfl(["hil", "--external", f"repeater={sys.executable} {script}", "--scenario",
+                    "step", "--duration", "1", "--out", bag, "--summary-json", summary_json],
+                   HIL_TIMEOUT_S)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads(summary_json.read_text())
+    counts = {topic: value["count"] for topic, value in bag_info(bag).topics.items()}
+    assert summary["samples"] == counts["/rfl/joint_states"] == 500
+    # the reference node runs one sample ahead of the plant's clock (preview 0 + 1)
+    assert counts["/rfl/reference"] in (500, 501)
+    assert summary["excess_commands"] > 0
+    assert counts["/rfl/voltage"] == 500 + summary["excess_commands"]  # the wire, all of it
+    assert "commands beyond one per sample" in done.stdout
+    run = read_run(bag)
+    policy = load_policy("lqr")
+    offline = simulate_closed_loop(PlantSimulator(load_model_file(paper_model_path())), policy,
+                                   policy.regressor, load_scenario("step"), 1.0)
+    for field in ("theta_deg", "alpha_deg", "u_prev_v"):
+        assert_allclose(getattr(run, field), getattr(offline, field), rtol=0,
+                        atol=SAME_LAW_ATOL, err_msg=field)

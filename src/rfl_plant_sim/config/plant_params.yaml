@@ -11,9 +11,10 @@ rfl_plant:
     # share/rfl_plant_sim/config/paper_model.yaml (dt = 0.002 s).
     model_file: ''
     # realtime: the plant steps on wall-clock time and holds the latest command (late commands
-    # are counted, never waited for). lockstep: one sample per received command, /clock
-    # published before each sample (deterministic; the recorder then needs use_sim_time and
-    # lockstep: true). One of: 'realtime', 'lockstep'.
+    # are counted, never waited for). lockstep: one sample per command (the first sent after the
+    # sample; more are refused and counted as excess_commands), /clock published before each
+    # sample (deterministic; the recorder then needs use_sim_time and lockstep: true). One of:
+    # 'realtime', 'lockstep'.
     mode: realtime
     # Step rate. 0.0 = 1 / model dt (500 Hz for the paper model). Unit: Hz. Range: [0, inf].
     rate_hz: 0.0

@@ -21,7 +21,9 @@ realtime
 lockstep
     The plant advances one sample only after the command for the current sample arrived, and
     publishes ``/clock`` before each sample; the run is deterministic (docs/conventions.md,
-    Lock-step protocol).
+    Lock-step protocol). A command sent before the current sample was published answers an
+    earlier one: it is refused and counted (``excess_commands``;
+    :mod:`rfl_plant_sim.common.send_order`).
 
 The plant
 ---------
@@ -93,6 +95,7 @@ from rfl_plant_sim.common.qos import (
     stats_qos,
 )
 from rfl_plant_sim.common.realtime import DEFAULT_BUSY_WAIT_S, TICK_SOURCES
+from rfl_plant_sim.common.send_order import sent_before
 from rfl_plant_sim.common.sim_time import fix_use_sim_time
 from rfl_plant_sim.common.wire import (
     CLOCK_TOPIC,
@@ -145,7 +148,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         "mode", REALTIME,
         "realtime: the plant steps on wall-clock time and holds the latest command (late "
-        "commands are counted, never waited for). lockstep: one sample per received command, "
+        "commands are counted, never waited for). lockstep: one sample per command (the first "
+        "sent after the sample; more are refused and counted as excess_commands), "
         "/clock published before each sample (deterministic; the recorder then needs "
         "use_sim_time and lockstep: true)",
         choices=MODES,
@@ -315,6 +319,7 @@ class PlantNode(ManagedNode):
         self.late_commands = 0
         self.ignored_commands = 0
         self.excess_commands = 0
+        self.sample_sent_ns = 0  # system clock, ns, when the current sample went out
         self._said_commanders = False
         self.command_source = PublisherBinding(
             VOLTAGE_TOPIC, self._on_foreign_command, owner_lookup(self, relative(VOLTAGE_TOPIC)))
@@ -345,7 +350,8 @@ class PlantNode(ManagedNode):
         )
         # Volatile: any controller's publisher matches, rclpy's default QoS included.
         self.sub_voltage = own(self.create_subscription(
-            Float64, relative(VOLTAGE_TOPIC), bound_callback(self.command_source, self._on_voltage),
+            Float64, relative(VOLTAGE_TOPIC),
+            bound_callback(self.command_source, self._on_voltage, with_info=True),
             command_qos(reliability, lockstep)
         ))
         self.pub_diagnostics = own(self.create_publisher(
@@ -557,6 +563,9 @@ class PlantNode(ManagedNode):
 
     # -- stepping ------------------------------------------------------------------------
     def _publish(self, sample: PlantSample) -> None:
+        # Before anything goes out: a lock-step command sent before this moment answers an
+        # earlier sample (common.send_order).
+        self.sample_sent_ns = time.time_ns()
         t_ns = self.stamp_origin_ns + sample.k * self.dt_ns
         sec, nanosec = divmod(t_ns, NS_PER_S)
         if self.pub_clock is not None:
@@ -600,9 +609,14 @@ class PlantNode(ManagedNode):
                 f"{VOLTAGE_TOPIC} at sample {self.sim.k}; run stopped",
                 kind=FAULT_FOREIGN_PUBLISHER)
 
-    def _on_voltage(self, msg: Float64) -> None:
+    def _on_voltage(self, msg: Float64, info: dict | None = None) -> None:
         if not self.started or self.finished:
             self.ignored_commands += 1
+            return
+        if self.mode == LOCKSTEP and sent_before(info, self.sample_sent_ns):
+            # sent before the current sample was published: a second command for an earlier
+            # sample, refused and counted; it neither steps the plant nor feeds its watchdog
+            self._refuse_excess()
             return
         self.loop_stats.command(time.perf_counter())
         self.commands_received += 1
@@ -621,6 +635,15 @@ class PlantNode(ManagedNode):
             # most slack left: the sample's command is in and the next tick is ~1.7 ms away.
             if time.perf_counter() >= self._stats_due:
                 self.publish_loop_stats()
+
+    def _refuse_excess(self) -> None:
+        """Count a lock-step command beyond one per sample; log the first."""
+        self.excess_commands += 1
+        if self.excess_commands == 1:
+            self.get_logger().warning(
+                f"lock-step: a second command for sample {self.sim.k - 1} or before (sent "
+                f"before sample {self.sim.k} was published) refused; such commands are counted "
+                "(excess_commands), never applied")
 
     def _on_tick(self) -> None:
         if self.finished:

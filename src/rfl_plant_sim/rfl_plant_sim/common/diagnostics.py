@@ -95,8 +95,9 @@ PLANT_CHECKS: tuple[Check, ...] = (
     Check("faults", "out_of_range_commands", "commands beyond the sanity bound "
           "(`COMMAND_SANITY_V`, docs/faults.md), applied saturated (count)", 0.0),
     Check("faults", "foreign_commands", "commands from a second publisher, refused (count)", 0.0),
-    Check("faults", "excess_commands", "real time: commands beyond one per sample, the newest "
-          "kept (count; a late command and its successor make one)"),
+    Check("faults", "excess_commands", "commands beyond one per sample (count): real time, "
+          "the newest kept (a late command and its successor make one); lock-step, refused "
+          "(sent before the sample they would answer was published)"),
     Check("faults", "saturated_commands", "commands clipped to ±saturation_v (count)"),
     Check("faults", "saturated_pct", "commands clipped to ±saturation_v, % of the steps since "
           "the previous diagnostics (a large step saturates for a while: WARN, not a fault)",

@@ -162,10 +162,11 @@ def owner_lookup(node: Any, topic: str) -> Callable[[bytes], str | None]:
     return owner_of
 
 
-def bound_callback(binding: PublisherBinding, callback: Callable[[Any], None]
-                   ) -> Callable[..., None]:
-    """A subscription callback taking the message info: ``callback(msg)`` for the messages of
-    ``binding``'s publisher, the others refused and counted.
+def bound_callback(binding: PublisherBinding, callback: Callable[..., None],
+                   with_info: bool = False) -> Callable[..., None]:
+    """A subscription callback taking the message info: ``callback(msg)`` (``callback(msg,
+    info)`` with ``with_info``) for the messages of ``binding``'s publisher, the others refused
+    and counted.
 
     rclpy hands such a callback ``(msg, info)``, except its EventsExecutor (rclpy 9.1), which
     hands it the one tuple ``(msg, info)``. The callback takes both: its signature says two
@@ -175,7 +176,10 @@ def bound_callback(binding: PublisherBinding, callback: Callable[[Any], None]
     def on_message(*args: Any) -> None:
         msg, info = args if len(args) == 2 else args[0]
         if binding.admit(info):
-            callback(msg)
+            if with_info:
+                callback(msg, info)
+            else:
+                callback(msg)
 
     on_message.__signature__ = _MESSAGE_AND_INFO  # type: ignore[attr-defined]
     return on_message
