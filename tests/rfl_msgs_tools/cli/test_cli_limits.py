@@ -70,6 +70,8 @@ def test_every_numeric_option_has_a_stated_limit() -> None:
     ("train-preview --horizon 10 --data-seconds 1e12", "--data-seconds must be at most 4000 s"),
     ("identify {tmp}/nobag --split 1", "--split must be below 1"),
     ("certificate --controller lqr --saturation 0", "--saturation must be above 0 V"),
+    ("train-preview --horizon 10 --hidden 1000000000", "a layer has 1 to 64 units"),
+    ("train-preview --horizon 10 --hidden 4,4,4,4,4", "give 1 to 4 layers"),
 ])
 def test_unbounded_inputs_are_refused_before_any_work(argv: str, fragment: str, tmp_path,
                                                        capsys) -> None:

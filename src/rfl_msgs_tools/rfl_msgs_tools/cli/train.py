@@ -18,11 +18,14 @@ __all__ = [
     "CLOSED_LOOP_RECIPE",
     "MAX_DATA_S",
     "MAX_EPOCHS",
+    "MAX_HIDDEN_LAYERS",
+    "MAX_HIDDEN_UNITS",
     "PREVIEW_DATA_S",
     "PREVIEW_EPOCHS",
     "PREVIEW_HIDDEN",
     "TRAIN_DATA_S",
     "add_parser",
+    "parse_hidden",
 ]
 
 #: Default length of the generated training data of ``rfl train``, s (the paper's 1000 s).
@@ -34,6 +37,11 @@ PREVIEW_HIDDEN = "10"
 #: The longest generated training data, s: a record held in memory, at most
 #: :data:`~rfl_plant_sim.common.bounds.MAX_SAMPLES` at the paper's 2 ms.
 MAX_DATA_S = MAX_SAMPLES * NOMINAL_DT_S
+#: The most hidden layers, and units per layer, of ``rfl train-preview --hidden`` (the paper's
+#: nets have one or two layers of at most 20 units; the Levenberg-Marquardt Jacobian grows
+#: with samples x weights).
+MAX_HIDDEN_LAYERS = 4
+MAX_HIDDEN_UNITS = 64
 #: The most epochs of ``rfl train-preview --epochs``.
 MAX_EPOCHS = 100_000
 #: The shipped recipe of ``rfl train-specialized`` (``rfl_inverse_controller/config``).
@@ -65,7 +73,8 @@ def add_parser(sub: Any) -> None:
     limited(p, "--preview", type=int, default=None, low=0, high=MAX_PREVIEW_SAMPLES,
             help="reference preview p <= h fed as the desired theta (default min(h, 12))")
     p.add_argument("--hidden", default=PREVIEW_HIDDEN,
-                   help="hidden logsig layer sizes, e.g. 10 or 12,2")
+                   help="hidden logsig layer sizes, e.g. 10 or 12,2 (limit: at most "
+                   f"{MAX_HIDDEN_LAYERS} layers of 1 to {MAX_HIDDEN_UNITS} units)")
     limited(p, "--seed", type=int, default=0, help="seed of the data and of the training",
             low=0, high=MAX_SEED)
     limited(p, "--data-seconds", type=float, default=PREVIEW_DATA_S, low=0.0, low_open=True,
@@ -134,13 +143,35 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def parse_hidden(text: str) -> tuple[int, ...]:
+    """``10`` or ``12,2`` -> the hidden layer sizes, checked against their limits.
+
+    Raises
+    ------
+    RflError
+        Not whole numbers, no layer, more than :data:`MAX_HIDDEN_LAYERS` layers, or a layer
+        outside 1 ... :data:`MAX_HIDDEN_UNITS` units.
+    """
+    try:
+        sizes = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise RflError(f"--hidden must look like 10 or 12,2, got {text!r}") from None
+    if not 1 <= len(sizes) <= MAX_HIDDEN_LAYERS:
+        raise RflError(f"--hidden {text}: give 1 to {MAX_HIDDEN_LAYERS} layers "
+                       "(docs/conventions.md, Limits)")
+    if not all(1 <= n <= MAX_HIDDEN_UNITS for n in sizes):
+        raise RflError(f"--hidden {text}: a layer has 1 to {MAX_HIDDEN_UNITS} units "
+                       "(docs/conventions.md, Limits)")
+    return sizes
+
+
 def _cmd_preview(args: argparse.Namespace) -> int:
     from rfl_inverse_controller.policy.exported import models_dir
     from rfl_inverse_controller.training.preview import train_preview
     from rfl_inverse_controller.training.preview_data import PreviewRecipe
     from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 
-    hidden = tuple(int(v) for v in args.hidden.split(",") if v.strip())
+    hidden = parse_hidden(args.hidden)
     model = load_model_file(args.model or paper_model_path())
     recipe = PreviewRecipe(horizon=args.horizon, duration_s=args.data_seconds, seed=args.seed)
     path = train_preview(model, args.out or models_dir(), horizon=args.horizon,
