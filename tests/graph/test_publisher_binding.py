@@ -18,7 +18,7 @@ import pytest
 from node_processes import finish_rfl, start_rfl
 
 from rfl_msgs_tools.bag import bag_info, read_run
-from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT
+from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT
 
 pytestmark = pytest.mark.graph
 
@@ -119,7 +119,8 @@ def test_a_second_publisher_stops_a_lockstep_run(tmp_path, localhost, topic, lay
     result, intruder = _run_with_intruder(
         topic, ["--mode", "lockstep", "--layout", layout, "--duration", "60", "--out", bag], 90)
     assert intruder.sent > 0
-    assert result.returncode == EXIT_BAD_INPUT, result.stderr[-3000:]
+    # the run ran and was stopped: a fault at run time (docs/conventions.md, Exit codes)
+    assert result.returncode == EXIT_FAULT, result.stderr[-3000:]
     assert "Traceback" not in result.stderr
     last = result.stderr.strip().splitlines()[-1]
     assert last.startswith("rfl: error: lock-step needs exactly one "), last

@@ -39,8 +39,11 @@ def test_without_flags_the_plant_keeps_its_parameters(tmp_path) -> None:
 def test_bad_profiles_are_refused_before_the_run(tmp_path) -> None:
     with pytest.raises(ProfileError, match="realistc: not a shipped profile"):
         HilRequest("lqr", "step", "lockstep", tmp_path / "x", profile="realistc").resolve()
-    with pytest.raises(HilError, match="profile seed must be >= 0"):
+    with pytest.raises(HilError, match=r"profile seed must be in \[0, 9223372036854775807\]"):
         HilRequest("lqr", "step", "lockstep", tmp_path / "x", profile_seed=-2).resolve()
+    with pytest.raises(HilError, match="got 1180591620717411303424"):  # 2**70: refused here,
+        HilRequest("lqr", "step", "lockstep", tmp_path / "x",  # not inside rclpy
+                   profile_seed=2**70).resolve()
 
 
 def test_rfl_sim_builds_the_plant_of_the_profile_and_seed(tmp_path, capsys) -> None:

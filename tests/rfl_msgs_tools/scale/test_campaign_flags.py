@@ -29,7 +29,7 @@ def test_zero_workers_is_one_line_before_anything_is_written(
                  "--workers", "0"])
     assert code == EXIT_BAD_INPUT and not out.exists()
     err = capsys.readouterr().err
-    assert err == "rfl: error: workers must be a whole number of 1 or more, got 0\n"
+    assert err == "rfl: error: --workers must be at least 1 (docs/conventions.md, Limits), got 0\n"
 
 
 def test_an_unknown_scenario_fails_before_any_task_starts(

@@ -45,6 +45,7 @@ from rfl_msgs_tools.present.campaign_tables import SCENARIO_TITLES, campaign_tab
 from rfl_msgs_tools.present.markdown import table_markdown
 from rfl_msgs_tools.present.plots import plot_poles, plot_runs
 from rfl_plant_sim.common.files import package_data_dir, write_atomic
+from rfl_plant_sim.common.numeric import json_ready
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_reference.scenarios import PAPER_SCENARIOS
 from rfl_reference.tracking.metrics import compute_metrics
@@ -386,7 +387,9 @@ def run_campaign(
         "figures": figures,
         "paper": paper,
     }
-    write_atomic(out / "campaign.json", json.dumps(result, indent=2, allow_nan=False) + "\n")
+    # a value that is not a number (a run's RMSE without a reference) as null: standard JSON
+    write_atomic(out / "campaign.json",
+                 json.dumps(json_ready(result), indent=2, allow_nan=False) + "\n")
     if progress:
         progress(f"campaign: {len(runs)} runs in {time.perf_counter() - start:.0f} s -> "
                  f"{out / 'campaign.json'}")

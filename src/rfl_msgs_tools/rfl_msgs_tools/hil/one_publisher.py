@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from rfl_msgs_tools.hil.errors import HilError
+from rfl_msgs_tools.hil.errors import HilError, HilFault
 from rfl_plant_sim.common.publisher_binding import endpoint_nodes
 from rfl_plant_sim.common.wire import VOLTAGE_TOPIC, relative
 
@@ -29,11 +29,11 @@ def check_sole_commander(node: Any) -> None:
 
 
 def check_one_publisher(recorder: Any, lockstep: bool) -> None:
-    """Lock-step: raise :class:`HilError` once the recorder refused a second publisher on a
-    loop topic (a second controller, reference or plant would make the run another run).
+    """Lock-step: raise :class:`HilFault` (exit 1) once the recorder refused a second publisher
+    on a loop topic (a second controller, reference or plant would make the run another run).
     In real time the refused messages are only counted: the plant runs on.
     """
     line = recorder.foreign_line() if lockstep else None
     if line is not None:
-        raise HilError(f"lock-step needs exactly one publisher per loop topic: {line}; "
+        raise HilFault(f"lock-step needs exactly one publisher per loop topic: {line}; "
                        "run stopped")
