@@ -223,9 +223,10 @@ def test_unexpected_errors_are_one_line_too(capsys, monkeypatch) -> None:
 
 
 @pytest.mark.parametrize("flags, needle", [
-    (["--confidence", "1.5"], "confidence must be in (0, 1), got 1.5"),
+    (["--confidence", "1.5"], "--confidence must be below 1 (docs/conventions.md, Limits), "
+                              "got 1.5"),
     (["--profile-out", "p.yaml", "--profile-confidence", "0"],
-     "--profile-confidence must be in (0, 1), got 0.0"),
+     "--profile-confidence must be above 0 (docs/conventions.md, Limits), got 0"),
 ])
 def test_identify_bad_confidence_is_one_line(bags, capsys, flags, needle) -> None:
     assert needle in main_error(capsys, "identify", str(bags["good"]), *flags)

@@ -8,16 +8,24 @@ import argparse
 import json
 from typing import Any
 
+from rfl_msgs_tools.cli.limits import limited
+from rfl_plant_sim.common.bounds import MAX_PREVIEW_SAMPLES, MAX_SAMPLES, MAX_SEED
 from rfl_plant_sim.common.errors import RflError
 from rfl_plant_sim.common.exit_codes import EXIT_OK
+from rfl_plant_sim.plant.limits import NOMINAL_DT_S
 
 __all__ = [
     "CLOSED_LOOP_RECIPE",
+    "MAX_DATA_S",
+    "MAX_EPOCHS",
+    "MAX_HIDDEN_LAYERS",
+    "MAX_HIDDEN_UNITS",
     "PREVIEW_DATA_S",
     "PREVIEW_EPOCHS",
     "PREVIEW_HIDDEN",
     "TRAIN_DATA_S",
     "add_parser",
+    "parse_hidden",
 ]
 
 #: Default length of the generated training data of ``rfl train``, s (the paper's 1000 s).
@@ -26,6 +34,16 @@ TRAIN_DATA_S = 1000.0
 PREVIEW_DATA_S = 400.0
 PREVIEW_EPOCHS = 300
 PREVIEW_HIDDEN = "10"
+#: The longest generated training data, s: a record held in memory, at most
+#: :data:`~rfl_plant_sim.common.bounds.MAX_SAMPLES` at the paper's 2 ms.
+MAX_DATA_S = MAX_SAMPLES * NOMINAL_DT_S
+#: The most hidden layers, and units per layer, of ``rfl train-preview --hidden`` (the paper's
+#: nets have one or two layers of at most 20 units; the Levenberg-Marquardt Jacobian grows
+#: with samples x weights).
+MAX_HIDDEN_LAYERS = 4
+MAX_HIDDEN_UNITS = 64
+#: The most epochs of ``rfl train-preview --epochs``.
+MAX_EPOCHS = 100_000
 #: The shipped recipe of ``rfl train-specialized`` (``rfl_inverse_controller/config``).
 CLOSED_LOOP_RECIPE = "specialized.yaml"
 #: Recipes ``--config`` takes by name: the nominal S200 and the robust R200.
@@ -38,24 +56,31 @@ def add_parser(sub: Any) -> None:
     group = p.add_mutually_exclusive_group(required=True)
     group.add_argument("--arch", help="C1 ... C6 (paper Table 2)")
     group.add_argument("--all", action="store_true", help="all six architectures")
-    p.add_argument("--data-seconds", type=float, default=TRAIN_DATA_S)
+    limited(p, "--data-seconds", type=float, default=TRAIN_DATA_S, low=0.0, low_open=True,
+            high=MAX_DATA_S, unit="s", help="length of the generated training data, s")
     p.add_argument("--data-bag", default=None,
                    help="train on a recorded open-loop bag instead (e.g. from rfl excite)")
-    p.add_argument("--seed", type=int, default=0)
+    limited(p, "--seed", type=int, default=0, help="seed of the data and of the training",
+            low=0, high=MAX_SEED)
     p.add_argument("--model", default=None, help="plant model YAML (default: paper model)")
     p.add_argument("--out", required=True, help="folder for NAME.onnx + NAME.json")
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("train-preview",
                        help="train the preview inverse model P<h> (LM) from plant data to ONNX")
-    p.add_argument("--horizon", type=int, required=True, help="h, samples (desired theta(k+h))")
-    p.add_argument("--preview", type=int, default=None,
-                   help="reference preview p <= h fed as the desired theta (default min(h, 12))")
+    limited(p, "--horizon", type=int, required=True, low=1, high=MAX_PREVIEW_SAMPLES,
+            help="h, samples (desired theta(k+h))")
+    limited(p, "--preview", type=int, default=None, low=0, high=MAX_PREVIEW_SAMPLES,
+            help="reference preview p <= h fed as the desired theta (default min(h, 12))")
     p.add_argument("--hidden", default=PREVIEW_HIDDEN,
-                   help="hidden logsig layer sizes, e.g. 10 or 12,2")
-    p.add_argument("--seed", type=int, default=0, help="seed of the data and of the training")
-    p.add_argument("--data-seconds", type=float, default=PREVIEW_DATA_S)
-    p.add_argument("--epochs", type=int, default=PREVIEW_EPOCHS)
+                   help="hidden logsig layer sizes, e.g. 10 or 12,2 (limit: at most "
+                   f"{MAX_HIDDEN_LAYERS} layers of 1 to {MAX_HIDDEN_UNITS} units)")
+    limited(p, "--seed", type=int, default=0, help="seed of the data and of the training",
+            low=0, high=MAX_SEED)
+    limited(p, "--data-seconds", type=float, default=PREVIEW_DATA_S, low=0.0, low_open=True,
+            high=MAX_DATA_S, unit="s", help="length of the generated training data, s")
+    limited(p, "--epochs", type=int, default=PREVIEW_EPOCHS, low=1, high=MAX_EPOCHS,
+            help="Levenberg-Marquardt epochs")
     p.add_argument("--model", default=None, help="plant model file (default: the paper model)")
     p.add_argument("--settling-bound", action="store_true",
                    help="also record the LP minimum settling time of steps missing the goal")
@@ -118,13 +143,35 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def parse_hidden(text: str) -> tuple[int, ...]:
+    """``10`` or ``12,2`` -> the hidden layer sizes, checked against their limits.
+
+    Raises
+    ------
+    RflError
+        Not whole numbers, no layer, more than :data:`MAX_HIDDEN_LAYERS` layers, or a layer
+        outside 1 ... :data:`MAX_HIDDEN_UNITS` units.
+    """
+    try:
+        sizes = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise RflError(f"--hidden must look like 10 or 12,2, got {text!r}") from None
+    if not 1 <= len(sizes) <= MAX_HIDDEN_LAYERS:
+        raise RflError(f"--hidden {text}: give 1 to {MAX_HIDDEN_LAYERS} layers "
+                       "(docs/conventions.md, Limits)")
+    if not all(1 <= n <= MAX_HIDDEN_UNITS for n in sizes):
+        raise RflError(f"--hidden {text}: a layer has 1 to {MAX_HIDDEN_UNITS} units "
+                       "(docs/conventions.md, Limits)")
+    return sizes
+
+
 def _cmd_preview(args: argparse.Namespace) -> int:
     from rfl_inverse_controller.policy.exported import models_dir
     from rfl_inverse_controller.training.preview import train_preview
     from rfl_inverse_controller.training.preview_data import PreviewRecipe
     from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 
-    hidden = tuple(int(v) for v in args.hidden.split(",") if v.strip())
+    hidden = parse_hidden(args.hidden)
     model = load_model_file(args.model or paper_model_path())
     recipe = PreviewRecipe(horizon=args.horizon, duration_s=args.data_seconds, seed=args.seed)
     path = train_preview(model, args.out or models_dir(), horizon=args.horizon,

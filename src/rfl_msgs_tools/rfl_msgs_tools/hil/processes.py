@@ -29,7 +29,7 @@ import yaml
 
 from rfl_msgs_tools.hil import settings
 from rfl_msgs_tools.hil.children import spawn_node_module, stop_children
-from rfl_msgs_tools.hil.errors import HilError
+from rfl_msgs_tools.hil.errors import HilError, HilFault
 from rfl_msgs_tools.hil.external import (
     Peer,
     check_started,
@@ -266,7 +266,7 @@ def run_in_processes(
             if count != last_count:
                 last_count, last_change = count, now
             elif count > 0 and lockstep and now - last_change > STALL_TIMEOUT_S:
-                raise HilError(
+                raise HilFault(
                     f"lock-step stalled after {count} samples: no progress for "
                     f"{STALL_TIMEOUT_S:g} s (is the controller alive?)"
                 )
@@ -297,6 +297,6 @@ def run_in_processes(
         interrupted = session.stopped
         changes = changes_of_run(recorder, node_stops)
     if faults.get("fault_kind") in ERROR_FAULTS and not any(c.stops_run for c in changes):
-        raise HilError(str(faults.get("fault")))
+        raise HilFault(str(faults.get("fault")))
     return summarize_run(plan, t_end - t_start, int(final.get("late_commands", 0)), interrupted,
                          faults, stats, changes=changes)
