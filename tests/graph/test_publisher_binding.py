@@ -138,15 +138,18 @@ def test_a_second_publisher_stops_a_lockstep_run(tmp_path, localhost, topic, lay
     result, intruder = _run_with_intruder(
         topic, ["--mode", "lockstep", "--layout", layout, "--duration", "60", "--out", bag], 90)
     assert intruder.sent > 0
-    # the run ran and was stopped: a fault at run time (docs/conventions.md, Exit codes)
-    assert result.returncode == EXIT_FAULT, result.stderr[-3000:]
     assert "Traceback" not in result.stderr
     last = result.stderr.strip().splitlines()[-1]
-    # Two refusals are correct: the intruder's first message stops the run, or (on a loaded
-    # machine, where the run's start checks come late) the start checks see its publisher.
-    assert _refused_mid_run(last, topic) or _refused_at_start(last, topic), last
+    # Two refusals are correct: the intruder's first message stops the run, a fault at run
+    # time, or (on a loaded machine, where the run's start checks come late) the start checks
+    # see its publisher and refuse to start (docs/conventions.md, Exit codes).
+    if _refused_at_start(last, topic):
+        assert result.returncode == EXIT_BAD_INPUT, result.stderr[-3000:]
+    else:
+        assert _refused_mid_run(last, topic), last
+        assert result.returncode == EXIT_FAULT, result.stderr[-3000:]
     samples = bag_info(bag).topics["/rfl/joint_states"]["count"]  # closed and readable
-    assert 0 < samples < 30_000  # stopped long before the 60 s
+    assert samples < 30_000  # stopped long before the 60 s
     run = read_run(bag)
     assert not np.any(np.isclose(run.command_v, INTRUDER_V))  # none of its commands recorded
 
