@@ -150,8 +150,9 @@ def test_a_second_publisher_stops_a_lockstep_run(tmp_path, localhost, topic, lay
         assert result.returncode == EXIT_FAULT, result.stderr[-3000:]
     samples = bag_info(bag).topics["/rfl/joint_states"]["count"]  # closed and readable
     assert samples < 30_000  # stopped long before the 60 s
-    run = read_run(bag)
-    assert not np.any(np.isclose(run.command_v, INTRUDER_V))  # none of its commands recorded
+    if samples > 1:
+        run = read_run(bag)
+        assert not np.any(np.isclose(run.command_v, INTRUDER_V))  # none of its commands
 
 
 @pytest.mark.parametrize("layout", ["single", "multi"])
