@@ -136,11 +136,12 @@ def test_live_view_streams_a_lockstep_run(tmp_path, layout: str) -> None:
 class _Run:
     """A long ``rfl hil --live`` run with a summary JSON; its stderr read as it comes."""
 
-    def __init__(self, tmp_path, mode: str) -> None:
+    def __init__(self, tmp_path, mode: str, layout: str = "single") -> None:
         self.port = _free_port()
         self.summary_path = tmp_path / "summary.json"
         self.proc = start_rfl(["hil", "--controller", "lqr", "--scenario", "step", "--mode", mode,
-                               "--duration", str(LONG_DURATION_S), "--out", tmp_path / "bag",
+                               "--layout", layout, "--duration", str(LONG_DURATION_S),
+                               "--out", tmp_path / "bag",
                                "--live", "--live-port", str(self.port),
                                "--summary-json", self.summary_path])
         self.stderr: list[str] = []
@@ -201,10 +202,13 @@ def _handshaking_only(counts: dict) -> None:
     assert counts["stop_timed_out"] is False
 
 
-@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
-def test_idle_tcp_client_cannot_hold_the_run(tmp_path, mode: str) -> None:
-    """A client that connects and never sends its WebSocket handshake."""
-    run = _Run(tmp_path, mode)
+@pytest.mark.parametrize(("mode", "layout"),
+                         [("lockstep", "single"), ("realtime", "single"), ("lockstep", "multi")])
+def test_idle_tcp_client_cannot_hold_the_run(tmp_path, mode: str, layout: str) -> None:
+    """A client that connects and never sends its WebSocket handshake (with ``--layout multi``
+    the view is a process of its own, which hands its counts to the launcher).
+    """
+    run = _Run(tmp_path, mode, layout)
     idle = None
     try:
         idle = run.connect_raw()

@@ -22,3 +22,6 @@ rfl_live_view:
     # Messages queued for one client; for a client that reads slower, the oldest message is
     # dropped and counted. Range: [16, 65536].
     client_queue_messages: 1024
+    # With a path: the clients' counts are written there as JSON when the view closes (rfl hil
+    # --layout multi puts them in its summary); empty: logged only.
+    counts_file: ''

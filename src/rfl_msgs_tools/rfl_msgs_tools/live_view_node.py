@@ -17,7 +17,9 @@ whatever they do.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from rclpy.node import Node
@@ -88,6 +90,11 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "Messages queued for one client; for a client that reads slower, the oldest message is "
         "dropped and counted",
         minimum=16, maximum=65536,
+    ),
+    ParameterSpec(
+        "counts_file", "",
+        "With a path: the clients' counts are written there as JSON when the view closes "
+        "(rfl hil --layout multi puts them in its summary); empty: logged only",
     ),
 )
 
@@ -168,7 +175,13 @@ class LiveViewNode(Node):
         """Abort the clients and stop the Foxglove server (idempotent; about 2 s at most)."""
         if self.server.is_open:
             self.server.close()
-            self.get_logger().info(f"live view closed: {self.client_counts()}")
+            counts = self.client_counts()
+            self.get_logger().info(f"live view closed: {counts}")
+            path = str(self.get_parameter("counts_file").value)
+            if path:
+                tmp = Path(f"{path}.tmp")
+                tmp.write_text(json.dumps(counts) + "\n")
+                tmp.replace(path)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -67,8 +67,10 @@ CHILD_PUBLISHERS = 1
 START_SUBSCRIBERS = 1
 
 
-def _child_parameters(plan: HilPlan) -> dict[str, Any]:
-    """The parameter file of the plant and controller processes (keys for any namespace)."""
+def _child_parameters(plan: HilPlan, live_counts: Path | None = None) -> dict[str, Any]:
+    """The parameter file of the plant and controller processes (keys for any namespace); the
+    live view's too, which writes its client counts to ``live_counts`` as it closes.
+    """
     lockstep, files = plan.lockstep, plan.files
     plant = node_settings(PLANT, {
         **settings.plant_settings(plan), "shutdown_when_done": False,
@@ -82,7 +84,8 @@ def _child_parameters(plan: HilPlan) -> dict[str, Any]:
         }, files)
         out[node_key(CONTROLLER)] = {"ros__parameters": controller}
     if plan.request.live_port is not None:
-        live = node_settings(LIVE_VIEW, settings.live_view_settings(plan), files)
+        live = node_settings(LIVE_VIEW, {**settings.live_view_settings(plan),
+                                         "counts_file": str(live_counts or "")}, files)
         out[node_key(LIVE_VIEW)] = {"ros__parameters": live}
     return out
 
@@ -155,12 +158,15 @@ def run_in_processes(
         session.add(recorder, reference, monitor)
 
         ours = Path(tmp) / "params.yaml"
-        ours.write_text(yaml.safe_dump(_child_parameters(plan)))
+        live_counts = Path(tmp) / "live_view_counts.json"
+        ours.write_text(yaml.safe_dump(_child_parameters(plan, live_counts)))
         if external is None:
             procs.append(spawn_node_module("rfl_inverse_controller.controller_node", [ours], ns))
         procs.append(spawn_node_module("rfl_plant_sim.plant_node", [ours], ns))
+        live_proc = None
         if plan.request.live_port is not None:  # rfl hil --live: Foxglove in its own process
-            procs.append(spawn_node_module("rfl_msgs_tools.live_view_node", [ours], ns))
+            live_proc = spawn_node_module("rfl_msgs_tools.live_view_node", [ours], ns)
+            procs.append(live_proc)
         expected = [
             (JOINT_STATES_TOPIC, CHILD_PUBLISHERS, settings.state_subscribers(lockstep)),
             (VOLTAGE_TOPIC, CHILD_PUBLISHERS, settings.COMMAND_SUBSCRIBERS),
@@ -262,7 +268,20 @@ def run_in_processes(
                  "recorder_refused": recorder.foreign_messages}
         faults = final.get("faults") or {}
         interrupted = session.stopped
+        live_view = None
+        if live_proc is not None:  # the run is over: the view closes (2 s at most), says what
+            stop_children([live_proc])  # its clients did
+            live_view = _read_counts(live_counts)
     if faults.get("fault_kind") in ERROR_FAULTS:
         raise HilError(str(faults.get("fault")))
     return summarize_run(plan, t_end - t_start, int(final.get("late_commands", 0)), interrupted,
-                         faults, stats)
+                         faults, stats, live_view)
+
+
+def _read_counts(path: Path) -> dict[str, Any] | None:
+    """The live view's client counts from its process, or None when it wrote none."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
