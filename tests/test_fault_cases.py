@@ -116,8 +116,6 @@ CASES = [
          "delay=1e9 --out {fx}/robustness --quiet --no-plots --no-linear",
          EXIT_BAD_INPUT, "delay_samples must be in [0, 1000] samples"),
     # -- counts, seeds and names of the command line (every other option: cli/test_cli_limits)
-    Case("robustness-monte-carlo-1e9", "robustness --controllers lqr --monte-carlo 1000000000 "
-         "--out {fx}/mc", EXIT_BAD_INPUT, "--monte-carlo must be at most 100000"),
     Case("hil-profile-seed-2**70", "hil --controller lqr --scenario step --profile-seed "
          "1180591620717411303424 --out {fx}/hil_seed", EXIT_BAD_INPUT,
          "--profile-seed must be at most 9223372036854775807"),

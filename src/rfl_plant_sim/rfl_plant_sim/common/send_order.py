@@ -11,7 +11,10 @@ a command sent before the plant published its current sample answers an earlier 
 
 The rule needs the controller's clock and the plant's to agree to better than one round trip:
 the same host (``rfl hil`` keeps discovery on it, docs/security.md), or clocks kept in step by
-PTP. A message without a source timestamp (an RMW that gives none) is taken as an answer.
+PTP. A step of the system clock backwards while a sample's command is in flight (a round trip,
+well under a millisecond on one host) makes that command look early: it is refused, and the
+lock-step watchdog ends the run with a fault, never a silent wrong run. A message without a
+source timestamp (an RMW that gives none) is taken as an answer.
 """
 
 from __future__ import annotations
