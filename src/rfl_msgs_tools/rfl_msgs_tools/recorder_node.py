@@ -198,6 +198,15 @@ def _message_class(msgtype: str) -> type:
     return getattr(module, name)  # type: ignore[no-any-return]
 
 
+def _event_qos(topic: str) -> Any:
+    """The QoS ROS 2 publishes graph event topic ``topic`` with: rclpy's parameter events
+    profile, and rcl's default (reliable, volatile, keep last 10) for a transition event.
+    """
+    from rclpy.qos import QoSProfile, qos_profile_parameter_events
+
+    return qos_profile_parameter_events if topic in ROOT_TOPICS else QoSProfile(depth=10)
+
+
 class RecorderNode(Node):
     """Records ``topics`` (default: every RFL topic) into ``output``."""
 
@@ -280,7 +289,13 @@ class RecorderNode(Node):
         return list(self.get_publishers_info_by_topic(relative(topic)))
 
     def _note_offers(self, topic: str) -> None:
-        """Record the QoS the publishers of ``topic`` offer, before its first message."""
+        """Record the QoS the publishers of ``topic`` offer, before its first message. A graph
+        event topic gets the one QoS ROS 2 publishes it with (every node of the domain publishes
+        ``/parameter_events``: their number is not the run's).
+        """
+        if topic in GRAPH_EVENT_TOPICS:
+            self.writer.set_offered_qos(topic, [profile_from_endpoint(_event_qos(topic))])
+            return
         self.writer.set_offered_qos(
             topic, [profile_from_endpoint(info.qos_profile) for info in self._offers(topic)])
 
@@ -332,16 +347,12 @@ class RecorderNode(Node):
 
     def _subscribe_events(self, topic: str) -> object:
         """Subscribe to graph event topic ``topic`` with the QoS ROS 2 publishes it with."""
-        from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
-
         message_class = _message_class(GRAPH_EVENT_TOPICS[topic])
-        qos = qos_profile_parameter_events if topic in ROOT_TOPICS else QoSProfile(
-            depth=QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         name = topic if topic in ROOT_TOPICS else relative(topic)
         return self.create_subscription(
             message_class, name,
             lambda data, topic=topic, cls=message_class: self._on_event(topic, cls, data),
-            qos, raw=True)
+            _event_qos(topic), raw=True)
 
     def _on_event(self, topic: str, message_class: type, data: bytes) -> None:
         """Write and keep a graph event that announces a change (else drop it)."""
