@@ -77,6 +77,7 @@ def test_transitions_of_a_managed_plant(context) -> None:
         assert plant.trigger_cleanup() == SUCCESS and state(plant) == "unconfigured"
         assert plant.trigger_configure() == SUCCESS
         assert plant.sim.k == 0 and not plant.started and not plant.finished
+        assert plant.changes == [] and plant.stopped_by is None  # a new run
         assert plant.supervisor.safe_voltage_v == -0.5  # the parameter stayed set
         assert plant.trigger_shutdown() == SUCCESS and state(plant) == "finalized"
         assert plant.done and not plant.configured

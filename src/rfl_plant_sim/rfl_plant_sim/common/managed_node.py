@@ -101,7 +101,8 @@ class ManagedNode(LifecycleNode):
         True after ``shutdown``: the node main ends the process.
     changes
         One line per parameter change accepted and per transition made while the run was
-        active (``parameter safe_voltage_v = 0.0``, ``deactivate``), in order.
+        active (``parameter safe_voltage_v = 0.0``, ``deactivate``), in order; emptied by
+        ``configure`` (a new run).
     stopped_by
         The transition that ended the node's run (``deactivate``, ``shutdown``), else None.
     """
@@ -254,6 +255,7 @@ class ManagedNode(LifecycleNode):
             return self._failed("configure", exc)
         self.start_error = None
         self.configured = True
+        self.changes, self.stopped_by = [], None  # a new run: nothing changed it yet
         self._log_transition("configured (inactive)")
         return SUCCESS
 
