@@ -63,3 +63,16 @@ def test_a_failing_rfl_hil_is_one_line_naming_the_run() -> None:
                                        r"rfl: error: .*no_such_controller") as info:
         run_hil_task(task)
     assert "\n" not in str(info.value)
+
+
+def test_a_campaign_stops_at_a_run_stopped_from_outside(tmp_path: Path, monkeypatch) -> None:
+    from rfl_msgs_tools.campaign import campaign
+    from rfl_msgs_tools.hil.summary import HilSummary
+
+    stopped = HilSummary(**{k: v for k, v in SUMMARY.items() if k != "real_time_factor"},
+                         stopped_by="/rfl_plant: active -> deactivating (deactivate)")
+    monkeypatch.setattr(campaign, "run_hil", lambda _request: stopped)
+    runs = campaign._runs_in_process(tmp_path, [("lqr", "step"), ("lqr", "ramp")], {})
+    with pytest.raises(HilError, match=r"campaign stopped in lqr/step: the run was stopped from "
+                                       r"outside \(/rfl_plant: active -> deactivating"):
+        next(runs)

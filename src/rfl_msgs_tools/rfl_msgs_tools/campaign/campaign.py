@@ -211,6 +211,9 @@ def _runs_in_process(
     ------
     KeyboardInterrupt
         SIGINT or SIGTERM ended a run (its bag is closed): the campaign stops there.
+    HilError
+        A run was stopped from outside (a lifecycle transition of its plant or controller):
+        cut short, it is no result to compare; the campaign stops there.
     """
     for controller, scenario in pairs:
         bag = _fresh_run_dir(out, controller, scenario)
@@ -218,6 +221,9 @@ def _runs_in_process(
         if summary.interrupted:
             raise KeyboardInterrupt(f"campaign stopped in {controller}/{scenario}; its bag "
                                     f"{bag} is closed")
+        if summary.stopped_by:  # cut short: not a result to compare (docs/security.md)
+            raise HilError(f"campaign stopped in {controller}/{scenario}: the run was stopped "
+                           f"from outside ({summary.stopped_by}); its bag {bag} is closed")
         yield summary
 
 

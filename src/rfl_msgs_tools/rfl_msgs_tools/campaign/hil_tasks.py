@@ -25,6 +25,7 @@ from rfl_msgs_tools.hil.errors import HilError
 from rfl_msgs_tools.hil.options import MODE_LOCKSTEP
 from rfl_msgs_tools.hil.scratch import scratch_dir
 from rfl_msgs_tools.hil.summary import HilSummary
+from rfl_plant_sim.common.exit_codes import EXIT_STOPPED_FROM_OUTSIDE
 
 __all__ = [
     "TIMEOUT_BASE_S",
@@ -147,6 +148,10 @@ def run_hil_task(task: HilTask) -> HilTaskResult:
         except subprocess.TimeoutExpired as exc:
             raise HilError(f"rfl hil {task.name} did not end within {task.timeout_s:g} s "
                            f"(ROS_DOMAIN_ID {task.ros_env.get('ROS_DOMAIN_ID')})") from exc
+        if proc.returncode == EXIT_STOPPED_FROM_OUTSIDE and summary_json.exists():
+            stopped_by = json.loads(summary_json.read_text()).get("stopped_by")
+            raise HilError(f"rfl hil {task.name} was stopped from outside ({stopped_by}): cut "
+                           "short, no result to compare")
         if proc.returncode != 0:
             lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
             raise HilError(f"rfl hil {task.name} exited with {proc.returncode}: "
