@@ -13,7 +13,9 @@ docs/security.md). SIGINT and
 SIGTERM end the run early, also while it starts (:mod:`rfl_msgs_tools.hil.stop_latch`); the
 bag is closed either way. A lock-step run whose controller went silent raises
 :class:`~rfl_msgs_tools.hil.errors.HilError` with the plant's watchdog message; a run the
-plant's alpha limit stopped returns a summary with ``fault`` set.
+plant's alpha limit stopped returns a summary with ``fault`` set; one stopped from outside (a
+lifecycle transition of the plant or the controller) returns a summary with ``stopped_by`` set
+(:mod:`rfl_msgs_tools.hil.outside`).
 """
 
 from __future__ import annotations
