@@ -54,11 +54,18 @@ def test_rfl_bag_play_flags_map_to_the_player_parameters() -> None:
     assert defaults["wait_for_acked_s"] == cli_bag.DEFAULT_WAIT_FOR_ACKED_MS / 1000
 
 
-@pytest.mark.parametrize("argv", [["-r", "0"], ["--start-offset", "-1"], ["--clock", "0"]])
-def test_rfl_bag_play_refuses_what_ros2_bag_play_refuses(argv, capsys) -> None:
-    with pytest.raises(SystemExit) as exit_:
-        build_parser().parse_args(["bag", "play", "b", *argv])
-    assert exit_.value.code == 2 and "must be" in capsys.readouterr().err
+@pytest.mark.parametrize("argv, needle", [
+    (["-r", "0"], "--rate must be above 0"),
+    (["--start-offset", "-1"], "--start-offset must be at least 0 s"),
+    (["--clock", "0"], "--clock must be above 0 Hz"),
+])
+def test_rfl_bag_play_refuses_what_ros2_bag_play_refuses(argv, needle, capsys) -> None:
+    """Checked with every option's stated limit before any work (no bag is opened)."""
+    from rfl_msgs_tools.cli.main import main
+
+    assert main(["bag", "play", "does-not-exist", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"rfl: error: {needle} (docs/conventions.md, Limits)"), err
 
 
 def test_the_player_offers_the_recorded_qos() -> None:
