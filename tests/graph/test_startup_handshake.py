@@ -62,12 +62,15 @@ def test_recorder_waits_for_the_commands_publisher(context, tmp_path, lockstep) 
 def test_recorder_without_the_option_subscribes_at_once(context, tmp_path) -> None:
     from rclpy.parameter import Parameter
 
+    from rfl_msgs_tools.bag.format import GRAPH_EVENT_TOPICS
     from rfl_msgs_tools.recorder_node import LOOP_TOPICS, RecorderNode
 
     recorder = RecorderNode(context=context,
                             parameter_overrides=[Parameter("output", value=str(tmp_path / "b"))])
-    try:  # the loop topics at once; /diagnostics once a node publishes it
-        assert set(recorder._subs) == set(recorder.writer.topics) & set(LOOP_TOPICS)
+    try:  # the loop and graph event topics at once; /diagnostics once a node publishes it
+        at_once = set(LOOP_TOPICS) | set(GRAPH_EVENT_TOPICS)
+        assert set(recorder._subs) == set(recorder.writer.topics) & at_once
+        assert set(GRAPH_EVENT_TOPICS) <= set(recorder._subs)
     finally:
         recorder.close()
         recorder.destroy_node()
