@@ -1,6 +1,13 @@
 # RFL-HIL: `make demo` runs the main job, `make test` the tests. Both set up .venv when needed.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
-VENV := .venv
+# The ROS 2 distribution (docs/distributions.md): kilted in .venv, the default; jazzy in
+# .venv-jazzy, from requirements-ros-$(ROS_DISTRO).txt and the shared requirements.txt.
+ROS_DISTRO ?= kilted
+DISTROS := $(patsubst requirements-ros-%.txt,%,$(wildcard requirements-ros-*.txt))
+$(if $(filter $(ROS_DISTRO),$(DISTROS)),,$(error ROS_DISTRO=$(ROS_DISTRO) is not supported: choose one of $(DISTROS)))
+# rclpy's release names the distribution in the bags (ROS_DISTRO is for make alone)
+unexport ROS_DISTRO
+VENV := $(if $(filter kilted,$(ROS_DISTRO)),.venv,.venv-$(ROS_DISTRO))
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.rfl-installed
 PACKAGES := src/rfl_plant_sim src/rfl_reference src/rfl_inverse_controller src/rfl_msgs_tools
@@ -9,10 +16,10 @@ PACKAGES := src/rfl_plant_sim src/rfl_reference src/rfl_inverse_controller src/r
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt $(addsuffix /setup.py,$(PACKAGES)) $(addsuffix /package.xml,$(PACKAGES))
+$(STAMP): requirements.txt requirements-ros-$(ROS_DISTRO).txt $(addsuffix /setup.py,$(PACKAGES)) $(addsuffix /package.xml,$(PACKAGES))
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -r requirements.txt
+	$(BIN)/python -m pip install --quiet -r requirements-ros-$(ROS_DISTRO).txt -r requirements.txt
 	$(BIN)/python -m pip install --quiet --no-deps $(addprefix -e ,$(PACKAGES))
 	touch $(STAMP)
 
