@@ -15,6 +15,8 @@ import os
 from collections.abc import Mapping
 from pathlib import Path
 
+from rfl_plant_sim.common.rclpy_compat import UNKNOWN, rclpy_distro
+
 __all__ = [
     "PROJECT_PACKAGE",
     "UNKNOWN",
@@ -25,13 +27,8 @@ __all__ = [
     "run_provenance",
 ]
 
-#: The value rosbag2's ``ros2 bag info`` shows for a bag without a distribution.
-UNKNOWN = "unknown"
 #: The package whose version is the project's (all four share it).
 PROJECT_PACKAGE = "rfl_msgs_tools"
-#: rclpy's major version -> the ROS 2 distribution that releases it, for a process without
-#: ``ROS_DISTRO`` (the pip wheels set none): rclpy 3.x Humble, 7.x Jazzy, 9.x Kilted.
-RCLPY_DISTROS = {3: "humble", 7: "jazzy", 9: "kilted"}
 #: Read files in blocks of this size when hashing them, bytes.
 HASH_BLOCK = 1 << 20
 
@@ -40,17 +37,13 @@ def ros_distro(environ: Mapping[str, str] | None = None) -> str:
     """The ROS 2 distribution the recording process runs.
 
     ``ROS_DISTRO`` when set (every sourced ROS 2 install sets it), else the distribution of the
-    installed rclpy release (:data:`RCLPY_DISTROS`: pip wheels set no ``ROS_DISTRO``), else
-    ``unknown``.
+    installed rclpy release (:func:`~rfl_plant_sim.common.rclpy_compat.rclpy_distro`: pip
+    wheels set no ``ROS_DISTRO``), else ``unknown``.
     """
     env = os.environ if environ is None else environ
     if env.get("ROS_DISTRO"):
         return str(env["ROS_DISTRO"])
-    try:
-        major = int(importlib.metadata.version("rclpy").split(".")[0])
-    except (importlib.metadata.PackageNotFoundError, ValueError):
-        return UNKNOWN
-    return RCLPY_DISTROS.get(major, UNKNOWN)
+    return rclpy_distro()
 
 
 def project_version() -> str:
