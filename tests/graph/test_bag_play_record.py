@@ -6,6 +6,7 @@ Each test runs on its own random ROS_DOMAIN_ID (conftest.py) and ends every proc
 
 from __future__ import annotations
 
+import importlib.metadata
 import signal
 import sys
 import threading
@@ -28,6 +29,8 @@ from rfl_plant_sim.common.exit_codes import EXIT_INTERRUPTED
 pytestmark = pytest.mark.graph
 
 STORE = get_typestore(Stores.ROS2_KILTED)
+#: The distribution of this venv's rclpy wheels (they set no ROS_DISTRO): 7.x Jazzy, 9.x Kilted.
+RCLPY_DISTRO = {"7": "jazzy", "9": "kilted"}[importlib.metadata.version("rclpy").split(".")[0]]
 T0_NS = 1_797_000_000 * 10**9
 #: The bag's own /clock values: far from its log times, so a replayed one is recognised.
 BAG_CLOCK_S = 777
@@ -298,7 +301,7 @@ def test_hil_bags_describe_themselves(tmp_path) -> None:
     sidecar = resolve_controller("lqr")
     for bag, mode in ((realtime, "realtime"), (lockstep, "lockstep")):
         info = bag_info(bag)
-        assert info.ros_distro == "kilted" and info.damage is None
+        assert info.ros_distro == RCLPY_DISTRO and info.damage is None
         custom = info.custom_data
         assert (custom["controller"], custom["scenario"], custom["mode"]) == ("lqr", "step", mode)
         assert custom["controller_sidecar_sha256"] == file_sha256(sidecar)

@@ -4,6 +4,7 @@ in metadata.yaml and in the MCAP file, read back by rosbags and by mcap.
 
 from __future__ import annotations
 
+import importlib.metadata
 from types import SimpleNamespace
 
 import numpy as np
@@ -25,6 +26,8 @@ from rfl_msgs_tools.bag.qos import (
 )
 
 STORE = get_typestore(Stores.ROS2_KILTED)
+#: The distribution of this venv's rclpy wheels (they set no ROS_DISTRO): 7.x Jazzy, 9.x Kilted.
+RCLPY_DISTRO = {"7": "jazzy", "9": "kilted"}[importlib.metadata.version("rclpy").split(".")[0]]
 Float64 = STORE.types["std_msgs/msg/Float64"]
 DiagnosticArray = STORE.types["diagnostic_msgs/msg/DiagnosticArray"]
 DiagnosticStatus = STORE.types["diagnostic_msgs/msg/DiagnosticStatus"]
@@ -90,7 +93,7 @@ def test_metadata_yaml_is_rosbag2_version_9(tmp_path) -> None:
         assert len(conns["/diagnostics"].ext.offered_qos_profiles) == 2
         assert conns["/rfl/voltage"].ext.offered_qos_profiles[0].reliability.name == "RELIABLE"
         assert sum(1 for _ in reader.messages([conns["/diagnostics"]])) == 2
-        assert reader.readers[0].ros_distro == "kilted"
+        assert reader.readers[0].ros_distro == RCLPY_DISTRO
         assert reader.readers[0].storage.metadata.custom == custom
 
 
@@ -135,7 +138,7 @@ def test_bag_info_shows_qos_provenance_and_integrity(tmp_path) -> None:
 
 def test_ros_distro_fallbacks() -> None:
     assert ros_distro({"ROS_DISTRO": "jazzy"}) == "jazzy"
-    assert ros_distro({}) == "kilted"  # the pip wheels: rclpy 9.x is Kilted's
+    assert ros_distro({}) == RCLPY_DISTRO  # the pip wheels set no ROS_DISTRO
 
 
 def test_provenance_hashes_the_files(tmp_path) -> None:
