@@ -21,7 +21,14 @@ import pytest
 from rfl_msgs_tools.hil.children import stop_child
 from rfl_plant_sim.common.exit_codes import EXIT_FAULT
 from rfl_plant_sim.common.node_main import TEARDOWN_DEADLINE_S
+from rfl_plant_sim.common.rclpy_compat import has, rclpy_distro
 
+#: Marks a test that needs the nodes to tell a second publisher's messages apart by the GID
+#: in rclpy's message info, which rclpy 7.1 (Jazzy) does not give (docs/distributions.md).
+needs_publisher_gid = pytest.mark.skipif(
+    not has("message_info_publisher_gid"),
+    reason=f"rclpy of {rclpy_distro()} puts no publisher GID in the message info: the nodes "
+           "cannot refuse a second publisher's messages (docs/distributions.md)")
 #: Where the venv (or colcon) put the node executables.
 BIN = Path(sys.executable).parent
 #: Default wait for a log line (a cold process on a loaded 2-core machine), s.

@@ -13,6 +13,8 @@ import time
 import pytest
 from node_processes import START_TIMEOUT_S, STOP_TIMEOUT_S, Proc, node
 
+from rfl_plant_sim.common.rclpy_compat import has
+
 pytestmark = pytest.mark.graph
 #: How long the test waits for one service answer (a loaded 2-core machine), s.
 CALL_TIMEOUT_S = 20.0
@@ -194,9 +196,11 @@ def test_a_plant_configured_again_is_followed_by_the_running_controller() -> Non
             efforts = user.efforts[start:]
             # the step (20 deg from t = 1 s) commanded by the LQR, not a plant at rest
             assert len(efforts) > 500 and max(abs(v) for v in efforts) > 1.0, (run, efforts[-5:])
-        line = controller.wait_for("came back with a new gid", STOP_TIMEOUT_S)
-        assert "/rfl/joint_states: its publisher /rfl_plant" in line and "following it" in line
-        reference.wait_for("/rfl/joint_states: its publisher /rfl_plant came back", STOP_TIMEOUT_S)
+        if has("message_info_publisher_gid"):  # without GIDs (Jazzy) there is none to follow
+            line = controller.wait_for("came back with a new gid", STOP_TIMEOUT_S)
+            assert "/rfl/joint_states: its publisher /rfl_plant" in line and "following it" in line
+            reference.wait_for("/rfl/joint_states: its publisher /rfl_plant came back",
+                               STOP_TIMEOUT_S)
     finally:
         user.close()
         for proc in (controller, reference, plant):

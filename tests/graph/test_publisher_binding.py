@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 import pytest
-from node_processes import finish_rfl, start_rfl
+from node_processes import finish_rfl, needs_publisher_gid, start_rfl
 
 from rfl_msgs_tools.bag import bag_info, read_run
 from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT
@@ -131,6 +131,7 @@ def _refused_mid_run(last: str, topic: str) -> bool:
             and ("(node " not in last or "(node /rfl_intruder)" in last))
 
 
+@needs_publisher_gid
 @pytest.mark.parametrize("layout", ["single", "multi"])
 @pytest.mark.parametrize("topic", ["/rfl/voltage", "/rfl/reference"])
 def test_a_second_publisher_stops_a_lockstep_run(tmp_path, localhost, topic, layout):
@@ -150,6 +151,7 @@ def test_a_second_publisher_stops_a_lockstep_run(tmp_path, localhost, topic, lay
     assert not np.any(np.isclose(run.command_v, INTRUDER_V))  # none of its commands recorded
 
 
+@needs_publisher_gid
 @pytest.mark.parametrize("layout", ["single", "multi"])
 def test_a_run_does_not_start_beside_a_second_commanding_node(tmp_path, localhost, layout):
     bag = tmp_path / "bag"
@@ -165,6 +167,7 @@ def test_a_run_does_not_start_beside_a_second_commanding_node(tmp_path, localhos
         assert intruder.sent == 0  # the run never started
 
 
+@needs_publisher_gid
 def test_a_second_controller_is_refused_in_real_time(tmp_path, localhost):
     bag = tmp_path / "bag"
     summary = tmp_path / "summary.json"

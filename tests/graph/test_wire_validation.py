@@ -19,7 +19,7 @@ import threading
 import time
 
 import pytest
-from node_processes import START_TIMEOUT_S, STOP_TIMEOUT_S, Proc, node
+from node_processes import START_TIMEOUT_S, STOP_TIMEOUT_S, Proc, needs_publisher_gid, node
 
 pytestmark = pytest.mark.graph
 
@@ -145,6 +145,7 @@ def _clean_exit(proc: Proc, code: int | None) -> bool:
     return code == 0 or proc.ended_by_teardown_deadline()
 
 
+@needs_publisher_gid
 def test_spoofed_messages_into_a_realtime_graph() -> None:
     """A joint state stamped 1e6 s ahead of the plant's clock, one stamped 0 (the plant stamps
     ROS time), one with a single joint, a reference without a position and one 1e6 s ahead: the
@@ -216,6 +217,7 @@ def test_spoofed_messages_into_a_realtime_graph() -> None:
     assert "Traceback" not in "".join(reference.lines + controller.lines + plant.lines)
 
 
+@needs_publisher_gid
 def test_spoofed_stamps_into_a_lockstep_graph() -> None:
     """A joint state and a /clock stamped 1e6 s in the middle of a lock-step run: the run
     completes every sample (the controller's queue does not wait for sample 5e8, the reference
