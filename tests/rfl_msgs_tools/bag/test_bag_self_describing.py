@@ -93,7 +93,7 @@ def test_metadata_yaml_is_rosbag2_version_9(tmp_path) -> None:
         assert len(conns["/diagnostics"].ext.offered_qos_profiles) == 2
         assert conns["/rfl/voltage"].ext.offered_qos_profiles[0].reliability.name == "RELIABLE"
         assert sum(1 for _ in reader.messages([conns["/diagnostics"]])) == 2
-        assert reader.readers[0].ros_distro == RCLPY_DISTRO
+        assert reader.readers[0].ros_distro == "kilted"  # as _bag writes it
         assert reader.readers[0].storage.metadata.custom == custom
 
 
