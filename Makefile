@@ -1,7 +1,8 @@
 # RFL-HIL: `make demo` runs the main job, `make test` the tests. Both set up .venv when needed.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 # The ROS 2 distribution (docs/distributions.md): kilted in .venv, the default; jazzy in
-# .venv-jazzy, from requirements-ros-$(ROS_DISTRO).txt and the shared requirements.txt.
+# .venv-jazzy, from requirements-ros-$(ROS_DISTRO).txt and the shared requirements-common.txt
+# (requirements.txt is kilted's two together, for pip and other tools).
 ROS_DISTRO ?= kilted
 DISTROS := $(patsubst requirements-ros-%.txt,%,$(wildcard requirements-ros-*.txt))
 $(if $(filter $(ROS_DISTRO),$(DISTROS)),,$(error ROS_DISTRO=$(ROS_DISTRO) is not supported: choose one of $(DISTROS)))
@@ -18,10 +19,10 @@ TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 2)
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt requirements-ros-$(ROS_DISTRO).txt $(addsuffix /setup.py,$(PACKAGES)) $(addsuffix /package.xml,$(PACKAGES))
+$(STAMP): requirements-common.txt requirements-ros-$(ROS_DISTRO).txt $(addsuffix /setup.py,$(PACKAGES)) $(addsuffix /package.xml,$(PACKAGES))
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -r requirements-ros-$(ROS_DISTRO).txt -r requirements.txt
+	$(BIN)/python -m pip install --quiet -r requirements-ros-$(ROS_DISTRO).txt -r requirements-common.txt
 	$(BIN)/python -m pip install --quiet --no-deps $(addprefix -e ,$(PACKAGES))
 	touch $(STAMP)
 
