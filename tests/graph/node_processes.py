@@ -65,8 +65,10 @@ class Proc:
             env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
         )
         self.stdout = ""
-        threading.Thread(target=self._read, daemon=True).start()
-        threading.Thread(target=self._read_stdout, daemon=True).start()
+        self._readers = [threading.Thread(target=self._read, daemon=True),
+                         threading.Thread(target=self._read_stdout, daemon=True)]
+        for reader in self._readers:
+            reader.start()
 
     def _read(self) -> None:
         assert self.p.stderr is not None
@@ -121,8 +123,13 @@ class Proc:
         return True
 
     def stop(self, sig: int = signal.SIGINT) -> int:
-        """Send ``sig`` (if still running), kill after :data:`STOP_TIMEOUT_S`; the exit code."""
-        return stop_child(self.p, STOP_TIMEOUT_S, sig)
+        """Send ``sig`` (if still running), kill after :data:`STOP_TIMEOUT_S`; the exit code,
+        once all the process wrote is read (:attr:`stdout` whole, :attr:`lines` complete).
+        """
+        code = stop_child(self.p, STOP_TIMEOUT_S, sig)
+        for reader in self._readers:
+            reader.join(STOP_TIMEOUT_S)
+        return code
 
 
 #: ``python -m rfl_msgs_tools.cli``: the ``rfl`` command of this interpreter.

@@ -253,7 +253,9 @@ def test_lockstep_refuses_and_counts_commands_beyond_one_per_sample(tmp_path) ->
     # the reference node runs one sample ahead of the plant's clock (preview 0 + 1)
     assert counts["/rfl/reference"] in (500, 501)
     assert summary["excess_commands"] > 0
-    assert counts["/rfl/voltage"] == 500 + summary["excess_commands"]  # the wire, all of it
+    # the wire, all of it: what the plant took and refused, and perhaps the last sample's two
+    # extra commands, which come after the run's end
+    assert 0 <= counts["/rfl/voltage"] - (500 + summary["excess_commands"]) <= 2, counts
     assert "commands beyond one per sample" in done.stdout
     run = read_run(bag)
     policy = load_policy("lqr")

@@ -49,7 +49,7 @@ def test_samples_are_reproducible_inside_the_profile_and_replayable() -> None:
 
 def test_batched_metrics_equal_the_serial_runs() -> None:
     plants = sample_plants(UNCERTAIN, 4, seed=1)
-    result = run_monte_carlo("P50", plants, ["step"], MODEL, chunk=3)
+    result = run_monte_carlo("P50", plants, ["step"], MODEL, chunk=3, workers=1)
     policy = load_policy("P50")
     scenario = load_scenario("step")
     assert len(result.metrics["step"]) == len(plants)
@@ -69,7 +69,7 @@ def test_batched_metrics_equal_the_serial_runs() -> None:
 
 def test_summary_counts_what_the_runs_say() -> None:
     plants = sample_plants(UNCERTAIN, 3, seed=0, corners=False)
-    result = run_monte_carlo("lqr", plants, ["step"], MODEL)
+    result = run_monte_carlo("lqr", plants, ["step"], MODEL, workers=1)
     summary = summarise(result)
     rows = summary["scenarios"]["step"]["per_plant"]
     runs = result.metrics["step"]
@@ -96,7 +96,7 @@ def test_bad_counts_are_refused() -> None:
 
 def test_chunks_on_a_local_cluster_equal_the_run_here() -> None:
     plants = sample_plants(UNCERTAIN, 4, seed=2, corners=False)
-    here = run_monte_carlo("lqr", plants, ["step"], MODEL, chunk=2)
+    here = run_monte_carlo("lqr", plants, ["step"], MODEL, chunk=2, workers=1)
     cluster = run_monte_carlo("lqr", plants, ["step"], MODEL, chunk=2, workers=2)
     assert cluster.metrics == here.metrics
 
@@ -111,8 +111,8 @@ def test_results_keep_the_plant_order_whatever_the_chunks() -> None:
     """Tasks run longest first; the metrics still come back per scenario in plant order."""
     plants = sample_plants(UNCERTAIN, 3, seed=4, corners=False)
     scenarios = ["step", "variable_periodic_step"]
-    whole = run_monte_carlo("lqr", plants, scenarios, MODEL, chunk=3)
-    split = run_monte_carlo("lqr", plants, scenarios, MODEL, chunk=2)
+    whole = run_monte_carlo("lqr", plants, scenarios, MODEL, chunk=3, workers=1)
+    split = run_monte_carlo("lqr", plants, scenarios, MODEL, chunk=2, workers=1)
     for name in scenarios:
         assert [m["iae"] for m in split.metrics[name]] == \
             pytest.approx([m["iae"] for m in whole.metrics[name]], abs=1e-9)

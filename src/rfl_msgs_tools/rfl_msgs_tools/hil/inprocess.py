@@ -224,7 +224,8 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
         stopped = any(c.stops_run for c in changes)
         if plant.fault_kind in ERROR_FAULTS and not stopped:
             raise HilFault(plant.fault)  # the bag is closed on the way out, readable up to it
-        want_volts = plant.commands_received if lockstep else 0
+        # lock-step: every command the plant took or refused is in the bag before it closes
+        want_volts = plant.commands_received + plant.excess_commands if lockstep else 0
         session.spin_while(
             lambda: recorder.counts.get(JOINT_STATES_TOPIC, 0) < _published(plant)
             or recorder.counts.get(VOLTAGE_TOPIC, 0) < want_volts,
