@@ -33,6 +33,7 @@ __all__ = [
     "open_loop_record",
     "pseudo_random_square_voltage",
     "random_step_voltage",
+    "spec_open_loop_record",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -105,9 +106,17 @@ def open_loop_record(
     noise_seed: int | None = None, integrator: str | None = None,
 ) -> RunRecord:
     """Drive the plant with ``voltage_v`` (V per sample); record what the plant node publishes."""
-    plant = PlantSimulator.from_spec(PlantSpec(
+    return spec_open_loop_record(PlantSpec(
         model, noise_seed=noise_seed, integrator=integrator,
-        theta_noise_std_deg=noise_std_deg, alpha_noise_std_deg=noise_std_deg))
+        theta_noise_std_deg=noise_std_deg, alpha_noise_std_deg=noise_std_deg), voltage_v)
+
+
+def spec_open_loop_record(spec: PlantSpec, voltage_v: FloatArray) -> RunRecord:
+    """:func:`open_loop_record` of any plant, e.g. a profile's (``profile.plant_spec(model)``),
+    with its sensors and actuator.
+    """
+    model = spec.model
+    plant = PlantSimulator.from_spec(spec)
     u = np.asarray(voltage_v, dtype=np.float64)
     n = u.size
     cols = np.empty((5, n))

@@ -81,6 +81,8 @@ def add_parser(sub: Any) -> None:
     limited(p, "--profile-confidence", type=float, default=None,
             help="the profile's plants lie in this confidence region (default 0.99)",
             low=0.0, high=1.0, low_open=True, high_open=True)
+    p.add_argument("--no-effects", action="store_true",
+                   help="skip the sensor and actuator estimates (docs/identification.md)")
     p.set_defaults(func=_cmd_identify)
 
     p = sub.add_parser("excite", help="open-loop excitation bag of the plant (identification data)")
@@ -88,10 +90,15 @@ def add_parser(sub: Any) -> None:
                    help="pseudo-random square voltage (paper 2.3) or the 2 s random steps (2.4)")
     p.add_argument("--seconds", type=float, default=EXCITE_SECONDS,
                    help="length, s (limit > 0 to 4000 s at 2 ms: 2000000 samples)")
-    limited(p, "--noise-deg", type=float, default=EXCITE_NOISE_DEG,
-            help="measurement noise sigma, deg", low=0.0, high=MAX_NOISE_DEG, unit="deg")
-    limited(p, "--seed", type=int, default=0, help="seed", **_SEED)
+    limited(p, "--noise-deg", type=float, default=None,
+            help=f"measurement noise sigma, deg (default {EXCITE_NOISE_DEG:g}; not with "
+            "--profile)", low=0.0, high=MAX_NOISE_DEG, unit="deg")
+    limited(p, "--seed", type=int, default=0,
+            help="seed (of the signal, the noise, and the plant drawn from --profile)", **_SEED)
     p.add_argument("--model", default=None)
+    p.add_argument("--profile", default=None, metavar="NAME|PATH",
+                   help="plant profile whose sensors and actuator the plant has "
+                   "(docs/profiles.md; default: the model with --noise-deg only)")
     p.add_argument("--compression", choices=("none", "zstd"), default="zstd")
     p.add_argument("--arrays", default=None, help="also save the signals and regressor (.npz)")
     p.add_argument("--out", required=True)
@@ -286,7 +293,13 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     result = identify(u, y, dt, discretization=args.discretization,
                       progress=lambda line: print(line, flush=True),
                       **_given(orders=orders, split=args.split, confidence=args.confidence))
+    effects = None
+    if not args.no_effects:
+        from rfl_msgs_tools.analysis.identification.effects import record_effects
+
+        effects = record_effects(result, record, **_given(confidence=args.confidence))
     data = result.to_dict()
+    data["effects"] = effects.to_dict() if effects is not None else None
     data["bag"] = str(args.bag)
     data["seconds"] = round(time.perf_counter() - start, 2)
     if args.json:
@@ -302,9 +315,13 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     print(f"selected order {result.selected_order}: {result.selection_reason}")
     for line in uncertainty_lines(result):
         print(line)
+    for line in effects.lines() if effects is not None else []:
+        print(line)
     if args.profile_out:
+        sensors, actuator = (effects.profile_sections() if effects is not None
+                             else (None, None))
         profile = identified_profile(result, profile_conf, name=Path(args.profile_out).stem,
-                                     source=str(args.bag))
+                                     source=str(args.bag), sensors=sensors, actuator=actuator)
         save_profile(profile, args.profile_out,
                      comment=f"plant profile identified from {args.bag} (order {chosen.n}) by "
                              "rfl identify; docs/profiles.md, Model parameters")
@@ -325,12 +342,25 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     check_output_path(args.out, "--out")
     if args.arrays:
         check_output_path(npz_path(args.arrays), "--arrays")
+    if args.profile is not None and args.noise_deg is not None:
+        raise RflError("--noise-deg: the noise of a --profile plant is its sensors' "
+                       "(leave --noise-deg out)")
     model = load_model_file(args.model or paper_model_path())
     if args.signal == "prbs":
         u = pseudo_random_square_voltage(args.seconds, model.dt, seed=args.seed)
     else:
         u = random_step_voltage(args.seconds, model.dt, seed=args.seed)
-    record = open_loop_record(model, u, noise_std_deg=args.noise_deg, noise_seed=args.seed)
+    if args.profile is not None:
+        from rfl_inverse_controller.training.data import spec_open_loop_record
+        from rfl_plant_sim.plant.profile import load_profile
+
+        concrete, spec = load_profile(args.profile).realise(model, args.seed)
+        record = spec_open_loop_record(spec, u)
+        plant = concrete.describe()
+    else:
+        noise = EXCITE_NOISE_DEG if args.noise_deg is None else args.noise_deg
+        record = open_loop_record(model, u, noise_std_deg=noise, noise_seed=args.seed)
+        plant = f"noise {noise:g} deg"
     path = record_to_bag(record, args.out, compression=args.compression)
     if args.arrays:
         import numpy as np
@@ -347,8 +377,8 @@ def _cmd_excite(args: argparse.Namespace) -> int:
             "paper_regressor_labels": np.array(PAPER_REGRESSOR.labels),
         }, compressed=True)
         print(f"arrays (signals and the eq. 13 regressor, {X.shape[0]} rows) -> {args.arrays}")
-    print(f"{args.signal}: {record.n_samples} samples ({args.seconds:g} s), noise "
-          f"{args.noise_deg:g} deg, seed {args.seed} -> {path}")
+    print(f"{args.signal}: {record.n_samples} samples ({args.seconds:g} s), {plant}, "
+          f"seed {args.seed} -> {path}")
     return EXIT_OK
 
 

@@ -1,0 +1,113 @@
+"""Sensors and actuator from bags of plants with known effects (the plant profiles make them),
+read back through the bag reader as ``rfl identify`` reads them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rfl_inverse_controller.training.data import (
+    pseudo_random_square_voltage,
+    spec_open_loop_record,
+)
+from rfl_msgs_tools.analysis.identification import identify
+from rfl_msgs_tools.analysis.identification.effects import record_effects
+from rfl_msgs_tools.analysis.identification.sensors import quantisation_step
+from rfl_msgs_tools.bag import read_run, record_to_bag
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant.profile import ActuatorSection, PlantProfile, SensorSection
+
+MODEL = load_model_file(paper_model_path())
+Z = 3.0  # the assertions' width, in reported standard deviations
+
+
+def bag_of(tmp_path, u: np.ndarray, seed: int = 5, **effects) -> object:
+    """A bag of the paper plant with ``effects`` (profile fields), read back."""
+    sensors = {k: v for k, v in effects.items() if k in SensorSection.__dataclass_fields__}
+    actuator = {k: v for k, v in effects.items() if k in ActuatorSection.__dataclass_fields__}
+    profile = PlantProfile(name="known", description="test",
+                           sensors=SensorSection(**sensors), actuator=ActuatorSection(**actuator))
+    _, spec = profile.realise(MODEL, seed)
+    path = record_to_bag(spec_open_loop_record(spec, u), tmp_path / "bag", compression="none")
+    return read_run(path)
+
+
+def effects_of(record, **kwargs):
+    y = np.column_stack([record.theta_deg, record.alpha_deg])[:-1]
+    result = identify(record.applied_v[:-1], y, MODEL.dt, orders=[4], horizon=20)
+    return record_effects(result, record, **kwargs)
+
+
+def test_quantisation_and_noise_recovered(tmp_path) -> None:
+    q_theta, q_alpha, sigma_alpha = 360 / 4096, 20 / 2 ** 16, 0.01
+    u = pseudo_random_square_voltage(10.0, MODEL.dt, seed=1)
+    record = bag_of(tmp_path, u, theta_quantization_deg=q_theta,
+                    alpha_quantization_deg=q_alpha, alpha_noise_std_deg=sigma_alpha)
+    fx = effects_of(record, max_iterations=0)
+    for ch, q in (("theta", q_theta), ("alpha", q_alpha)):
+        est = fx.quantisation[ch]
+        assert est.detected, est.reason
+        assert abs(est.step_deg - q) <= Z * est.std_deg + 1e-9 * q
+    a = fx.noise["alpha"]
+    assert abs(a.std_deg - sigma_alpha) <= Z * a.std_std_deg
+    t = fx.noise["theta"]  # an encoder: no noise below its rounding
+    assert t.std_deg < 0.05 * q_theta and t.upper_deg < 0.1 * q_theta
+    sensors, _ = fx.profile_sections()
+    assert sensors["theta_quantization_deg"] == pytest.approx(q_theta, rel=1e-9)
+    assert sensors["alpha_noise_std_deg"] == pytest.approx(sigma_alpha, rel=0.05)
+
+
+def test_continuous_channel_says_none_detected() -> None:
+    rng = np.random.default_rng(0)
+    est = quantisation_step(np.cumsum(rng.normal(size=5000)) * 0.01)
+    assert not est.detected and est.reason.startswith("none detected")
+    grid = quantisation_step(0.3 + 0.05 * np.round(rng.normal(size=5000) * 40))
+    assert grid.detected and grid.step_deg == pytest.approx(0.05, rel=1e-9)
+
+
+def test_noise_and_delay_recovered(tmp_path) -> None:
+    u = pseudo_random_square_voltage(10.0, MODEL.dt, seed=2)
+    record = bag_of(tmp_path, u, theta_noise_std_deg=0.02, alpha_noise_std_deg=0.005,
+                    input_delay_samples=3)
+    fx = effects_of(record, max_iterations=0)
+    for ch, sigma in (("theta", 0.02), ("alpha", 0.005)):
+        n = fx.noise[ch]
+        assert abs(n.std_deg - sigma) <= Z * n.std_std_deg, (ch, n)
+        assert not fx.quantisation[ch].detected
+    assert fx.delay is not None and fx.delay.samples == 3 and 3 in fx.delay.confidence_set
+    assert fx.delay.confidence_set == (3,)
+    _, actuator = fx.profile_sections()
+    assert actuator["input_delay_samples"] == 3
+
+
+@pytest.mark.parametrize("field,true", [("coulomb_friction_v", 0.1), ("deadzone_v", 0.2)])
+def test_friction_and_deadzone_recovered(tmp_path, field, true) -> None:
+    u = pseudo_random_square_voltage(10.0, MODEL.dt, seed=3)
+    record = bag_of(tmp_path, u, theta_noise_std_deg=0.01, alpha_noise_std_deg=0.01,
+                    **{field: true})
+    fx = effects_of(record)
+    a = fx.actuator
+    assert a.deadzone_identifiable and a.friction_identifiable
+    dz_true = true if field == "deadzone_v" else 0.0
+    fc_true = true if field == "coulomb_friction_v" else 0.0
+    assert a.deadzone_low_v - 0.005 <= dz_true <= a.deadzone_high_v + 0.005  # grid 0.005 V
+    assert abs(a.friction_v - fc_true) <= Z * a.friction_std_v
+
+
+def test_no_reversals_and_one_amplitude_say_not_identifiable(tmp_path) -> None:
+    k = np.arange(int(10.0 / MODEL.dt))
+    u = np.where((k // 250) % 2 == 0, 2.0, 0.0)  # 0.5 s on, 0.5 s off: one way, one amplitude
+    record = bag_of(tmp_path, u, theta_noise_std_deg=0.01, alpha_noise_std_deg=0.01,
+                    deadzone_v=0.1, coulomb_friction_v=0.1)
+    fx = effects_of(record)
+    a = fx.actuator
+    assert not a.deadzone_identifiable and "one amplitude" in a.deadzone_reason
+    assert not a.friction_identifiable and "reversals" in a.friction_reason
+    assert a.deadzone_reason.startswith("not identifiable from this bag")
+    assert a.friction_reason.startswith("not identifiable from this bag")
+    assert np.isnan(a.deadzone_v) and np.isnan(a.friction_v)
+    text = "\n".join(fx.lines())
+    assert text.count("not identifiable from this bag") == 2
+    _, actuator = fx.profile_sections()
+    assert "deadzone_v" not in actuator and "coulomb_friction_v" not in actuator
