@@ -179,3 +179,34 @@ def test_campaign_and_report(tmp_path) -> None:
     rfl("report", str(out))
     html = (out / "report.html").read_text()
     assert "data:image/png;base64," in html and "Table 4 analogue" in html
+
+
+def test_identify_reports_the_sensors_and_actuator_of_a_profiled_rig(tmp_path) -> None:
+    """`rfl excite --profile` of a rig with a 2-sample delay, an encoder on theta and a noisy
+    alpha; `rfl identify` finds them (JSON, summary) and writes them into the profile.
+    """
+    from rfl_plant_sim.plant.profile import load_profile
+
+    rig = tmp_path / "rig_truth.yaml"
+    rig.write_text("name: rig_truth\ndescription: test rig\nactuator:\n"
+                   "  input_delay_samples: 2\nsensors:\n"
+                   "  theta_quantization_deg: 0.087890625\n  alpha_noise_std_deg: 0.02\n")
+    bag = tmp_path / "rig_bag"
+    run = rfl("excite", "--seconds", "10", "--profile", str(rig), "--seed", "8", "--out",
+              str(bag))
+    assert "profile 'rig_truth'" in run.stdout
+    out, prof = tmp_path / "rig.json", tmp_path / "rig.yaml"
+    run = rfl("identify", str(bag), "--orders", "4", "--json", str(out),
+              "--profile-out", str(prof))
+    assert "input delay: 2 samples (95 % set {2}" in run.stdout
+    assert "theta sensor: quantisation step 0.0878906" in run.stdout
+    fx = json.loads(out.read_text())["effects"]
+    assert fx["input_delay"]["samples"] == 2
+    assert fx["sensors"]["theta"]["quantisation"]["step_deg"] == pytest.approx(0.087890625)
+    assert not fx["sensors"]["alpha"]["quantisation"]["detected"]
+    noise = fx["sensors"]["alpha"]["noise"]
+    assert abs(noise["std_deg"] - 0.02) <= 3 * noise["std_std_deg"]
+    profile = load_profile(prof)
+    assert profile.actuator.input_delay_samples == 2
+    assert profile.sensors.theta_quantization_deg == pytest.approx(0.087890625)
+    assert profile.sensors.alpha_noise_std_deg == pytest.approx(noise["std_deg"])

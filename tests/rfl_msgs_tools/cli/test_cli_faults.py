@@ -230,3 +230,9 @@ def test_unexpected_errors_are_one_line_too(capsys, monkeypatch) -> None:
 ])
 def test_identify_bad_confidence_is_one_line(bags, capsys, flags, needle) -> None:
     assert needle in main_error(capsys, "identify", str(bags["good"]), *flags)
+
+
+def test_excite_profile_with_noise_is_one_line(tmp_path, capsys) -> None:
+    err = main_error(capsys, "excite", "--profile", "realistic", "--noise-deg", "0.1",
+                     "--out", str(tmp_path / "b"))
+    assert "--noise-deg: the noise of a --profile plant is its sensors'" in err
