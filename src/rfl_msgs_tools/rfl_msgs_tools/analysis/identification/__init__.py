@@ -53,6 +53,10 @@ Method, per model order ``n``
    the poles, the DC gains and the free-run fit (:mod:`.uncertainty`);
    :func:`~.profile.identified_profile` writes the model and its covariance as a plant profile.
    docs/identification.md has the formulas and the calibration.
+7. **Sensors and actuator** (:func:`~.effects.record_effects`, :func:`~.effects.bag_effects`):
+   noise and quantisation step per channel (:mod:`.sensors`), the input delay, the deadzone
+   and the Coulomb friction (:mod:`.actuator`), each with its uncertainty or why the record
+   does not allow it; their :meth:`~.effects.BagEffects.profile_sections` feed the profile.
 
 Validation (fits)
 -----------------
@@ -87,6 +91,7 @@ result types) and :mod:`.identify` (the entry point and its input checks).
 from __future__ import annotations
 
 from rfl_msgs_tools.analysis.identification.conversion import discrete_to_continuous
+from rfl_msgs_tools.analysis.identification.effects import BagEffects, bag_effects, record_effects
 from rfl_msgs_tools.analysis.identification.errors import IdentificationError
 from rfl_msgs_tools.analysis.identification.fit import FIT_TOLERANCE_PCT, fit_percent
 from rfl_msgs_tools.analysis.identification.identify import DEFAULT_ORDERS, DEFAULT_SPLIT, identify
@@ -99,6 +104,7 @@ from rfl_msgs_tools.analysis.identification.uncertainty import (
 )
 
 __all__ = [
+    "BagEffects",
     "DEFAULT_CONFIDENCE",
     "DEFAULT_ORDERS",
     "DEFAULT_SPLIT",
@@ -109,7 +115,9 @@ __all__ = [
     "Interval",
     "ModelUncertainty",
     "OrderResult",
+    "bag_effects",
     "discrete_to_continuous",
     "fit_percent",
     "identify",
+    "record_effects",
 ]
