@@ -111,3 +111,15 @@ def test_no_reversals_and_one_amplitude_say_not_identifiable(tmp_path) -> None:
     assert text.count("not identifiable from this bag") == 2
     _, actuator = fx.profile_sections()
     assert "deadzone_v" not in actuator and "coulomb_friction_v" not in actuator
+
+
+def test_a_record_at_rest_says_not_identifiable() -> None:
+    """No input at all: neither the deadzone nor the friction, with the reason."""
+    from rfl_msgs_tools.analysis.identification.actuator import deadzone_friction
+
+    n = 2000
+    y = np.random.default_rng(0).normal(0.0, 0.01, (n, 2))
+    est = deadzone_friction(MODEL, np.zeros(n), y, np.zeros(n))
+    assert est.deadzone_reason == "not identifiable from this bag: no input is non-zero"
+    assert est.friction_reason.startswith("not identifiable from this bag: 0 theta rate")
+    assert not est.deadzone_identifiable and not est.friction_identifiable

@@ -285,7 +285,9 @@ def deadzone_friction(
     top = float(min(max_deadzone_v, 0.9 * np.max(np.abs(v[moving])))) if moving.any() else 0.0
     levels = np.unique(np.round(np.abs(v[moving]), 6))  # amplitudes, to the microvolt
     reversals = _reversals(rate)
-    sign_corr = float(abs(np.corrcoef(fric, np.sign(v))[0, 1])) if moving.any() else 1.0
+    with np.errstate(invalid="ignore", divide="ignore"):  # a constant sign: no correlation
+        corr = np.corrcoef(fric, np.sign(v))[0, 1] if moving.any() else np.nan
+    sign_corr = float(abs(corr)) if np.isfinite(corr) else 1.0
     friction_ok = reversals >= MIN_REVERSALS and sign_corr <= MAX_SIGN_CORRELATION
     friction_why = (f"{reversals} theta rate reversals, correlation with the input's sign "
                     f"{sign_corr:.3f}")
@@ -314,11 +316,11 @@ def deadzone_friction(
     stat = (crit_a - crit_a[best]) / kappa
     inside = grid[stat <= chi2.ppf(confidence, 1)]
     dz_ok = levels.size >= 2 and grid.size > 1
-    if levels.size < 2:
+    if levels.size == 0 or grid.size == 1:
+        dz_why = "not identifiable from this bag: no input is non-zero"
+    elif levels.size < 2:
         dz_why = ("not identifiable from this bag: the input takes one amplitude, where a "
                   "deadzone is a gain")
-    elif grid.size == 1:
-        dz_why = "not identifiable from this bag: no input is non-zero"
     elif inside.size and inside[-1] >= grid[-1]:
         dz_ok = False
         dz_why = (f"not identifiable from this bag: the interval reaches the grid's end "
