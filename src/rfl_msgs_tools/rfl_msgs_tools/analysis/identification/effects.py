@@ -7,7 +7,9 @@ absorbs part of them), so they are estimated by alternation: the model of the se
 is identified again on the effective input ``v - clip(v, ±dz) - Fc tanh(r / w_s)`` of the
 current estimate, the two are estimated again on that model, and so on, until both move by
 less than :data:`TOLERANCE_STD` of their standard deviations or :data:`MAX_ITERATIONS` is
-reached (the JSON says which). An alternation that does not settle widens the deadzone's
+reached (the JSON says which). When the first estimate puts both within
+:data:`NEGLIGIBLE_V` of 0 (their intervals included), there is nothing to re-identify for and
+no alternation runs. An alternation that does not settle widens the deadzone's
 interval and the friction's standard deviation to cover its last :data:`_SPAN` iterates: on an
 input whose sign the rate follows, the deadzone and the friction trade along a valley the
 alternation crawls down, and the intervals at a fixed model do not see that valley. The noise's
@@ -44,7 +46,8 @@ from rfl_plant_sim.plant.batch import FRICTION_SMOOTHING_DEG_S
 from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.plant.profile_fields import Uniform
 
-__all__ = ["MAX_ITERATIONS", "TOLERANCE_STD", "BagEffects", "bag_effects", "record_effects"]
+__all__ = ["MAX_ITERATIONS", "NEGLIGIBLE_V", "TOLERANCE_STD", "BagEffects", "bag_effects",
+           "record_effects"]
 
 FloatArray = NDArray[np.float64]
 
@@ -52,6 +55,8 @@ FloatArray = NDArray[np.float64]
 MAX_ITERATIONS = 6
 #: The alternation stops when both estimates move by less than this many standard deviations.
 TOLERANCE_STD = 0.2
+#: No alternation when both intervals lie within this of 0, V (the deadzone grid's step).
+NEGLIGIBLE_V = 0.005
 _CHANNELS = ("theta", "alpha")
 #: Block rows of the re-identifications' subspace step (a start for the refinement only).
 _HORIZON = 20
@@ -184,6 +189,17 @@ def _stds(est: DeadzoneFrictionEstimate) -> tuple[float, float]:
     return max(dz, 5e-3 / z), max(fc, 1e-6)  # the grid's resolution bounds dz's
 
 
+def _negligible(est: DeadzoneFrictionEstimate) -> bool:
+    """Whether neither effect is there to re-identify for: each not identifiable, or its
+    interval within :data:`NEGLIGIBLE_V` of 0.
+    """
+    z = z_value(est.confidence)
+    dz = not est.deadzone_identifiable or est.deadzone_high_v <= NEGLIGIBLE_V
+    fc = (not est.friction_identifiable
+          or abs(est.friction_v) + z * est.friction_std_v <= NEGLIGIBLE_V)
+    return dz and fc
+
+
 def _widened(est: DeadzoneFrictionEstimate,
              last: list[tuple[float, float]]) -> DeadzoneFrictionEstimate:
     """The estimate of an alternation that did not settle: the deadzone's interval and the
@@ -246,7 +262,7 @@ def bag_effects(
     model: PlantModel = result.selected.model
     est = deadzone_friction(model, v, y, rate, confidence=confidence)
     history = [_estimate_point(est)]
-    iterations, converged = 0, not (est.deadzone_identifiable or est.friction_identifiable)
+    iterations, converged = 0, _negligible(est)
     while not converged and iterations < max_iterations:
         dz, fc = history[-1]
         model = identify(_effective(v, rate, dz, fc), y, dt, orders=[result.selected_order],
