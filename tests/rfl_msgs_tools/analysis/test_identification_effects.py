@@ -70,7 +70,9 @@ def test_noise_and_delay_recovered(tmp_path) -> None:
     u = pseudo_random_square_voltage(10.0, MODEL.dt, seed=2)
     record = bag_of(tmp_path, u, theta_noise_std_deg=0.02, alpha_noise_std_deg=0.005,
                     input_delay_samples=3)
-    fx = effects_of(record, max_iterations=0)
+    fx = effects_of(record)
+    assert fx.iterations == 0 and fx.converged  # no deadzone, no friction: nothing to alternate
+    assert fx.actuator.deadzone_high_v <= 0.005 and abs(fx.actuator.friction_v) < 0.005
     for ch, sigma in (("theta", 0.02), ("alpha", 0.005)):
         n = fx.noise[ch]
         assert abs(n.std_deg - sigma) <= Z * n.std_std_deg, (ch, n)
