@@ -80,7 +80,7 @@ def test_noise_and_delay_recovered(tmp_path) -> None:
     assert fx.delay is not None and fx.delay.samples == 3 and 3 in fx.delay.confidence_set
     assert fx.delay.confidence_set == (3,)
     _, actuator = fx.profile_sections()
-    assert actuator["input_delay_samples"] == 3
+    assert actuator == {"input_delay_samples": 3}  # the negligible effects stay nominal
 
 
 @pytest.mark.parametrize("field,true", [("coulomb_friction_v", 0.1), ("deadzone_v", 0.2)])
@@ -95,6 +95,9 @@ def test_friction_and_deadzone_recovered(tmp_path, field, true) -> None:
     fc_true = true if field == "coulomb_friction_v" else 0.0
     assert a.deadzone_low_v - 0.005 <= dz_true <= a.deadzone_high_v + 0.005  # grid 0.005 V
     assert abs(a.friction_v - fc_true) <= Z * a.friction_std_v
+    _, actuator = fx.profile_sections()
+    written = actuator[field]
+    assert written.low - 0.005 <= true <= written.high + 0.005
 
 
 def test_no_reversals_and_one_amplitude_say_not_identifiable(tmp_path) -> None:

@@ -146,7 +146,8 @@ class BagEffects:
         The noise and the quantisation step are their estimates; the delay is its confidence
         set (a uniform over it when it holds more than one value); the deadzone its interval
         and the Coulomb friction its ``± z std`` interval (clipped at 0), as uniforms. What is
-        not identifiable stays nominal (0).
+        not identifiable, or whose interval lies within :data:`NEGLIGIBLE_V` of 0, stays
+        nominal (0).
         """
         sensors: dict[str, Any] = {}
         for ch in _CHANNELS:
@@ -159,10 +160,10 @@ class BagEffects:
             actuator["input_delay_samples"] = (int(lo) if lo == hi
                                                else Uniform(int(lo), int(hi), whole=True))
         a = self.actuator
-        if a.deadzone_identifiable:
+        if a.deadzone_identifiable and a.deadzone_high_v > NEGLIGIBLE_V:
             actuator["deadzone_v"] = _range(a.deadzone_low_v, a.deadzone_high_v)
-        if a.friction_identifiable:
-            half = z_value(self.confidence) * a.friction_std_v
+        half = z_value(self.confidence) * a.friction_std_v
+        if a.friction_identifiable and a.friction_v + half > NEGLIGIBLE_V:
             actuator["coulomb_friction_v"] = _range(max(a.friction_v - half, 0.0),
                                                     max(a.friction_v + half, 0.0))
         return sensors, actuator
