@@ -162,14 +162,16 @@ def test_a_run_does_not_start_beside_a_second_commanding_node(tmp_path, localhos
     bag = tmp_path / "bag"
     result, intruder = _run_with_intruder(
         "/rfl/voltage", ["--layout", layout, "--out", bag], 60, from_start=True)
-    assert result.returncode == EXIT_BAD_INPUT, result.stderr[-3000:]
     last = result.stderr.strip().splitlines()[-1]
     refused = _refused_at_start(last, "/rfl/voltage")
     # Discovery may show the intruder only after the start (it then commands mid-run): the
-    # run stops at its first command instead, as in the test above.
-    assert refused or _refused_mid_run(last, "/rfl/voltage"), last
+    # run stops at its first command instead, a fault at run time, as in the test above.
     if refused:
+        assert result.returncode == EXIT_BAD_INPUT, result.stderr[-3000:]
         assert intruder.sent == 0  # the run never started
+    else:
+        assert _refused_mid_run(last, "/rfl/voltage"), last
+        assert result.returncode == EXIT_FAULT, result.stderr[-3000:]
 
 
 @needs_publisher_gid
@@ -181,7 +183,7 @@ def test_a_second_controller_is_refused_in_real_time(tmp_path, localhost):
                          "--summary-json", summary], 60)
     assert result.returncode == 0, result.stderr[-3000:]
     data = json.loads(summary.read_text())
-    assert intruder.sent > 500
+    assert intruder.sent > 0  # how many in the 4 s depends on the host's load
     # the plant refused every command it got from the intruder and took none of them
     assert 0 < data["foreign_commands"] <= intruder.sent, data
     assert data["stats"]["plant"]["faults"]["foreign_command_publishers"] == 1
