@@ -39,14 +39,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from tqdm import tqdm
 
-    from rfl_inverse_controller.training.settling_bound import (
-        UNBOUNDED_BAND_DEG,
-        _step_levels,
-        minimum_settling_time,
-    )
+    from rfl_inverse_controller.training.settling_bound import _step_levels, step_bound
     from rfl_plant_sim.plant.model import load_model_file, paper_model_path
     from rfl_plant_sim.plant.profile import load_profile
-    from rfl_reference.tracking.metrics import SETTLING_BAND
 
     model = load_model_file(paper_model_path())
     levels = _step_levels(SCENARIO, model.dt)
@@ -65,10 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         for preview in PREVIEWS:
             bounds = []
             for i in steps:
-                band_before = (SETTLING_BAND * abs(levels[i] - levels[i - 1]) if i >= 1
-                               else UNBOUNDED_BAND_DEG)
-                bounds.append(minimum_settling_time(plant, levels[i], levels[i + 1],
-                                                    band_before, preview))
+                bounds.append(step_bound(plant, levels, i, preview))
             rows.append({"plant": name, "preview_samples": preview,
                          "preview_s": preview * model.dt,
                          "steps": [[levels[i], levels[i + 1]] for i in steps],

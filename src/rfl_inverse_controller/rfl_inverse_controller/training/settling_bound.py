@@ -22,7 +22,8 @@ from rfl_reference.scenarios import load_scenario
 from rfl_reference.tracking.criteria import GOAL
 from rfl_reference.tracking.metrics import SETTLING_BAND
 
-__all__ = ["T_MAX_S", "TAIL_S", "minimum_settling_time", "settling_bounds"]
+__all__ = ["T_MAX_S", "TAIL_S", "minimum_settling_time", "plateau_bounds", "settling_bounds",
+           "step_bound"]
 
 #: How long theta must stay in the band after settling, s.
 TAIL_S = 1.5
@@ -151,11 +152,8 @@ def settling_bounds(
         levels = _step_levels(name, model.dt)
         times = [math.inf if t is None else t for t in m["step_settling_s"]]
         i = int(np.argmax(times))
-        # the samples before the first step are no plateau (docs/metrics.md): no band there
-        band_before = (SETTLING_BAND * abs(levels[i] - levels[i - 1]) if i >= 1
-                       else UNBOUNDED_BAND_DEG)
         r_from, r_to = levels[i], levels[i + 1]
-        bound = minimum_settling_time(model, r_from, r_to, band_before, preview)
+        bound = step_bound(model, levels, i, preview)
         out[name] = {
             "step": [r_from, r_to],
             "achieved_s": times[i],
@@ -163,6 +161,36 @@ def settling_bounds(
             "note": f"no controller with |u| <= {SATURATION_V:g} V and this preview settles "
                     "this step faster",
         }
+    return out
+
+
+def step_bound(model: PlantModel, levels: list[float], i: int, preview: int) -> float:
+    """:func:`minimum_settling_time` of step ``i`` of a scenario's ``levels``
+    (``levels[i] -> levels[i + 1]``), s, with the previous plateau's band before it.
+
+    The samples before the first step are no plateau (docs/metrics.md): no band there.
+    """
+    band_before = (SETTLING_BAND * abs(levels[i] - levels[i - 1]) if i >= 1
+                   else UNBOUNDED_BAND_DEG)
+    return minimum_settling_time(model, levels[i], levels[i + 1], band_before, preview)
+
+
+def plateau_bounds(model: PlantModel, scenario: str, preview: int) -> list[dict[str, Any]]:
+    """The LP bound (:func:`step_bound`) of every plateau of ``scenario``, in order.
+
+    Each entry: ``step`` ([from, to], deg) and ``lower_bound_s`` (s, ``inf`` beyond
+    :data:`T_MAX_S`). Plateaus with the same step and the same band before it are solved once.
+    """
+    levels = _step_levels(scenario, model.dt)
+    solved: dict[tuple[float, float, float], float] = {}
+    out = []
+    for i in range(len(levels) - 1):
+        key = (levels[i], levels[i + 1], levels[i - 1] if i >= 1 else math.nan)
+        found = next((v for k, v in solved.items() if k[:2] == key[:2] and (
+            k[2] == key[2] or (math.isnan(k[2]) and math.isnan(key[2])))), None)
+        if found is None:
+            found = solved[key] = step_bound(model, levels, i, preview)
+        out.append({"step": [levels[i], levels[i + 1]], "lower_bound_s": found})
     return out
 
 

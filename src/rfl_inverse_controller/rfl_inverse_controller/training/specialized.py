@@ -131,6 +131,7 @@ def train_specialized(
     evaluate: bool = True,
     num_threads: int = 1,
     rounds_dir: str | Path | None = None,
+    stop_after_s: float | None = None,
 ) -> Path:
     """Warm-start, train in closed loop and write ``DIR/NAME.onnx``, ``.json``, ``.log.jsonl``.
 
@@ -140,6 +141,10 @@ def train_specialized(
     With the default ``num_threads=1`` a run is bit-for-bit repeatable: the shipped recipe
     reproduces the shipped ``S200.onnx`` byte for byte (measured); more torch threads change
     the order of floating-point reductions.
+
+    With ``stop_after_s`` no new round starts once that many seconds have passed since the
+    call (the best round so far is exported): a time budget on a shared machine, where the
+    recipe's rounds are the most it runs.
 
     When ``evaluate`` is set, each round's exported network is run through
     :func:`closed_loop_metrics` and the round with the most goal points, then the shortest
@@ -279,6 +284,11 @@ def train_specialized(
             opt = new_optimizer()  # a new loss or gradient: a fresh curvature history
             previous = None
             for _ in range(int(stage["rounds"])):
+                if i and stop_after_s is not None and \
+                        time.perf_counter() - start > float(stop_after_s):
+                    say(f"{name}: time budget of {float(stop_after_s):.0f} s spent after "
+                        f"{i} round(s)")
+                    break
                 i += 1
                 if stage["adam"] is None:
                     value = float(opt.step(closure).detach())

@@ -21,7 +21,7 @@ import sys
 import threading
 from collections.abc import Sequence
 
-from rfl_msgs_tools.cli import analysis, bag, bench, campaign, design, run, train
+from rfl_msgs_tools.cli import analysis, bag, bench, campaign, commission, design, run, train
 from rfl_msgs_tools.cli.limits import check_limits
 from rfl_msgs_tools.hil.scratch import sweep_dead
 from rfl_plant_sim.common.errors import RflError, RunFaultError
@@ -30,7 +30,7 @@ from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_INT
 __all__ = ["BAD_INPUT_ERRORS", "COMMAND_GROUPS", "build_parser", "main"]
 
 #: The command groups, in the order ``rfl --help`` lists their commands.
-COMMAND_GROUPS = (run, bench, bag, analysis, design, train, campaign)
+COMMAND_GROUPS = (run, bench, bag, analysis, design, train, campaign, commission)
 #: Errors that are bad input (or a failed run): one line, exit 2. :class:`RflError` is the
 #: packages' own; the others come from the standard library and third-party readers.
 BAD_INPUT_ERRORS: tuple[type[BaseException], ...] = (

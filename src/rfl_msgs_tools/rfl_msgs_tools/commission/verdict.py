@@ -1,0 +1,86 @@
+"""The verdict of a commissioning: the controller against the paper's criteria and the goals.
+
+On the identified plant (the profile's mean model): the acceptance criteria (15)-(17) on every
+scenario, every plateau within :data:`ROBUST_GOAL`'s settling time and overshoot, and the
+slowest plateau within ``LP_MARGIN`` of the LP bound (the slowest plateau any controller with
+|u| <= 10 V and this preview can reach on that plant). Over the profile (the Monte-Carlo): the
+criteria on every plant and the robust goal's plant fraction. The predicted distribution of the
+slowest plateau is summarised by its 1, 50 and 99 % quantiles, the range a rig's measured
+slowest plateau is to be found in.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from rfl_reference.tracking.criteria import ROBUST_GOAL
+
+__all__ = ["LP_MARGIN", "nominal_verdict", "predicted_slowest", "verdict"]
+
+#: The slowest plateau may be this fraction slower than the LP bound.
+LP_MARGIN = 0.10
+
+
+def nominal_verdict(runs: Mapping[str, Mapping[str, Any]],
+                    bounds: Mapping[str, list[dict[str, Any]]]) -> dict[str, Any]:
+    """Criteria, plateaus and the LP comparison of the runs on the identified plant.
+
+    ``runs``: per scenario :meth:`RunMetrics.to_dict`; ``bounds``: per scenario
+    :func:`~rfl_inverse_controller.training.settling_bound.plateau_bounds`.
+    """
+    criteria = {s: bool(m["meets_criteria"]["all"]) for s, m in runs.items()}
+    slowest = 0.0
+    in_goal = True
+    for m in runs.values():
+        for step in m["steps"]:
+            ts = step["settling_time_s"]
+            slowest = max(slowest, math.inf if ts is None else ts)
+            in_goal &= ts is not None and ts <= ROBUST_GOAL["settling_time_s"] and \
+                step["overshoot_pct"] <= ROBUST_GOAL["overshoot_pct"]
+    lp = max(b["lower_bound_s"] for rows in bounds.values() for b in rows)
+    return {
+        "criteria": criteria,
+        "criteria_all": all(criteria.values()),
+        "plateaus_in_goal": bool(in_goal),
+        "slowest_plateau_s": None if math.isinf(slowest) else slowest,
+        "lp_bound_slowest_s": None if math.isinf(lp) else lp,
+        "within_lp_margin": bool(math.isfinite(slowest) and math.isfinite(lp)
+                                 and slowest <= (1.0 + LP_MARGIN) * lp),
+    }
+
+
+def predicted_slowest(monte_carlo: Mapping[str, Any]) -> dict[str, Any]:
+    """The 1, 50, 99 % quantiles (s) of the slowest plateau per plant over every scenario of
+    one controller's Monte-Carlo summary (``inf`` where a plateau never settles).
+    """
+    per_scenario = [np.array([np.inf if t is None else float(t)
+                              for t in s["per_plant"]["settling_time_s"]])
+                    for s in monte_carlo["scenarios"].values()]
+    worst = np.max(np.vstack(per_scenario), axis=0)
+    finite = bool(np.all(np.isfinite(worst)))
+    q = {f"p{p:g}": float(np.quantile(worst, p / 100.0)) if finite else None
+         for p in (1, 50, 99)}
+    return {**q, "plants": int(worst.size), "unsettled": int(np.sum(~np.isfinite(worst)))}
+
+
+def verdict(nominal: Mapping[str, Any], monte_carlo: Mapping[str, Any],
+            certificate: Mapping[str, Any]) -> dict[str, Any]:
+    """The whole verdict: nominal, over the profile, the certificate, and ``met`` (all)."""
+    goal = monte_carlo["robust_goal"]
+    over = {
+        "criteria_on_every_plant": bool(goal["criteria_on_every_plant"]),
+        "worst_scenario_goal_fraction": float(goal["worst_scenario_fraction"]),
+        "robust_goal_met": bool(goal["met"]),
+        "pass_rate": {s: float(v["criteria_pass_rate"])
+                      for s, v in monte_carlo["scenarios"].items()},
+    }
+    stable = bool(certificate.get("stable"))
+    met = bool(nominal["criteria_all"] and nominal["plateaus_in_goal"]
+               and nominal["within_lp_margin"] and over["robust_goal_met"] and stable)
+    return {"identified_plant": dict(nominal), "profile": over,
+            "predicted_slowest_plateau_s": predicted_slowest(monte_carlo),
+            "certificate_stable": stable, "met": met}
