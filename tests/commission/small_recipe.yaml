@@ -1,5 +1,5 @@
 # A reduced commission recipe for the tests: orders 4 only, one short training round on a few
-# episodes, few corner episodes.
+# episodes, few corner episodes, no LP bound.
 identification:
   orders: [4]
   confidence: 0.95
@@ -15,6 +15,7 @@ training:
   seconds_per_round: 1000.0
   max_rounds: 1
   training_share: 0.5
+  evaluate_rounds: false
   overrides:
     episodes: {step_sizes_deg: [20], start_levels_deg: [0], extra_pairs_deg: []}
     lbfgs: {stages: [{rounds: 1, saturation_leak: 0.05, adam: {steps: 1, lr: 1.0e-4}}]}
@@ -25,3 +26,4 @@ monte_carlo:
   workers: 1
 lp_bound:
   preview_samples: 200
+  scenarios: []                     # the LP takes minutes: tested apart

@@ -20,6 +20,8 @@ training:
   seconds_per_round: 45.0
   max_rounds: 24
   training_share: 0.6                 # of what the budget leaves after identification
+  evaluate_rounds: true               # score every round on the scenarios and corners, keep the
+                                      # best (false: the last round's lowest loss, no scoring)
   overrides: {}                       # fields of the base recipe replaced (e.g. robust.weight)
 monte_carlo:
   plants: 1000                        # sampled plants of the identified profile, plus corners
@@ -27,3 +29,6 @@ monte_carlo:
   workers: null                       # null: one per core
 lp_bound:
   preview_samples: 200                # the controller's preview (the base recipe's largest)
+  # every plateau of these scenarios is bounded (about 30 s of LP per distinct plateau on 2
+  # shared cores; variable_periodic_step's 30 deg steps are the slowest)
+  scenarios: [step, variable_periodic_step, constant_periodic_step]

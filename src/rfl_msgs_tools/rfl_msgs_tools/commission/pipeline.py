@@ -10,8 +10,8 @@
 5. the Monte-Carlo over the profile's plants and corners (:func:`evaluate_robustness`),
    ``DIR/monte_carlo/``;
 6. the local certificate on the identified plant (:func:`certificate_record`);
-7. the LP settling bound of every plateau on the identified plant (:func:`plateau_bounds`)
-   beside the controller's settling times there;
+7. the LP settling bound of every plateau of the recipe's scenarios on the identified plant
+   (:func:`plateau_bounds`) beside the controller's settling times there;
 8. the verdict (:mod:`.verdict`), ``DIR/commission.json`` and the report page.
 
 The budget (minutes) is split as measured: what identification took is spent, the training gets
@@ -88,7 +88,6 @@ def commission(
     from rfl_msgs_tools.present.commission_report import write_report
     from rfl_msgs_tools.present.monte_carlo_report import write_monte_carlo
     from rfl_plant_sim.plant.profile import save_profile
-    from rfl_reference.scenarios import PAPER_SCENARIOS
 
     start = time.perf_counter()
     report_line = progress or (lambda _line: None)
@@ -106,8 +105,9 @@ def commission(
     say("[1/8] bags")
     bags_read = read_bags(bags)
     checks = check_excitation(bags_read.excitation_path, bags_read.excitation, ident)
-    say(f"  excitation {checks['bag']}: {checks['seconds']:.1f} s, alpha {checks['alpha_to_noise']:.3g}"
-        f" x its noise floor, {100 * checks['saturated_fraction']:.2f} % saturated; "
+    say(f"  excitation {checks['bag']}: {checks['seconds']:.1f} s, alpha "
+        f"{checks['alpha_to_noise']:.3g} x its noise floor, "
+        f"{100 * checks['saturated_fraction']:.2f} % saturated; "
         f"{len(bags_read.validation)} more open-loop bag(s) validate, "
         f"{len(bags_read.closed_loop)} closed-loop bag(s) not used")
 
@@ -146,7 +146,8 @@ def commission(
     say(f"[4/8] robust training: {rounds} round(s) in {train_s:.0f} s of the budget")
     train = training_recipe(recipe, profile_path, rounds)
     sidecar = train_specialized(model, out, train, progress=lambda line: say("  " + line),
-                                stop_after_s=train_s)
+                                stop_after_s=train_s,
+                                evaluate=bool(recipe.training["evaluate_rounds"]))
     controller = out / f"{train.name}.json"
 
     mc = recipe.monte_carlo
@@ -164,9 +165,11 @@ def commission(
     preview = int(recipe.lp_bound["preview_samples"])
     say(f"[7/8] LP settling bound of every plateau ({preview} samples of preview)")
     bounds = {}
-    for name in PAPER_SCENARIOS:
+    for name in recipe.lp_bound["scenarios"]:
         bounds[name] = plateau_bounds(model, name, preview)
         say(f"  {name}: slowest {max(b['lower_bound_s'] for b in bounds[name]):.3f} s")
+    if not bounds:
+        say("  no scenario to bound (lp_bound.scenarios is empty): not compared")
     runs = _nominal_runs(controller, model)
 
     say("[8/8] verdict and report")

@@ -19,6 +19,7 @@ from rfl_inverse_controller.training.specialized_recipe import (
 )
 from rfl_msgs_tools.commission.errors import CommissionError
 from rfl_plant_sim.common.files import package_data_dir, read_yaml_mapping
+from rfl_reference.scenarios import PAPER_SCENARIOS
 
 __all__ = ["DEFAULT_RECIPE", "CommissionRecipe", "load_commission_recipe", "planned_rounds",
            "training_recipe"]
@@ -32,9 +33,9 @@ _FIELDS: dict[str, dict[str, type | tuple[type, ...]]] = {
                        "min_alpha_to_noise": float},
     "training": {"base": str, "name": str, "warm_start_from": str,
                  "seconds_per_round": float, "max_rounds": int, "training_share": float,
-                 "overrides": dict},
+                 "evaluate_rounds": bool, "overrides": dict},
     "monte_carlo": {"plants": int, "seed": int, "workers": (int, type(None))},
-    "lp_bound": {"preview_samples": int},
+    "lp_bound": {"preview_samples": int, "scenarios": list},
 }
 
 
@@ -67,7 +68,7 @@ def _check(path: Path, section: str, data: Any) -> dict[str, Any]:
         value = data[name]
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
-        if isinstance(value, bool) or not isinstance(value, kind):
+        if (isinstance(value, bool) and kind is not bool) or not isinstance(value, kind):
             raise CommissionError(f"{path}: {section}.{name} has the wrong type: {value!r}")
         out[name] = value
     return out
@@ -107,6 +108,8 @@ def load_commission_recipe(path: str | Path | None = None) -> CommissionRecipe:
         ("monte_carlo.seed", mc["seed"] >= 0),
         ("monte_carlo.workers", mc["workers"] is None or mc["workers"] >= 1),
         ("lp_bound.preview_samples", sections["lp_bound"]["preview_samples"] >= 0),
+        ("lp_bound.scenarios", all(
+            s in PAPER_SCENARIOS for s in sections["lp_bound"]["scenarios"])),
     ]
     for name, ok in checks:
         if not ok:

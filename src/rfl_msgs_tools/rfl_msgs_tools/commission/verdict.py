@@ -29,27 +29,33 @@ def nominal_verdict(runs: Mapping[str, Mapping[str, Any]],
                     bounds: Mapping[str, list[dict[str, Any]]]) -> dict[str, Any]:
     """Criteria, plateaus and the LP comparison of the runs on the identified plant.
 
-    ``runs``: per scenario :meth:`RunMetrics.to_dict`; ``bounds``: per scenario
-    :func:`~rfl_inverse_controller.training.settling_bound.plateau_bounds`.
+    ``runs``: per scenario :meth:`RunMetrics.to_dict`; ``bounds``: per bounded scenario
+    :func:`~rfl_inverse_controller.training.settling_bound.plateau_bounds`. The LP comparison
+    is over the bounded scenarios' plateaus (all three by default); with none,
+    ``within_lp_margin`` is None (not compared) and the verdict is not met.
     """
     criteria = {s: bool(m["meets_criteria"]["all"]) for s, m in runs.items()}
-    slowest = 0.0
+    slowest = bounded = 0.0
     in_goal = True
-    for m in runs.values():
+    for name, m in runs.items():
         for step in m["steps"]:
             ts = step["settling_time_s"]
             slowest = max(slowest, math.inf if ts is None else ts)
+            if name in bounds:
+                bounded = max(bounded, math.inf if ts is None else ts)
             in_goal &= ts is not None and ts <= ROBUST_GOAL["settling_time_s"] and \
                 step["overshoot_pct"] <= ROBUST_GOAL["overshoot_pct"]
-    lp = max(b["lower_bound_s"] for rows in bounds.values() for b in rows)
+    lp = max((b["lower_bound_s"] for rows in bounds.values() for b in rows), default=math.nan)
     return {
         "criteria": criteria,
         "criteria_all": all(criteria.values()),
         "plateaus_in_goal": bool(in_goal),
         "slowest_plateau_s": None if math.isinf(slowest) else slowest,
-        "lp_bound_slowest_s": None if math.isinf(lp) else lp,
-        "within_lp_margin": bool(math.isfinite(slowest) and math.isfinite(lp)
-                                 and slowest <= (1.0 + LP_MARGIN) * lp),
+        "lp_scenarios": list(bounds),
+        "slowest_bounded_plateau_s": None if math.isinf(bounded) else bounded,
+        "lp_bound_slowest_s": None if not math.isfinite(lp) else lp,
+        "within_lp_margin": None if not bounds else bool(
+            math.isfinite(bounded) and math.isfinite(lp) and bounded <= (1.0 + LP_MARGIN) * lp),
     }
 
 
@@ -80,7 +86,7 @@ def verdict(nominal: Mapping[str, Any], monte_carlo: Mapping[str, Any],
     }
     stable = bool(certificate.get("stable"))
     met = bool(nominal["criteria_all"] and nominal["plateaus_in_goal"]
-               and nominal["within_lp_margin"] and over["robust_goal_met"] and stable)
+               and nominal["within_lp_margin"] is True and over["robust_goal_met"] and stable)
     return {"identified_plant": dict(nominal), "profile": over,
             "predicted_slowest_plateau_s": predicted_slowest(monte_carlo),
             "certificate_stable": stable, "met": met}

@@ -60,8 +60,9 @@ def verdict_table(data: Mapping[str, Any]) -> Table:
         ("every plateau within 2.5 s and 5 % overshoot", "identified plant",
          f"slowest {_num(nom['slowest_plateau_s'])} s", _yes(nom["plateaus_in_goal"])),
         ("slowest plateau within 10 % of the LP bound", "identified plant",
-         f"{_num(nom['slowest_plateau_s'])} s vs {_num(nom['lp_bound_slowest_s'])} s",
-         _yes(nom["within_lp_margin"])),
+         f"{_num(nom['slowest_bounded_plateau_s'])} s vs {_num(nom['lp_bound_slowest_s'])} s "
+          f"({', '.join(nom['lp_scenarios']) or 'no scenario bounded'})",
+         "not compared" if nom["within_lp_margin"] is None else _yes(nom["within_lp_margin"])),
         ("criteria on every plant", "profile (Monte-Carlo)",
          ", ".join(f"{s} {100 * r:.1f} %" for s, r in prof["pass_rate"].items()),
          _yes(prof["criteria_on_every_plant"])),

@@ -1,0 +1,105 @@
+"""``rfl commission`` end to end in a reduced form, and its record checked by recomputation.
+
+The shipped bag of rig B, the reduced recipe (order 4, one Adam step on two episodes, the LP
+bound left out: it takes minutes, :func:`test_lp_verdict` judges a record with one), 4
+Monte-Carlo plants plus the profile's corners.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rfl_inverse_controller.policy.exported import load_policy
+from rfl_msgs_tools.cli import main as cli
+from rfl_msgs_tools.commission.pipeline import _nominal_runs
+from rfl_msgs_tools.commission.verdict import nominal_verdict, predicted_slowest
+from rfl_plant_sim.common.exit_codes import EXIT_OK
+from rfl_plant_sim.plant.profile import load_profile
+
+ROOT = Path(__file__).resolve().parents[2]
+RECIPE = Path(__file__).with_name("small_recipe.yaml")
+PLANTS = 4
+
+
+@pytest.fixture(scope="module")
+def commissioned(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("commission") / "rig_b"
+    code = cli.main(["commission", str(ROOT / "bags" / "rig_b" / "excite"), "--out", str(out),
+                     "--recipe", str(RECIPE), "--budget", "1", "--plants", str(PLANTS)])
+    assert code == EXIT_OK
+    return out
+
+
+def test_outputs_exist(commissioned: Path) -> None:
+    for name in ("K200.onnx", "K200.json", "profile.yaml", "commission.json", "report.html",
+                 "settling_vs_bound.png", "monte_carlo/monte_carlo.json"):
+        assert (commissioned / name).is_file(), name
+    html = (commissioned / "report.html").read_text()
+    for part in ("Verdict", "What was identified", "LP settling bound", "over the identified "
+                 "profile", "data:image/png;base64,"):
+        assert part in html
+    # what rfl hil --controller DIR/K200.json loads
+    policy = load_policy(str(commissioned / "K200.json"))
+    assert policy.sidecar.name == "K200" and policy.sidecar.regressor.labels
+
+
+def test_profile_is_the_identification(commissioned: Path) -> None:
+    data = json.loads((commissioned / "commission.json").read_text())
+    ident = data["identification"]
+    sel = next(o for o in ident["orders"] if o["n"] == ident["selected_order"])
+    q = sel["uncertainty"]["quantities"]
+    profile = load_profile(commissioned / "profile.yaml")
+    model = profile.load_model()
+    poles = model.poles()
+    flex = poles[np.argmax(np.abs(poles.imag))]
+    assert abs(flex) / (2 * math.pi) == pytest.approx(q["flex_natural_frequency_hz"]["value"],
+                                                      rel=1e-6)
+    # rig B's true flexible mode lies in the reported 95 % interval
+    true = load_profile(ROOT / "bags" / "rig_b" / "true_rig.yaml")
+    tp = true.plant_spec(true.load_model()).model.poles()
+    f_true = abs(tp[np.argmax(np.abs(tp.imag))]) / (2 * math.pi)
+    assert q["flex_natural_frequency_hz"]["low"] <= f_true <= q["flex_natural_frequency_hz"]["high"]
+
+
+def test_verdict_matches_a_recomputation(commissioned: Path) -> None:
+    data = json.loads((commissioned / "commission.json").read_text())
+    model = load_profile(commissioned / "profile.yaml").load_model()
+    runs = _nominal_runs(commissioned / "K200.json", model)
+    for name, m in runs.items():
+        assert m["meets_criteria"] == data["nominal_runs"][name]["meets_criteria"]
+        assert [s["settling_time_s"] for s in m["steps"]] == \
+            [s["settling_time_s"] for s in data["nominal_runs"][name]["steps"]]
+    assert data["lp_bound"]["plateaus"] == {}
+    nominal = nominal_verdict(runs, {})
+    assert nominal == data["verdict"]["identified_plant"]
+    assert nominal["within_lp_margin"] is None and not data["verdict"]["met"]
+    mc = json.loads((commissioned / "monte_carlo" / "monte_carlo.json").read_text())
+    summary = mc["controllers"]["K200"]
+    assert summary["plants"] == PLANTS and summary["corners"] == len(
+        load_profile(commissioned / "profile.yaml").corners())
+    assert predicted_slowest(summary) == data["verdict"]["predicted_slowest_plateau_s"]
+    v = data["verdict"]
+    assert v["certificate_stable"] == data["certificate"]["stable"]
+
+
+def test_lp_verdict() -> None:
+    """The LP comparison: the slowest bounded plateau against 1.1 x the slowest bound."""
+    def run(times: list[float | None]) -> dict:
+        return {"meets_criteria": {"all": True},
+                "steps": [{"settling_time_s": t, "overshoot_pct": 1.0} for t in times]}
+
+    bound = {"variable_periodic_step": [{"step": [0, 10], "lower_bound_s": 1.2},
+                                        {"step": [10, 40], "lower_bound_s": 2.0}]}
+    fast = nominal_verdict({"step": run([2.4]), "variable_periodic_step": run([1.5, 2.1])},
+                           bound)
+    assert fast["slowest_bounded_plateau_s"] == 2.1 and fast["lp_bound_slowest_s"] == 2.0
+    assert fast["within_lp_margin"] is True and fast["slowest_plateau_s"] == 2.4
+    slow = nominal_verdict({"variable_periodic_step": run([1.5, 2.3])}, bound)
+    assert slow["within_lp_margin"] is False and slow["plateaus_in_goal"]
+    unsettled = nominal_verdict({"variable_periodic_step": run([1.5, None])}, bound)
+    assert unsettled["within_lp_margin"] is False and not unsettled["plateaus_in_goal"]
