@@ -66,3 +66,13 @@ def test_noise_floor_of_white_noise_under_a_prbs() -> None:
     record = open_loop_record(model, pseudo_random_square_voltage(30.0, model.dt, seed=4),
                               noise_std_deg=0.02, noise_seed=5)
     assert alpha_noise_floor(record.alpha_deg) == pytest.approx(0.02, rel=0.05)
+
+
+def test_bad_recipe_field(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    recipe = tmp_path / "recipe.yaml"
+    recipe.write_text(RECIPE.read_text().replace("plants: 16", "plants: -3"))
+    code = cli.main(["commission", str(ROOT / "bags" / "rig_b" / "excite"), "--out",
+                     str(tmp_path / "out"), "--recipe", str(recipe)])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == EXIT_BAD_INPUT and len(lines) == 1
+    assert str(recipe) in lines[0] and "monte_carlo.plants" in lines[0] and "-3" in lines[0]
