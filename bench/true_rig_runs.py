@@ -4,9 +4,10 @@
 For each controller and each of the paper's three scenarios: ``rfl hil --mode lockstep
 --profile TRUE_RIG --profile-seed S`` records a bag, ``rfl metrics`` scores it; then, per
 controller, the criteria on every scenario, every plateau against 2.5 s and 5 % overshoot, the
-slowest plateau against the true rig's LP bound (every plateau of the three scenarios on the
-true rig's model, 200 samples of preview; kept from an earlier ``--out`` of the same rig,
-whose controllers are kept too) and, with ``--commission DIR``, against the 1-99 %
+slowest plateau against the true rig's LP bound (the 30 deg plateaus of
+variable_periodic_step on the true rig's model, the slowest to bound of the three scenarios as
+bench/settling_bound_u.py has it, 200 samples of preview; kept from an earlier ``--out`` of
+the same rig, whose controllers are kept too) and, with ``--commission DIR``, against the 1-99 %
 range that DIR's Monte-Carlo predicted. Writes ``--out`` (JSON).
 ``python bench/true_rig_runs.py bags/rig_b/true_rig.yaml --controllers R200
 bags/rig_b/commissioned/K200.json --commission bags/rig_b/commissioned
@@ -48,7 +49,8 @@ def main(argv: list[str] | None = None) -> int:
         bounds = previous["lp_bound"]  # the same rig: its bounds and runs so far are kept
     else:
         previous = {}
-        bounds = {s: plateau_bounds(model, s, args.preview) for s in SCENARIOS}
+        bounds = {s: [b for b in plateau_bounds(model, s, args.preview, min_step_deg=30.0)]
+                  for s in ("variable_periodic_step",)}
     lp = max(b["lower_bound_s"] for rows in bounds.values() for b in rows)
     print(f"true rig LP bound (slowest plateau): {lp:.3f} s", flush=True)
     predicted = None

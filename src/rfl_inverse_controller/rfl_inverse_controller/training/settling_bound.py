@@ -175,22 +175,27 @@ def step_bound(model: PlantModel, levels: list[float], i: int, preview: int) -> 
     return minimum_settling_time(model, levels[i], levels[i + 1], band_before, preview)
 
 
-def plateau_bounds(model: PlantModel, scenario: str, preview: int) -> list[dict[str, Any]]:
-    """The LP bound (:func:`step_bound`) of every plateau of ``scenario``, in order.
+def plateau_bounds(model: PlantModel, scenario: str, preview: int,
+                   min_step_deg: float = 0.0) -> list[dict[str, Any]]:
+    """The LP bound (:func:`step_bound`) of every plateau of ``scenario`` whose step is at
+    least ``min_step_deg``, in order.
 
-    Each entry: ``step`` ([from, to], deg) and ``lower_bound_s`` (s, ``inf`` beyond
-    :data:`T_MAX_S`). Plateaus with the same step and the same band before it are solved once.
+    Each entry: ``index`` (the plateau's, from 0), ``step`` ([from, to], deg) and
+    ``lower_bound_s`` (s, ``inf`` beyond :data:`T_MAX_S`). Plateaus with the same step and the
+    same band before it are solved once.
     """
     levels = _step_levels(scenario, model.dt)
     solved: dict[tuple[float, float, float], float] = {}
     out = []
     for i in range(len(levels) - 1):
+        if abs(levels[i + 1] - levels[i]) < min_step_deg:
+            continue
         key = (levels[i], levels[i + 1], levels[i - 1] if i >= 1 else math.nan)
         found = next((v for k, v in solved.items() if k[:2] == key[:2] and (
             k[2] == key[2] or (math.isnan(k[2]) and math.isnan(key[2])))), None)
         if found is None:
             found = solved[key] = step_bound(model, levels, i, preview)
-        out.append({"step": [levels[i], levels[i + 1]], "lower_bound_s": found})
+        out.append({"index": i, "step": [levels[i], levels[i + 1]], "lower_bound_s": found})
     return out
 
 
