@@ -16,7 +16,7 @@ import pytest
 
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_msgs_tools.cli import main as cli
-from rfl_msgs_tools.commission.pipeline import _nominal_runs
+from rfl_msgs_tools.commission.pipeline import _nominal_runs, rejudge
 from rfl_msgs_tools.commission.verdict import nominal_verdict, predicted_slowest
 from rfl_plant_sim.common.exit_codes import EXIT_OK
 from rfl_plant_sim.plant.profile import load_profile
@@ -85,6 +85,13 @@ def test_verdict_matches_a_recomputation(commissioned: Path) -> None:
     assert predicted_slowest(summary) == data["verdict"]["predicted_slowest_plateau_s"]
     v = data["verdict"]
     assert v["certificate_stable"] == data["certificate"]["stable"]
+
+
+def test_rejudge_is_the_same_verdict(commissioned: Path) -> None:
+    before = json.loads((commissioned / "commission.json").read_text())
+    after = rejudge(commissioned, plots=False)
+    assert after["verdict"] == before["verdict"]
+    assert json.loads((commissioned / "commission.json").read_text()) == before
 
 
 def test_lp_verdict() -> None:

@@ -35,7 +35,7 @@ from rfl_msgs_tools.commission.recipe import (
 )
 from rfl_msgs_tools.commission.verdict import nominal_verdict, verdict
 
-__all__ = ["DEFAULT_BUDGET_MIN", "PROFILE_FILE", "RESULT_FILE", "commission"]
+__all__ = ["DEFAULT_BUDGET_MIN", "PROFILE_FILE", "RESULT_FILE", "commission", "rejudge"]
 
 #: Default budget of ``rfl commission``, minutes (2 shared cores).
 DEFAULT_BUDGET_MIN = 30.0
@@ -200,4 +200,25 @@ def commission(
     (out / RESULT_FILE).write_text(json.dumps(data, indent=1, allow_nan=False) + "\n")
     report = write_report(data, out, plots=plots)
     say(f"  verdict: {'met' if judged['met'] else 'not met'}; {out / RESULT_FILE}, {report}")
+    return data
+
+
+def rejudge(out_dir: str | Path, plots: bool = True) -> dict[str, Any]:
+    """Judge a commission DIR again from what it holds, and rewrite its JSON and report.
+
+    The verdict is recomputed (:mod:`.verdict`) from ``commission.json``'s runs on the
+    identified plant, LP bounds and certificate and the Monte-Carlo's ``monte_carlo.json``;
+    nothing is simulated again. For a DIR written before the verdict's rules changed.
+    """
+    from rfl_msgs_tools.present.commission_report import write_report
+    from rfl_plant_sim.common.numeric import json_ready
+
+    out = Path(out_dir)
+    data = json.loads((out / RESULT_FILE).read_text())
+    mc = json.loads((out / data["monte_carlo"]["file"]).read_text())
+    summary = mc["controllers"][data["controller"]["name"]]
+    nominal = nominal_verdict(data["nominal_runs"], data["lp_bound"]["plateaus"])
+    data["verdict"] = json_ready(verdict(nominal, summary, data["certificate"]))
+    (out / RESULT_FILE).write_text(json.dumps(data, indent=1, allow_nan=False) + "\n")
+    write_report(data, out, plots=plots)
     return data

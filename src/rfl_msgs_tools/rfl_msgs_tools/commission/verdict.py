@@ -45,7 +45,8 @@ def nominal_verdict(runs: Mapping[str, Mapping[str, Any]],
                 bounded = max(bounded, math.inf if ts is None else ts)
             in_goal &= ts is not None and ts <= ROBUST_GOAL["settling_time_s"] and \
                 step["overshoot_pct"] <= ROBUST_GOAL["overshoot_pct"]
-    lp = max((b["lower_bound_s"] for rows in bounds.values() for b in rows), default=math.nan)
+    lp = max((math.inf if b["lower_bound_s"] is None else b["lower_bound_s"]
+              for rows in bounds.values() for b in rows), default=math.nan)
     return {
         "criteria": criteria,
         "criteria_all": all(criteria.values()),
