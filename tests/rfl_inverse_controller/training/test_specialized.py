@@ -247,3 +247,26 @@ def test_adam_stages_take_their_steps_per_round_and_lower_the_loss(tmp_path: Pat
     # each round reports the loss before its last step: Adam lowers it round by round
     assert log[0]["loss"] > log[1]["loss"] > log[2]["loss"]
     assert json.loads(path.read_text())["kind"] == CLOSED_LOOP_KIND
+
+
+def test_time_budget_stops_before_a_new_round(tmp_path: Path) -> None:
+    """With stop_after_s spent, no round after the first starts, whatever the recipe's rounds;
+    the first round always runs (something to export).
+    """
+    recipe = dataclasses.replace(
+        SpecializedRecipe(), name="Sbudget", preview_offsets=(0, 25), hidden=(4,),
+        warm_start={"teacher": "P50", "episodes": 4, "adam_steps": 5, "adam_lr": 3e-3,
+                    "lbfgs_samples": 500, "lbfgs_rounds": 1},
+        episodes={"pre_s": 0.2, "post_s": 2.0, "step_sizes_deg": [20], "start_levels_deg": [0],
+                  "level_limit_deg": 22.0, "extra_pairs_deg": []},
+        lbfgs={"max_iter": 4, "history": 10,
+               "stages": [{"rounds": 2, "adam": {"steps": 1, "lr": 1e-3}},
+                          {"rounds": 2, "adam": {"steps": 1, "lr": 1e-3}}]})
+    train_specialized(MODEL, tmp_path, recipe, evaluate=False, stop_after_s=0.0)
+    log = [json.loads(line) for line in (tmp_path / "Sbudget.log.jsonl").read_text().splitlines()]
+    assert [e["round"] for e in log] == [1]
+    assert (tmp_path / "Sbudget.onnx").is_file()
+    train_specialized(MODEL, tmp_path / "all", recipe, evaluate=False, stop_after_s=None)
+    log = [json.loads(line)
+           for line in (tmp_path / "all" / "Sbudget.log.jsonl").read_text().splitlines()]
+    assert [e["round"] for e in log] == [1, 2, 3, 4]
