@@ -127,6 +127,8 @@ def write_report(data: Mapping[str, Any], out_dir: str | Path, plots: bool = Tru
     out = Path(out_dir)
     c = data["controller"]
     ex = data["bags"]["excitation"]
+    log = out / f"{c['name']}.log.jsonl"
+    ran = f", {len(log.read_text().splitlines())} run" if log.is_file() else ""
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'><title>RFL-HIL commissioning"
         f"</title><style>{STYLE}</style></head><body>",
@@ -134,7 +136,7 @@ def write_report(data: Mapping[str, Any], out_dir: str | Path, plots: bool = Tru
         f"<p>Identified from <code>{html.escape(ex['bag'])}</code> ({ex['seconds']:.1f} s of "
         f"open loop); trained over the identified profile <code>{html.escape(data['profile'])}"
         f"</code> from the weights of {html.escape(c['warm_start_from'])} "
-        f"({c['rounds_planned']} round(s) planned in a budget of {data['budget_min']:g} min, "
+        f"({c['rounds_planned']} round(s) planned{ran} in a budget of {data['budget_min']:g} min, "
         f"{data['wall_s']:.0f} s in all). Run it with <code>rfl hil --controller "
         f"DIR/{html.escape(c['sidecar'])}</code>.</p>",
         "<h2>Verdict</h2>", table_html(verdict_table(data)),
