@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 
 from rfl_inverse_controller.policy.exported import load_policy
+from rfl_inverse_controller.training.data import open_loop_record, pseudo_random_square_voltage
+from rfl_msgs_tools.bag import record_to_bag
 from rfl_msgs_tools.cli import main as cli
 from rfl_msgs_tools.commission.pipeline import _nominal_runs, rejudge
 from rfl_msgs_tools.commission.verdict import nominal_verdict, predicted_slowest
@@ -24,12 +26,20 @@ from rfl_plant_sim.plant.profile import load_profile
 ROOT = Path(__file__).resolve().parents[2]
 RECIPE = Path(__file__).with_name("small_recipe.yaml")
 PLANTS = 4
+TRUE_RIG = ROOT / "bags" / "rig_b" / "true_rig.yaml"
 
 
 @pytest.fixture(scope="module")
 def commissioned(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("commission") / "rig_b"
-    code = cli.main(["commission", str(ROOT / "bags" / "rig_b" / "excite"), "--out", str(out),
+    base = tmp_path_factory.mktemp("commission")
+    out = base / "rig_b"
+    true = load_profile(TRUE_RIG)
+    second = record_to_bag(open_loop_record(
+        true.plant_spec(true.load_model()).model,
+        pseudo_random_square_voltage(25.0, 0.002, seed=11), noise_std_deg=0.01, noise_seed=12),
+        base / "second")
+    code = cli.main(["commission", str(ROOT / "bags" / "lqr_step"),
+                     str(ROOT / "bags" / "rig_b" / "excite"), str(second), "--out", str(out),
                      "--recipe", str(RECIPE), "--budget", "1", "--plants", str(PLANTS)])
     assert code == EXIT_OK
     return out
@@ -46,6 +56,17 @@ def test_outputs_exist(commissioned: Path) -> None:
     # what rfl hil --controller DIR/K200.json loads
     policy = load_policy(str(commissioned / "K200.json"))
     assert policy.sidecar.name == "K200" and policy.sidecar.regressor.labels
+
+
+def test_the_first_open_loop_bag_is_identified_the_others_validate(commissioned: Path) -> None:
+    data = json.loads((commissioned / "commission.json").read_text())
+    bags = data["bags"]
+    assert bags["excitation"]["bag"].endswith("rig_b/excite")
+    assert bags["closed_loop_not_used"][0].endswith("lqr_step")
+    (val,) = bags["validation"]
+    assert val["bag"].endswith("second")
+    # a record of the same rig, from rest: the identified model runs free on it
+    assert val["fit_free_run_pct"]["theta"] > 90.0 and val["fit_free_run_pct"]["alpha"] > 50.0
 
 
 def test_profile_is_the_identification(commissioned: Path) -> None:
