@@ -56,13 +56,15 @@ class Proc:
     stdout is kept whole.
     """
 
-    def __init__(self, args: list[str], env: dict[str, str] | None = None) -> None:
+    def __init__(self, args: list[str], env: dict[str, str] | None = None,
+                 unset: Sequence[str] = ()) -> None:
         self.lines: list[str] = []
         self._cond = threading.Condition()
         self._eof = False
         self.p = subprocess.Popen(
             args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
+            env={k: v for k, v in {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}.items()
+                 if k not in unset},
         )
         self.stdout = ""
         self._readers = [threading.Thread(target=self._read, daemon=True),

@@ -8,7 +8,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from node_processes import RFL, finish_rfl
+from node_processes import RFL, Proc, finish_rfl
 from numpy.testing import assert_allclose
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
@@ -108,33 +108,48 @@ def test_realtime_run_records_at_500_hz(tmp_path) -> None:
     assert summary.wall_s >= 0.99 * 999 * MODEL.dt, summary.wall_s
 
 
-def test_two_runs_started_at_once_pick_different_free_domains(tmp_path) -> None:
+_PICKED = re.compile(r"rfl hil: ROS domain (\d+) \(picked, free on this host; set ROS_DOMAIN_ID "
+                     r"to choose\), discovery range LOCALHOST \(set by the launcher\)")
+
+
+def test_two_runs_at_the_same_time_pick_different_free_domains(tmp_path) -> None:
     """Without ROS_DOMAIN_ID each ``rfl hil`` claims a free domain of its own, discovery on
-    the host; neither sees the other's nodes, so both bags are the offline run.
+    the host; neither sees the other's nodes, so both bags are the offline run. The second
+    starts while the first is running (it holds its domain until it exits): on a loaded host
+    two runs started "at once" may not overlap at all, and then may share a domain rightly.
     """
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    runs = [subprocess.Popen(
-        [*RFL, "hil", "--controller", "lqr", "--scenario", "step", "--mode", "lockstep",
-         "--duration", "0.6", "--out", str(tmp_path / f"run{i}")],
-        env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True, start_new_session=True) for i in range(2)]
-    results = [finish_rfl(run, RUN_TIMEOUT_S) for run in runs]
+    unset = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")
+    env = {k: v for k, v in os.environ.items() if k not in unset}
+    first = Proc([*RFL, "hil", "--controller", "lqr", "--scenario", "step", "--mode",
+                  "lockstep", "--duration", "100000", "--out", str(tmp_path / "run0")],
+                 unset=unset)
+    try:
+        first.wait_for("lqr/step lockstep for 100000 s", RUN_TIMEOUT_S)
+        second = subprocess.Popen(
+            [*RFL, "hil", "--controller", "lqr", "--scenario", "step", "--mode", "lockstep",
+             "--duration", "0.6", "--out", str(tmp_path / "run1")],
+            env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            text=True, start_new_session=True)
+        result = finish_rfl(second, RUN_TIMEOUT_S)
+        assert first.p.poll() is None  # still running: its domain stayed claimed
+    finally:
+        first.stop()
+    assert result.returncode == 0, result.stderr[-2000:]
     domains = []
-    for result in results:
-        assert result.returncode == 0, result.stderr[-2000:]
-        found = re.search(r"rfl hil: ROS domain (\d+) \(picked, free on this host; set "
-                          r"ROS_DOMAIN_ID to choose\), discovery range LOCALHOST \(set by the "
-                          r"launcher\)", result.stderr)
-        assert found, result.stderr[-2000:]
+    for err in ("".join(first.lines), result.stderr):
+        found = _PICKED.search(err)
+        assert found, err[-2000:]
         domains.append(int(found[1]))
     assert domains[0] != domains[1] and all(50 <= d <= 101 for d in domains)
     policy = load_policy("lqr")
     offline = simulate_closed_loop(PlantSimulator(MODEL), policy, policy.regressor,
                                    load_scenario("step"), 0.6)
-    for i in range(2):
-        info = bag_info(tmp_path / f"run{i}")
-        assert info.topics["/rfl/joint_states"]["count"] == 300
-        assert info.topics["/rfl/voltage"]["count"] == 300
-        assert_allclose(read_run(tmp_path / f"run{i}").theta_deg, offline.theta_deg,
-                        rtol=0, atol=1e-9)
+    info = bag_info(tmp_path / "run1")
+    assert info.topics["/rfl/joint_states"]["count"] == 300
+    assert info.topics["/rfl/voltage"]["count"] == 300
+    assert_allclose(read_run(tmp_path / "run1").theta_deg, offline.theta_deg, rtol=0, atol=1e-9)
+    # the first run, stopped by SIGINT: the offline run up to its last sample
+    theta = read_run(tmp_path / "run0").theta_deg
+    n = min(theta.size, offline.theta_deg.size)
+    assert n > 1
+    assert_allclose(theta[:n], offline.theta_deg[:n], rtol=0, atol=1e-9)
