@@ -157,8 +157,12 @@ def test_plant_parameters_at_run_time() -> None:
     user = User()
     try:
         user.wait_samples(100)
-        refused = user.set("watchdog_s", 1.0)  # the run is active: a safety limit only tightens
-        assert not refused.successful and "may only be tightened" in refused.reason
+        # the run is active: the watchdog may be retuned (as the README does) but stays on and
+        # at most 1 s
+        refused = user.set("watchdog_s", 5.0)
+        assert not refused.successful and "stays on, at most 1 s" in refused.reason
+        refused = user.set("watchdog_s", -1.0)
+        assert not refused.successful and "asked off" in refused.reason
         assert user.set("watchdog_s", 0.2).successful
         refused = user.set("mode", "lockstep")
         assert not refused.successful and "read-only" in refused.reason

@@ -59,7 +59,9 @@ def test_transitions_of_a_managed_plant(context) -> None:
         for name, value in (("alpha_limit_rad", 0.0), ("alpha_limit_rad", 0.3),
                             ("watchdog_s", -1.0), ("watchdog_s", 2.0)):
             (refused,) = plant.set_parameters([Parameter(name, value=value)])
-            assert not refused.successful and "may only be tightened" in refused.reason, name
+            assert not refused.successful, name
+            assert ("may only be tightened" if name == "alpha_limit_rad" else
+                    "may only be retuned and stays on, at most 1 s") in refused.reason, name
         assert plant.supervisor.alpha_limit_rad == 0.15 and plant.supervisor.watchdog_s == 1.0
         assert plant.set_parameters([Parameter("safe_voltage_v", value=-0.5)])[0].successful
         assert plant.set_parameters([Parameter("watchdog_s", value=0.5)])[0].successful

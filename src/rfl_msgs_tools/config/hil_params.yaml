@@ -56,8 +56,8 @@ rfl_plant:
     # Controller-silence watchdog. 0.0 = the mode's default: 0.05 s in realtime (then the plant
     # applies safe_voltage_v until commands return), 1 s in lockstep (then the plant ends the
     # run with an error: it cannot step without commands). Negative = off. Unit: s. Applies at
-    # run time (ros2 param set). While a run is active it may only be tightened (a limit at or
-    # below the one in force; switching it off is refused).
+    # run time (ros2 param set). While a run is active it may be retuned but stays on, at most 1
+    # s (or the value in force, if longer; switching it off is refused).
     watchdog_s: 0.0
     # Voltage applied by the watchdog, before the first command, after the alpha limit and on
     # deactivate; within +-saturation_v of the profile. Unit: V. Applies at run time (ros2 param

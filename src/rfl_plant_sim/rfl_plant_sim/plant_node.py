@@ -82,6 +82,7 @@ from rfl_plant_sim.common.loop_stats import LoopStats
 from rfl_plant_sim.common.managed_node import MANAGED_PARAMETER, ManagedNode, TransitionRefused
 from rfl_plant_sim.common.node_main import EXECUTOR_PARAMETER, RT_PRIORITY_PARAMETER, run_node
 from rfl_plant_sim.common.parameters import (
+    RUNNING_KEPT_ON,
     RUNNING_TIGHTER,
     RUNNING_TOWARD_ZERO,
     ParameterSpec,
@@ -136,6 +137,9 @@ from rfl_plant_sim.plant.supervisor import (
 
 __all__ = ["PARAMETERS", "PlantNode", "main"]
 
+#: The longest watchdog a change during a run may set, s: the lock-step default; the watchdog
+#: can be retuned while a run is active, never switched off (docs/security.md).
+WATCHDOG_RUNNING_MAX_S = 1.0
 #: The longest controller statistics message the plant parses, characters.
 CONTROLLER_STATS_MAX_CHARS = 65536
 
@@ -217,7 +221,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         "Controller-silence watchdog. 0.0 = the mode's default: 0.05 s in realtime (then the "
         "plant applies safe_voltage_v until commands return), 1 s in lockstep (then the plant "
         "ends the run with an error: it cannot step without commands). Negative = off",
-        unit="s", read_only=False, while_running=RUNNING_TIGHTER,
+        unit="s", read_only=False, while_running=RUNNING_KEPT_ON,
+        running_max=WATCHDOG_RUNNING_MAX_S,
     ),
     ParameterSpec(
         "safe_voltage_v", 0.0,

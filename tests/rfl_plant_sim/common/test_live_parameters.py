@@ -86,6 +86,7 @@ def test_supervisor_settings_apply_at_run_time() -> None:
 
 def test_while_running_policies() -> None:
     from rfl_plant_sim.common.parameters import (
+        RUNNING_KEPT_ON,
         RUNNING_TIGHTER,
         RUNNING_TOWARD_ZERO,
         WHILE_RUNNING,
@@ -106,6 +107,17 @@ def test_while_running_policies() -> None:
     check_running_change(volts, -2.0, 1.0)
     with pytest.raises(ParameterError, match="may only move toward 0 V"):
         check_running_change(volts, 0.0, 10.0)
+    watchdog = ParameterSpec("watchdog_s", 0.0, "a watchdog", unit="s", read_only=False,
+                             while_running=RUNNING_KEPT_ON, running_max=1.0)
+    assert "stays on, at most 1 s" in watchdog.full_description
+    check_running_change(watchdog, 0.05, 0.2)  # retuned, as the README does
+    check_running_change(watchdog, 2.0, 1.5)  # shorter than one in force longer than 1 s
+    with pytest.raises(ParameterError, match=r"stays on, at most 1 s \(in force 0.05 s, asked off"):
+        check_running_change(watchdog, 0.05, math.inf)
+    with pytest.raises(ParameterError, match=r"at most 1 s \(in force 0.05 s, asked 1e\+06 s"):
+        check_running_change(watchdog, 0.05, 1e6)
+    with pytest.raises(ParameterError, match="running_max goes with while_running"):
+        ParameterSpec("w", 0.0, "w", read_only=False, while_running=RUNNING_KEPT_ON)
     with pytest.raises(ParameterError, match="no while_running policy"):
         ParameterSpec("mode", "a", "read-only", while_running=RUNNING_TIGHTER)
     with pytest.raises(ParameterError, match="is not one of"):

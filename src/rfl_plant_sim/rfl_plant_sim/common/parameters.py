@@ -41,6 +41,7 @@ __all__ = [
     "ParameterSpec",
     "LIVE_NOTE",
     "RUNNING_ANY",
+    "RUNNING_KEPT_ON",
     "RUNNING_TIGHTER",
     "RUNNING_TOWARD_ZERO",
     "WHILE_RUNNING",
@@ -67,6 +68,9 @@ RUNNING_TIGHTER = "tighter"
 #: ``while_running``: a safe voltage; while a run is active only a value at most as far from
 #: 0 V as the one in force may be set.
 RUNNING_TOWARD_ZERO = "toward_zero"
+#: ``while_running``: a watchdog; while a run is active it may be retuned but stays on, at most
+#: its spec's ``running_max`` (or the value in force, if that is longer).
+RUNNING_KEPT_ON = "kept_on"
 #: The ``while_running`` policies and the sentence each adds to a live parameter's description.
 WHILE_RUNNING: dict[str, str] = {
     RUNNING_ANY: "",
@@ -74,6 +78,8 @@ WHILE_RUNNING: dict[str, str] = {
                      "one in force; switching it off is refused).",
     RUNNING_TOWARD_ZERO: "While a run is active it may only move toward 0 V (|new| <= |in "
                          "force|).",
+    RUNNING_KEPT_ON: "While a run is active it may be retuned but stays on, at most {max} "
+                     "(or the value in force, if longer; switching it off is refused).",
 }
 
 
@@ -112,6 +118,9 @@ class ParameterSpec:
     while_running
         What a live parameter may become while its node's run is active: one of
         :data:`WHILE_RUNNING` (:func:`check_running_change`); :data:`RUNNING_ANY` for tuning.
+    running_max
+        With :data:`RUNNING_KEPT_ON`: the longest value a change during a run may set, in the
+        parameter's unit.
     """
 
     name: str
@@ -124,12 +133,16 @@ class ParameterSpec:
     read_only: bool = True
     built_in: bool = False
     while_running: str = RUNNING_ANY
+    running_max: float | None = None
 
     def __post_init__(self) -> None:
         if self.while_running not in WHILE_RUNNING:
             raise ParameterError(
                 f"parameter {self.name}: while_running {self.while_running!r} is not one of "
                 f"{tuple(WHILE_RUNNING)}")
+        if (self.while_running == RUNNING_KEPT_ON) != (self.running_max is not None):
+            raise ParameterError(f"parameter {self.name}: running_max goes with while_running "
+                                 f"{RUNNING_KEPT_ON!r}, and only with it")
         if self.read_only and self.while_running != RUNNING_ANY:
             raise ParameterError(f"parameter {self.name}: a read-only parameter has no "
                                  "while_running policy")
@@ -168,8 +181,11 @@ class ParameterSpec:
             parts.append(f"Range: [{lo}, {hi}].")
         if not self.read_only and not self.built_in:
             parts.append(LIVE_NOTE)
-            if WHILE_RUNNING[self.while_running]:
-                parts.append(WHILE_RUNNING[self.while_running])
+            sentence = WHILE_RUNNING[self.while_running]
+            if self.running_max is not None:
+                sentence = sentence.format(max=f"{self.running_max:g} {self.unit}".strip())
+            if sentence:
+                parts.append(sentence)
         return " ".join(parts)
 
 
@@ -315,7 +331,8 @@ def check_running_change(spec: ParameterSpec, in_force: float, new: float) -> No
         The parameter's spec.
     in_force, new
         The value in force and the one asked for, as the node reads them: for
-        :data:`RUNNING_TIGHTER` the limit each means (``math.inf`` when off), for
+        :data:`RUNNING_TIGHTER` and :data:`RUNNING_KEPT_ON` the limit each means (``math.inf``
+        when off), for
         :data:`RUNNING_TOWARD_ZERO` the voltage, V.
 
     Raises
@@ -334,6 +351,14 @@ def check_running_change(spec: ParameterSpec, in_force: float, new: float) -> No
             f"parameter {spec.name} is a safety limit: while a run is active it may only be "
             f"tightened (in force {text(in_force)}, asked {text(new)}); deactivate the node "
             "first (docs/security.md, Parameters during a run)")
+    if spec.while_running == RUNNING_KEPT_ON and (
+            math.isinf(new) or not new <= max(in_force, spec.running_max)):
+        raise ParameterError(
+            f"parameter {spec.name} is a watchdog: while a run is active it may only be retuned "
+            f"and stays on, at most {text(max(in_force, spec.running_max))} (in force "
+            f"{text(in_force)}, asked "
+            f"{text(new)}); deactivate the node first (docs/security.md, Parameters during a "
+            "run)")
     if spec.while_running == RUNNING_TOWARD_ZERO and not abs(new) <= abs(in_force):
         raise ParameterError(
             f"parameter {spec.name} is a safe voltage: while a run is active it may only move "
