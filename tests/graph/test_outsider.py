@@ -192,42 +192,29 @@ def assert_stopped_from_outside(tmp_path, hil: Proc, code: int, node: str, label
     return summary
 
 
-@pytest.mark.parametrize("mode,layout", [("realtime", "single"), ("lockstep", "single"),
-                                         ("realtime", "multi")])
-def test_a_deactivated_plant_ends_the_run_with_its_own_code(tmp_path, outsider, mode, layout):
+#: What an outsider does to a running graph: (node, transition, mode, layout). Before, a plant
+#: deactivate truncated a run that exited 0, a plant shutdown hung a lock-step single-layout run
+#: (memory growing), a controller shutdown gave a FATAL stack trace and "cannot use Destroyable".
+OUTSIDER_TRANSITIONS = [
+    *[("/rfl_plant", "deactivate", m, lay) for m, lay in
+      (("realtime", "single"), ("lockstep", "single"), ("realtime", "multi"))],
+    *[("/rfl_plant", "shutdown", m, lay) for m, lay in
+      (("lockstep", "single"), ("realtime", "single"), ("realtime", "multi"))],
+    *[("/rfl_controller", "shutdown", m, lay) for m, lay in
+      (("realtime", "single"), ("lockstep", "single"), ("realtime", "multi"))],
+]
+
+
+@pytest.mark.parametrize("node,label,mode,layout", OUTSIDER_TRANSITIONS)
+def test_a_transition_from_outside_ends_the_run_with_its_own_code(tmp_path, outsider, node,
+                                                                  label, mode, layout):
     hil = start_hil(tmp_path, mode, layout, outsider)
     try:
-        assert outsider.transition("/rfl_plant", "deactivate")
+        assert outsider.transition(node, label)
         code = finish(hil)
     finally:
         hil.stop()
-    assert_stopped_from_outside(tmp_path, hil, code, "/rfl_plant", "deactivate")
-
-
-@pytest.mark.parametrize("mode,layout", [("lockstep", "single"), ("realtime", "single"),
-                                         ("realtime", "multi")])
-def test_a_plant_shut_down_from_outside_ends_the_run_with_its_own_code(tmp_path, outsider,
-                                                                      mode, layout):
-    hil = start_hil(tmp_path, mode, layout, outsider)
-    try:
-        assert outsider.transition("/rfl_plant", "shutdown")
-        code = finish(hil)  # it hung in a lock-step single-layout run, memory growing
-    finally:
-        hil.stop()
-    assert_stopped_from_outside(tmp_path, hil, code, "/rfl_plant", "shutdown")
-
-
-@pytest.mark.parametrize("mode,layout", [("realtime", "single"), ("lockstep", "single"),
-                                         ("realtime", "multi")])
-def test_a_controller_shut_down_from_outside_ends_the_run_with_its_own_code(
-        tmp_path, outsider, mode, layout):
-    hil = start_hil(tmp_path, mode, layout, outsider)
-    try:
-        assert outsider.transition("/rfl_controller", "shutdown")
-        code = finish(hil)
-    finally:
-        hil.stop()
-    assert_stopped_from_outside(tmp_path, hil, code, "/rfl_controller", "shutdown")
+    assert_stopped_from_outside(tmp_path, hil, code, node, label)
 
 
 #: Changes that would loosen a safety limit of the running plant, and what it keeps.
