@@ -23,8 +23,9 @@ __all__ = ["ACTIVATE", "CONFIGURE", "TRANSITION_TIMEOUT_S", "LifecycleClients", 
 CONFIGURE = "configure"
 ACTIVATE = "activate"
 #: How long a node process may take to offer its lifecycle services and to answer a
-#: transition, s (a cold controller process loads its ONNX model in configure).
-TRANSITION_TIMEOUT_S = 30.0
+#: transition, s: a hang detector (a cold controller process loads its ONNX model in configure,
+#: and on a loaded host that took over 30 s).
+TRANSITION_TIMEOUT_S = 120.0
 
 
 def transition(node: Any, name: str) -> None:
