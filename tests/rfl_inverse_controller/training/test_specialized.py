@@ -163,13 +163,17 @@ def test_bad_recipe_fields_are_named(tmp_path: Path, text: str, message: str) ->
         load_specialized_recipe(bad)
 
 
+#: The episodes of the short training runs below: one 20 deg step up and down from 0 deg.
+TINY_EPISODES = {"pre_s": 0.2, "post_s": 2.0, "step_sizes_deg": [20], "start_levels_deg": [0],
+                 "level_limit_deg": 22.0, "extra_pairs_deg": []}
+
+
 def test_short_training_run_lowers_the_loss_and_exports_what_it_trained(tmp_path: Path) -> None:
     recipe = dataclasses.replace(
         SpecializedRecipe(), name="Stiny", preview_offsets=(0, 25, 50), hidden=(6,),
         warm_start={"teacher": "P50", "episodes": 4, "adam_steps": 50, "adam_lr": 3e-3,
                     "lbfgs_samples": 2000, "lbfgs_rounds": 1},
-        episodes={"pre_s": 0.2, "post_s": 2.0, "step_sizes_deg": [20], "start_levels_deg": [0],
-                  "level_limit_deg": 22.0, "extra_pairs_deg": []},
+        episodes=dict(TINY_EPISODES),
         lbfgs={"max_iter": 4, "history": 10,
                "stages": [{"rounds": 1, "saturation_leak": 0.05}, {"rounds": 2}]})
     path = train_specialized(MODEL, tmp_path, recipe, evaluate=False)
@@ -230,8 +234,7 @@ def test_adam_stages_take_their_steps_per_round_and_lower_the_loss(tmp_path: Pat
         SpecializedRecipe(), name="Sadam", preview_offsets=(0, 25), hidden=(4,),
         warm_start={"teacher": "P50", "episodes": 4, "adam_steps": 30, "adam_lr": 3e-3,
                     "lbfgs_samples": 1000, "lbfgs_rounds": 1},
-        episodes={"pre_s": 0.2, "post_s": 2.0, "step_sizes_deg": [20], "start_levels_deg": [0],
-                  "level_limit_deg": 22.0, "extra_pairs_deg": []},
+        episodes=dict(TINY_EPISODES),
         lbfgs={"max_iter": 4, "history": 10,
                "stages": [{"rounds": 3, "adam": {"steps": 4, "lr": 1e-3}}]})
     assert recipe.stages()[0]["adam"] == {"steps": 4, "lr": 1e-3}
@@ -257,8 +260,7 @@ def test_time_budget_stops_before_a_new_round(tmp_path: Path) -> None:
         SpecializedRecipe(), name="Sbudget", preview_offsets=(0, 25), hidden=(4,),
         warm_start={"teacher": "P50", "episodes": 4, "adam_steps": 5, "adam_lr": 3e-3,
                     "lbfgs_samples": 500, "lbfgs_rounds": 1},
-        episodes={"pre_s": 0.2, "post_s": 2.0, "step_sizes_deg": [20], "start_levels_deg": [0],
-                  "level_limit_deg": 22.0, "extra_pairs_deg": []},
+        episodes=dict(TINY_EPISODES),
         lbfgs={"max_iter": 4, "history": 10,
                "stages": [{"rounds": 2, "adam": {"steps": 1, "lr": 1e-3}},
                           {"rounds": 2, "adam": {"steps": 1, "lr": 1e-3}}]})
