@@ -10,15 +10,16 @@ or the bag, and the run goes on with its own controller.
 from __future__ import annotations
 
 import json
+import signal
 import threading
 import time
 
 import numpy as np
 import pytest
-from node_processes import finish_rfl, needs_publisher_gid, start_rfl
+from node_processes import RFL, Proc, finish_rfl, needs_publisher_gid, start_rfl
 
 from rfl_msgs_tools.bag import bag_info, read_run
-from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT
+from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_INTERRUPTED
 
 pytestmark = pytest.mark.graph
 
@@ -178,14 +179,24 @@ def test_a_run_does_not_start_beside_a_second_commanding_node(tmp_path, localhos
 def test_a_second_controller_is_refused_in_real_time(tmp_path, localhost):
     bag = tmp_path / "bag"
     summary = tmp_path / "summary.json"
-    result, intruder = _run_with_intruder(
-        "/rfl/voltage", ["--mode", "realtime", "--duration", "4", "--out", bag,
-                         "--summary-json", summary], 60)
-    assert result.returncode == 0, result.stderr[-3000:]
+    hil = Proc([*RFL, "hil", "--controller", "lqr", "--scenario", "step", "--mode", "realtime",
+                "--duration", "100000", "--out", str(bag), "--summary-json", str(summary)])
+    intruder = Intruder("/rfl/voltage")
+    try:
+        # the plant refuses the intruder while the run goes on (however late, on a loaded
+        # host, the intruder starts); then the run is stopped
+        hil.wait_for("[rfl_plant]: /rfl/voltage: refusing the messages of a second publisher")
+        hil.p.send_signal(signal.SIGINT)
+        hil.p.wait(timeout=60)
+    finally:
+        code = hil.stop()
+        intruder.close()
+    assert code == EXIT_INTERRUPTED, hil.log
     data = json.loads(summary.read_text())
-    assert intruder.sent > 0  # how many in the 4 s depends on the host's load
-    # the plant refused every command it got from the intruder and took none of them
+    assert intruder.sent > 0
+    # the plant refused the commands it got from the intruder and took none of them
     assert 0 < data["foreign_commands"] <= intruder.sent, data
+    assert data["stats"]["plant"]["faults"]["foreign_commands"] == data["foreign_commands"]
     assert data["stats"]["plant"]["faults"]["foreign_command_publishers"] == 1
     assert data["stats"]["recorder_refused"]["/rfl/voltage"] > 0
     run = read_run(bag)
@@ -193,5 +204,4 @@ def test_a_second_controller_is_refused_in_real_time(tmp_path, localhost):
     assert not np.any(np.isclose(run.u_prev_v, INTRUDER_V))  # applied voltages
     # every sample but the last has its controller's command
     assert bag_info(bag).topics["/rfl/voltage"]["count"] >= run.n_samples - 2
-    assert "refusing the messages of a second publisher" in result.stderr
-    assert "refused commands of another publisher" in result.stdout
+    assert "refused commands of another publisher" in hil.stdout
