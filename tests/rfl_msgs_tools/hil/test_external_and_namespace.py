@@ -79,20 +79,36 @@ def test_the_wait_names_what_is_missing() -> None:
     assert peers_connected(peers[1:])
 
 
-def test_a_started_command_is_watched_and_ended() -> None:
+def _wait_for_file(path, proc, timeout_s: float = 120.0) -> None:
+    """Until the started command has written ``path`` (it runs its own code by then: the
+    ROS 2 wheels re-execute Python once at start, and a signal before that is lost).
+    """
+    deadline = time.monotonic() + timeout_s
+    while not path.exists():
+        assert proc.poll() is None and time.monotonic() < deadline, "the command did not start"
+        time.sleep(0.05)
+
+
+def test_a_started_command_is_watched_and_ended(tmp_path) -> None:
     quick = start_external(ExternalController(f"{sys.executable} -c 'raise SystemExit(3)'"))
     deadline = time.monotonic() + 30
     while quick.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     with pytest.raises(HilError, match="exited with code 3 before it connected"):
         check_started(quick)
-    slow = start_external(ExternalController(f"{sys.executable} -c 'import time; time.sleep(60)'"))
+    ready = tmp_path / "slow"
+    slow = start_external(ExternalController(
+        f"{sys.executable} -c 'import pathlib, time; pathlib.Path(\"{ready}\").touch(); "
+        "time.sleep(60)'"))
     check_started(slow)
+    _wait_for_file(ready, slow)
     assert stop_external(slow, timeout_s=10) in (1, -signal.SIGINT)  # SIGINT ended it
+    ready = tmp_path / "deaf"
     deaf = start_external(ExternalController(
-        f"{sys.executable} -c 'import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
-        "print(1, flush=True); time.sleep(60)'"))
-    time.sleep(1.0)  # let it ignore SIGINT before it gets one
+        f"{sys.executable} -c 'import pathlib, signal, time; "
+        "signal.signal(signal.SIGINT, signal.SIG_IGN); "
+        f"pathlib.Path(\"{ready}\").touch(); time.sleep(60)'"))
+    _wait_for_file(ready, deaf)  # it ignores SIGINT before it gets one
     assert stop_external(deaf, timeout_s=2) == -signal.SIGTERM
     with pytest.raises(HilError, match="did not start"):
         start_external(ExternalController("/nonexistent/controller --x"))

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from rfl_plant_sim.common import ros_domain
 from rfl_plant_sim.common.host_lock import HostLock, lock_holder
 from rfl_plant_sim.common.ros_domain import (
     ROS_DOMAIN_ID_MAX,
@@ -67,18 +68,20 @@ def test_a_bad_users_domain_is_one_line(text: str) -> None:
         requested_domain({"ROS_DOMAIN_ID": text})
 
 
-def test_launchers_get_different_domains_until_one_is_released(environ) -> None:
-    free = _free(CANDIDATES)
-    if len(free) < 2:
-        pytest.skip(f"domains {CANDIDATES} are in use on this host")
-    first = claim_domain(None, free, environ)
-    second = claim_domain(None, free, environ)
+def test_launchers_get_different_domains_until_one_is_released(environ, monkeypatch) -> None:
+    # the lock files alone: the port probe (the next test) would see whatever else this
+    # host binds at that moment
+    monkeypatch.setattr(ros_domain, "participants_on", lambda domain: False)
+    first = claim_domain(None, CANDIDATES, environ)
+    second = claim_domain(None, CANDIDATES, environ)
     assert first.picked and second.picked
-    assert (first.domain, second.domain) == (free[0], free[1])
+    assert (first.domain, second.domain) == (CANDIDATES[0], CANDIDATES[1])
     assert lock_holder(domain_lock_path(first.domain, environ)) == os.getpid()
+    with pytest.raises(RosDomainError, match="no free ROS domain in 225-225"):
+        claim_domain(None, [first.domain], environ)  # held
     first.release()
-    third = claim_domain(None, free, environ)
-    assert third.domain == free[0]
+    third = claim_domain(None, CANDIDATES, environ)
+    assert third.domain == CANDIDATES[0]
     second.release()
     third.release()
 
