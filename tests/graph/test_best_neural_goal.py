@@ -1,6 +1,10 @@
 """The campaign's ``best_neural`` meets the nominal goal on the three scenarios, measured from
 its own bags by an independent computation (the bags read with ``mcap`` + ``mcap_ros2``, the
 metrics of docs/metrics.md written from scratch here, no project metric code).
+
+The LQR it is compared with runs offline, as ``rfl sim`` runs it: a lock-step run through the
+graph equals the offline loop (tests/graph/test_lockstep_neural.py), and three runs fewer keep
+this test short.
 """
 
 from __future__ import annotations
@@ -16,7 +20,12 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from rfl_inverse_controller.loop.simulate import simulate_closed_loop
+from rfl_inverse_controller.policy.exported import load_policy
+from rfl_plant_sim.plant.model import load_model_file, paper_model_path
+from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import PAPER_SCENARIOS as SCENARIOS
+from rfl_reference.scenarios import load_scenario
 
 pytestmark = pytest.mark.graph
 
@@ -65,11 +74,19 @@ def _goal_metrics(theta: np.ndarray, alpha: np.ndarray, ref: np.ndarray) -> dict
             "iae": float(np.sum(np.abs(ref - theta)) * DT)}
 
 
-@pytest.mark.timeout(1800)  # nine lock-step runs and their analyses: minutes on a loaded host
+def _offline_lqr(scenario: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """θ, α, θ_ref (deg) of the shipped LQR on ``scenario``, offline."""
+    policy = load_policy("lqr")
+    rec = simulate_closed_loop(PlantSimulator(load_model_file(paper_model_path())), policy,
+                               policy.regressor, load_scenario(scenario))
+    return rec.theta_deg, rec.alpha_deg, rec.ref_deg
+
+
+@pytest.mark.timeout(1800)  # six lock-step runs and their analyses: minutes on a loaded host
 def test_campaign_best_neural_meets_the_goal_from_its_bags(tmp_path: Path) -> None:
     out = tmp_path / "campaign"
     subprocess.run([sys.executable, "-m", "rfl_msgs_tools.cli.main", "campaign", "--out", str(out),
-                    "--controllers", "lqr", "P50", "S200"], check=True, timeout=1700,
+                    "--controllers", "P50", "S200"], check=True, timeout=1700,
                    capture_output=True)
     campaign = json.loads((out / "campaign.json").read_text())
     best = campaign["best_neural"]
@@ -77,7 +94,7 @@ def test_campaign_best_neural_meets_the_goal_from_its_bags(tmp_path: Path) -> No
     assert campaign["goal"]["met"] == ["S200"]  # P50 misses the 2 s on one plateau
     for scenario in SCENARIOS:
         mine = _goal_metrics(*_read(out / best / scenario / "bag"))
-        lqr = _goal_metrics(*_read(out / "lqr" / scenario / "bag"))
+        lqr = _goal_metrics(*_offline_lqr(scenario))
         for p in mine["plateaus"]:
             assert p["settled"] and p["settling_s"] <= 2.0, (scenario, p)
             assert p["overshoot_pct"] <= 2.0, (scenario, p)

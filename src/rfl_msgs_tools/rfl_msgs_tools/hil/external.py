@@ -157,8 +157,19 @@ def parse_external(spec: str) -> tuple[str, str | None]:
     return name, (command.strip() if sep else None)
 
 
+def _prepare_outside_child() -> None:  # pragma: no cover - runs in the child before exec
+    """SIGINT at its default in the outside controller (a shell's background job, ``rfl hil
+    ... &``, would hand it on ignored: :func:`stop_external`'s SIGINT would not reach it), and
+    the child ends with its parent.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    if END_WITH_PARENT is not None:
+        END_WITH_PARENT()
+
+
 def start_external(controller: ExternalController) -> subprocess.Popen:
-    """Start the outside controller's command in a process group of its own.
+    """Start the outside controller's command in a process group of its own, SIGINT at its
+    default.
 
     Raises
     ------
@@ -169,7 +180,7 @@ def start_external(controller: ExternalController) -> subprocess.Popen:
     try:
         return subprocess.Popen(argv, stdin=subprocess.DEVNULL, start_new_session=True,
                                 env={**os.environ, "PYTHONUNBUFFERED": "1"},
-                                preexec_fn=END_WITH_PARENT)
+                                preexec_fn=_prepare_outside_child)
     except OSError as exc:
         raise HilError(f"outside controller command {argv[0]!r} did not start: {exc}") from exc
 
