@@ -25,7 +25,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import expm
-from scipy.stats import chi2
 
 from rfl_plant_sim.plant.model import DISCRETIZATIONS, PlantModel
 from rfl_plant_sim.plant.profile_fields import ProfileError
@@ -191,6 +190,8 @@ class ModalNormal:
     @property
     def radius(self) -> float:
         """``sqrt(chi2_d(confidence))``: the ellipsoid's radius in standard deviations."""
+        from scipy.stats import chi2  # here: scipy.stats costs every plant process a second
+
         return math.sqrt(float(chi2.ppf(self.confidence, len(self.mean.values))))
 
     def _factor(self) -> tuple[FloatArray, FloatArray]:
