@@ -126,8 +126,14 @@ def listener():
     sub.close()
 
 
+#: How long a test's player waits for the listener to match, s: a hang detector (a loaded
+#: host takes longer than the player's default to discover a subscriber).
+MATCH_TIMEOUT_S = 60.0
+
+
 def _play(bag: Path, *flags: str) -> Proc:
-    return Proc([*RFL, "bag", "play", str(bag), *flags])
+    return Proc([*RFL, "bag", "play", str(bag), "--wait-for-subscribers", str(MATCH_TIMEOUT_S),
+                 *flags])
 
 
 def _played(player: Proc) -> int:

@@ -26,6 +26,7 @@ from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -100,7 +101,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec(
         "wait_for_subscribers_s", WAIT_FOR_SUBSCRIBERS_S,
-        "Wait at most this long for a subscriber on each topic before playing anyway",
+        "Wait at most this long for a matched subscriber on each topic before playing anyway",
         unit="s",
     ),
     ParameterSpec(
@@ -166,9 +167,15 @@ class PlayerNode(Node):
         self._reader = reader
         self.start_ns, self.stop_ns = self.options.window(int(reader.start_time),
                                                           int(reader.end_time) - 1)
+        # matched subscriptions per topic (the publisher's matched event): a subscriber the
+        # graph lists may not be matched yet, and a message before the match does not reach it
+        self._matched: dict[str, int] = {c.topic: 0 for c in self._conns}
         self.pubs = {  # in the node's namespace: /rig1/rfl/joint_states in /rig1
-            c.topic: self.create_publisher(_message_class(c.msgtype), relative(c.topic),
-                                           _publisher_qos(c))
+            c.topic: self.create_publisher(
+                _message_class(c.msgtype), relative(c.topic), _publisher_qos(c),
+                event_callbacks=PublisherEventCallbacks(
+                    matched=lambda info, t=c.topic: self._matched.__setitem__(
+                        t, int(info.current_count))))
             for c in self._conns
         }
         self.pub_clock = None
@@ -203,7 +210,7 @@ class PlayerNode(Node):
         self.passes += 1
 
     def _waiting_for_subscribers(self) -> bool:
-        waiting = any(pub.get_subscription_count() == 0 for pub in self.pubs.values())
+        waiting = any(count == 0 for count in self._matched.values())
         return waiting and time.monotonic() - self._created < self.wait_for_subscribers_s
 
     def _on_timer(self) -> None:

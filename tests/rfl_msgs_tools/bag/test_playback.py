@@ -41,23 +41,27 @@ def test_bad_options_name_themselves(options, name) -> None:
 def test_rfl_bag_play_flags_map_to_the_player_parameters() -> None:
     args = build_parser().parse_args(
         ["bag", "play", "b", "-r", "2", "--loop", "--clock", "--topics", "/a", "/b",
-         "--start-offset", "1.5", "-d", "0.2", "--wait-for-all-acked", "0"])
+         "--start-offset", "1.5", "-d", "0.2", "--wait-for-all-acked", "0",
+         "--wait-for-subscribers", "30"])
     params = cli_bag._player_parameters(args)
     assert params == {
         "bag": "b", "rate": 2.0, "topics": ["/a", "/b"], "exclude_topics": [""], "loop": True,
         "clock_hz": cli_bag.DEFAULT_CLOCK_HZ, "start_offset_s": 1.5, "delay_s": 0.2,
         "playback_duration_s": -1.0, "wait_for_acked_s": cli_bag.FOREVER_S,
+        "wait_for_subscribers_s": 30.0,
     }
     assert set(params) <= {spec.name for spec in PARAMETERS}
     defaults = cli_bag._player_parameters(build_parser().parse_args(["bag", "play", "b"]))
     assert defaults["clock_hz"] == 0.0 and defaults["loop"] is False
     assert defaults["wait_for_acked_s"] == cli_bag.DEFAULT_WAIT_FOR_ACKED_MS / 1000
+    assert "wait_for_subscribers_s" not in defaults  # the node's own default
 
 
 @pytest.mark.parametrize("argv, needle", [
     (["-r", "0"], "--rate must be above 0"),
     (["--start-offset", "-1"], "--start-offset must be at least 0 s"),
     (["--clock", "0"], "--clock must be above 0 Hz"),
+    (["--wait-for-subscribers", "-1"], "--wait-for-subscribers must be at least 0 s"),
 ])
 def test_rfl_bag_play_refuses_what_ros2_bag_play_refuses(argv, needle, capsys) -> None:
     """Checked with every option's stated limit before any work (no bag is opened)."""

@@ -66,6 +66,9 @@ def add_parser(sub: Any) -> None:
     seconds = {"low": 0.0, "high": MAX_DURATION_S, "unit": "s"}
     limited(p, "-d", "--delay", type=float, default=0.0,
             help="wait this long before playing, each loop, s", **seconds)
+    limited(p, "--wait-for-subscribers", type=float, default=None, metavar="SECONDS",
+            help="wait this long at most for a matched subscriber on every played topic before "
+            "playing (default: the player node's wait_for_subscribers_s)", **seconds)
     limited(p, "--start-offset", type=float, default=0.0,
             help="start this many seconds into the bag", **seconds)
     limited(p, "--playback-duration", type=float, default=-1.0, low=-MAX_DURATION_S,
@@ -180,6 +183,8 @@ def _player_parameters(args: argparse.Namespace) -> dict[str, Any]:
         "delay_s": float(args.delay),
         "playback_duration_s": float(args.playback_duration),
         "wait_for_acked_s": FOREVER_S if wait_ms == 0 else wait_ms / 1000.0,
+        **({} if args.wait_for_subscribers is None
+           else {"wait_for_subscribers_s": float(args.wait_for_subscribers)}),
     }
 
 
