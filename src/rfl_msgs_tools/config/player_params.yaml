@@ -32,7 +32,8 @@ rfl_player:
     # Play this much bag time from the start offset; negative = to the end (ros2 bag play
     # --playback-duration). Unit: s.
     playback_duration_s: -1.0
-    # Wait at most this long for a subscriber on each topic before playing anyway. Unit: s.
+    # Wait at most this long for a matched subscriber on each topic before playing anyway. Unit:
+    # s.
     wait_for_subscribers_s: 2.0
     # After the last message, wait at most this long for every subscriber to acknowledge every
     # message (reliable QoS) before the node exits; 0 = do not wait (ros2 bag play
