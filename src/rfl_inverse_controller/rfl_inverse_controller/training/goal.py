@@ -23,12 +23,13 @@ from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import PAPER_SCENARIOS, load_scenario
 from rfl_reference.tracking.criteria import GOAL
-from rfl_reference.tracking.metrics import compute_metrics
+from rfl_reference.tracking.metrics import RunMetrics, compute_metrics
 
 __all__ = [
     "LQR_IAE_REFERENCE",
     "OFFLINE_SOURCE",
     "closed_loop_metrics",
+    "closed_loop_runs",
     "goal_check",
     "goal_metrics_record",
 ]
@@ -46,6 +47,26 @@ LQR_IAE_REFERENCE: dict[str, float] = {
 OFFLINE_SOURCE = (
     f"offline closed loop (simulate_closed_loop == lock-step graph), Euler, {SATURATION_V:g} V"
 )
+
+
+def closed_loop_runs(
+    policy: Callable[[FloatArray], float],
+    spec: RegressorSpec,
+    model: PlantModel,
+    scenarios: Sequence[str] = PAPER_SCENARIOS,
+    saturation_v: float = SATURATION_V,
+) -> dict[str, tuple[Any, RunMetrics]]:
+    """Offline closed-loop runs of ``policy`` on ``model``, per scenario: the run's record
+    (:func:`simulate_closed_loop`) and its tracking metrics (docs/metrics.md).
+    """
+    out: dict[str, tuple[Any, RunMetrics]] = {}
+    for name in scenarios:
+        rec = simulate_closed_loop(
+            PlantSimulator(model, saturation_v=saturation_v), policy, spec, load_scenario(name)
+        )
+        out[name] = (rec, compute_metrics(rec.t_s, rec.theta_deg, rec.alpha_deg, rec.ref_deg,
+                                          model.dt))
+    return out
 
 
 def closed_loop_metrics(
@@ -79,11 +100,8 @@ def closed_loop_metrics(
         V) and ``step_settling_s`` (the per-step settling times, s).
     """
     out: dict[str, dict[str, Any]] = {}
-    for name in scenarios:
-        rec = simulate_closed_loop(
-            PlantSimulator(model, saturation_v=saturation_v), policy, spec, load_scenario(name)
-        )
-        m = compute_metrics(rec.t_s, rec.theta_deg, rec.alpha_deg, rec.ref_deg, model.dt)
+    for name, (rec, m) in closed_loop_runs(policy, spec, model, scenarios,
+                                           saturation_v).items():
         d = m.to_dict()
         out[name] = {
             "settling_time_s": d["settling_time_s"],

@@ -34,6 +34,7 @@ from rfl_msgs_tools.commission.recipe import (
     training_recipe,
 )
 from rfl_msgs_tools.commission.verdict import nominal_verdict, verdict
+from rfl_plant_sim.common.files import write_atomic
 
 __all__ = ["DEFAULT_BUDGET_MIN", "PROFILE_FILE", "RESULT_FILE", "commission", "rejudge"]
 
@@ -46,20 +47,17 @@ RESULT_FILE = "commission.json"
 
 def _nominal_runs(controller: Path, model: Any) -> dict[str, Any]:
     """:meth:`RunMetrics.to_dict` of the controller on ``model`` (noise-free), per scenario."""
-    from rfl_inverse_controller.loop.simulate import simulate_closed_loop
     from rfl_inverse_controller.policy.exported import load_policy
-    from rfl_plant_sim.plant.simulator import PlantSimulator
-    from rfl_reference.scenarios import PAPER_SCENARIOS, load_scenario
-    from rfl_reference.tracking.metrics import compute_metrics
+    from rfl_inverse_controller.training.goal import closed_loop_runs
 
     policy = load_policy(str(controller))
-    out = {}
-    for name in PAPER_SCENARIOS:
-        rec = simulate_closed_loop(PlantSimulator(model), policy, policy.sidecar.regressor,
-                                   load_scenario(name))
-        out[name] = compute_metrics(rec.t_s, rec.theta_deg, rec.alpha_deg, rec.ref_deg,
-                                    model.dt).to_dict()
-    return out
+    return {name: metrics.to_dict() for name, (_rec, metrics)
+            in closed_loop_runs(policy, policy.sidecar.regressor, model).items()}
+
+
+def _write_result(out: Path, data: dict[str, Any]) -> None:
+    """``DIR/commission.json`` (strict JSON: no NaN)."""
+    write_atomic(out / RESULT_FILE, json.dumps(data, indent=1, allow_nan=False) + "\n")
 
 
 def commission(
@@ -197,7 +195,7 @@ def commission(
     from rfl_plant_sim.common.numeric import json_ready
 
     data = json_ready(data)
-    (out / RESULT_FILE).write_text(json.dumps(data, indent=1, allow_nan=False) + "\n")
+    _write_result(out, data)
     report = write_report(data, out, plots=plots)
     say(f"  verdict: {'met' if judged['met'] else 'not met'}; {out / RESULT_FILE}, {report}")
     return data
@@ -219,6 +217,6 @@ def rejudge(out_dir: str | Path, plots: bool = True) -> dict[str, Any]:
     summary = mc["controllers"][data["controller"]["name"]]
     nominal = nominal_verdict(data["nominal_runs"], data["lp_bound"]["plateaus"])
     data["verdict"] = json_ready(verdict(nominal, summary, data["certificate"]))
-    (out / RESULT_FILE).write_text(json.dumps(data, indent=1, allow_nan=False) + "\n")
+    _write_result(out, data)
     write_report(data, out, plots=plots)
     return data
