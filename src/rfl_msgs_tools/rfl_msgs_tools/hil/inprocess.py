@@ -237,10 +237,10 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
         if live is not None:  # the run is over: its clients go now, whatever they do
             live.close()
             live_counts = live.client_counts()
-        # one snapshot: the plant's counts as its run ended (what it published last), as the
-        # multi-process layout has them; commands arriving after its last sample are not the run's
-        plant_stats = plant.final_stats or plant.loop_summary(final=True)
-        faults = plant_stats["faults"]
+        # one snapshot of the plant's fault counts, now, for the summary and its statistics
+        # alike (its final statistics may predate a refusal that came after its last sample)
+        faults = plant.fault_counts()
+        plant_stats = {**(plant.final_stats or plant.loop_summary(final=True)), "faults": faults}
         stats = {"plant": plant_stats,
                  "controller": ctrl.compute_stats() if ctrl is not None else None,
                  "recorder_refused": recorder.foreign_messages}
