@@ -92,3 +92,22 @@ def test_a_run_changed_from_outside_says_so(tmp_path) -> None:
     zero = np.zeros(1)
     record_to_bag(RunRecord(zero, zero, zero, zero, zero, zero, zero, zero), one)
     assert summarize_run(plan_one, 0.1, 0, False, {}, {}, changes=[stop]).samples == 1
+
+
+def test_a_run_that_ends_early_for_no_cause_is_a_fault(tmp_path) -> None:
+    from rfl_msgs_tools.hil.errors import HilFault
+    from rfl_msgs_tools.hil.runner import check_complete
+
+    plan = HilRequest("lqr", "step", "realtime", tmp_path / "bag",
+                      duration_s=2 * N * 0.002).resolve()
+    t = plan.model.dt * np.arange(N)
+    zeros = np.zeros(N)
+    record_to_bag(RunRecord(t, zeros, zeros, zeros, zeros, zeros, zeros, zeros), plan.out)
+    short = summarize_run(plan, 0.5, 0, False, {}, {"plant": {"samples": N}})
+    with pytest.raises(HilFault, match=f"ended after {N} of {2 * N} samples with no signal"):
+        check_complete(plan, short)
+    # the same samples with a cause are the run's honest end
+    check_complete(plan, summarize_run(plan, 0.5, 0, True, {}, {"plant": {"samples": N}}))
+    check_complete(plan, summarize_run(plan, 0.5, 0, False, {"fault": "alpha limit"},
+                                       {"plant": {"samples": N}}))
+    check_complete(plan, summarize_run(plan, 0.5, 0, False, {}, {"plant": {"samples": 2 * N}}))

@@ -192,7 +192,8 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
         run_over = Future()
         plant.finished_future.add_done_callback(lambda _f: _complete(run_over))
         session.on_stop(lambda: _complete(run_over))
-        recorder.on_first_foreign(lambda: _complete(run_over))  # a second publisher: below
+        if lockstep:  # a second publisher ends a lock-step run (below); real time runs on
+            recorder.on_first_foreign(lambda: _complete(run_over))
         recorder.on_stop_from_outside(lambda: _complete(run_over))  # deactivate, shutdown
 
         def over() -> bool:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from rfl_msgs_tools.hil.errors import HilFault
 from rfl_msgs_tools.hil.inprocess import run_in_process
 from rfl_msgs_tools.hil.options import LAYOUT_MULTI, LAYOUT_SINGLE
 from rfl_msgs_tools.hil.processes import run_in_processes
@@ -30,13 +31,26 @@ from rfl_msgs_tools.hil.stop_latch import StopLatch
 from rfl_msgs_tools.hil.summary import HilSummary, write_stats_json
 from rfl_plant_sim.common.ros_env import isolated_environment
 
-__all__ = ["LAYOUT_RUNNERS", "run_hil"]
+__all__ = ["LAYOUT_RUNNERS", "check_complete", "run_hil"]
 
 #: How each layout runs a plan.
 LAYOUT_RUNNERS: dict[str, Callable[[HilPlan, Callable[[str], None] | None], HilSummary]] = {
     LAYOUT_SINGLE: run_in_process,
     LAYOUT_MULTI: run_in_processes,
 }
+
+
+def check_complete(plan: HilPlan, summary: HilSummary) -> None:
+    """Raise :class:`HilFault` for a run that ended before its last sample with no cause: no
+    signal, no stop from outside and no plant fault. Such a run is not the run asked for, and
+    must not look like it (the bag is closed and kept).
+    """
+    if summary.interrupted or summary.stopped_by is not None or summary.fault is not None:
+        return
+    stepped = ((summary.stats or {}).get("plant") or {}).get("samples")
+    if stepped is not None and int(stepped) < plan.n_samples:
+        raise HilFault(f"the run ended after {int(stepped)} of {plan.n_samples} samples with no "
+                       f"signal, stop or fault; its bag {plan.out} holds the samples up to it")
 
 
 def run_hil(
@@ -61,6 +75,9 @@ def run_hil(
     ------
     HilError, PolicyError, ScenarioError, ModelFileError, ParameterError, BagError
         Bad input (checked before the graph starts) or a graph that fails to connect or stalls.
+    HilFault
+        A run that failed once started (watchdog, second publisher in lock-step, stall), or
+        one that ended early for no cause (:func:`check_complete`).
     RosDomainError
         A bad ``ROS_DOMAIN_ID``, or no free domain on this host.
     KeyboardInterrupt
@@ -76,6 +93,7 @@ def run_hil(
             if on_start is not None:
                 on_start(isolation.line())
             summary = LAYOUT_RUNNERS[plan.loop.layout](plan, on_start)
+    check_complete(plan, summary)
     write_stats_json(request.stats_json, summary)
     if progress:
         progress(summary.line())
