@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rfl_inverse_controller.policy.errors import PolicyError
-from rfl_inverse_controller.policy.onnx_export import INPUT_NAME, OUTPUT_NAME
+from rfl_inverse_controller.policy.onnx_io import INPUT_NAME, OUTPUT_NAME
 from rfl_inverse_controller.policy.regressor import RegressorError, RegressorSpec
 from rfl_plant_sim.common.bounds import MAX_JSON_BYTES, MAX_ONNX_BYTES, check_file_size
 from rfl_plant_sim.common.files import write_atomic

@@ -20,15 +20,10 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 from rfl_inverse_controller.policy.mlp import MlpError, MlpWeights, mapminmax_affine
+from rfl_inverse_controller.policy.onnx_io import INPUT_NAME, IR_VERSION, OPSET, OUTPUT_NAME
 from rfl_plant_sim.common.files import write_atomic
 
 __all__ = ["INPUT_NAME", "IR_VERSION", "OPSET", "OUTPUT_NAME", "export_onnx"]
-
-INPUT_NAME = "regressor"
-OUTPUT_NAME = "voltage"
-OPSET = 17
-#: ONNX IR version written into the model file.
-IR_VERSION = 8
 
 
 def export_onnx(weights: MlpWeights, path: str | Path, name: str = "rfl_controller") -> Path:

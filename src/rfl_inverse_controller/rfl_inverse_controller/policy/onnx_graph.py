@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rfl_inverse_controller.policy.errors import PolicyError
-from rfl_inverse_controller.policy.onnx_export import INPUT_NAME, OUTPUT_NAME
+from rfl_inverse_controller.policy.onnx_io import INPUT_NAME, OUTPUT_NAME
 
 __all__ = [
     "ACTIVATIONS",

@@ -39,7 +39,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
 
 from rfl_msgs_tools.analysis.identification.covariance import (
     bartlett_long_run,
@@ -99,6 +98,13 @@ class _Fit:
     def criterion(self) -> float:
         N = self.r.shape[0]
         return float(N * np.sum(np.log(self.sse / N)))
+
+
+def _chi2_limit(confidence: float) -> float:
+    """The ``confidence`` quantile of chi-squared with one degree of freedom."""
+    from scipy.stats import chi2  # here: scipy.stats costs every ``rfl`` start a second
+
+    return float(chi2.ppf(confidence, 1))
 
 
 def _kappa(r: FloatArray) -> float:
@@ -189,7 +195,7 @@ def input_delay(
     best = int(np.argmin(crit))
     kappa = _kappa(fits[best].r)
     stat = tuple(float((c - crit[best]) / kappa) for c in crit)
-    limit = float(chi2.ppf(confidence, 1))
+    limit = _chi2_limit(confidence)
     inside = tuple(d for d, s in enumerate(stat) if s <= limit)
     return DelayEstimate(best, inside, float(confidence), stat, kappa)
 
@@ -314,7 +320,7 @@ def deadzone_friction(
     fit, X = fits[best]
     kappa = _kappa(fit.r)
     stat = (crit_a - crit_a[best]) / kappa
-    inside = grid[stat <= chi2.ppf(confidence, 1)]
+    inside = grid[stat <= _chi2_limit(confidence)]
     dz_ok = levels.size >= 2 and grid.size > 1
     if levels.size == 0 or grid.size == 1:
         dz_why = "not identifiable from this bag: no input is non-zero"

@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.stats import norm
 
 from rfl_msgs_tools.analysis.identification.covariance import bartlett_long_run, newey_west_lag
 from rfl_msgs_tools.analysis.identification.shapes import OUTPUT_NAMES, FloatArray
@@ -66,6 +65,8 @@ _STEP_FLOOR = 1e-9  # ... at least this, relative to 1 + |value|
 
 def z_value(confidence: float) -> float:
     """``Phi^-1((1 + confidence) / 2)``: the half-width of a two-sided interval in std."""
+    from scipy.stats import norm  # here: scipy.stats costs every ``rfl`` start a second
+
     return float(norm.ppf(0.5 * (1.0 + confidence)))
 
 
