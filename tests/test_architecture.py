@@ -41,6 +41,7 @@ IMPORT_TO_ROSDEP: dict[str, str | None] = {
     "std_msgs": "std_msgs",
     # system packages (Debian/Ubuntu)
     "matplotlib": "python3-matplotlib",
+    "google": "python3-protobuf",  # google.protobuf
     "numpy": "python3-numpy",
     "scipy": "python3-scipy",
     "setuptools": "python3-setuptools",

@@ -17,6 +17,7 @@
   <exec_depend>rfl_plant_sim</exec_depend>
   <exec_depend>rfl_reference</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-protobuf</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-torch</exec_depend>

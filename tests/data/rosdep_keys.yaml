@@ -17,6 +17,7 @@ distributions:
     python3-matplotlib: apt python3-matplotlib
     python3-numpy: apt python3-numpy
     python3-onnxruntime-pip: pip onnxruntime
+    python3-protobuf: apt python3-protobuf
     python3-pytest: apt python3-pytest
     python3-rosbags-pip: pip rosbags
     python3-scipy: apt python3-scipy
@@ -41,6 +42,7 @@ distributions:
     python3-matplotlib: apt python3-matplotlib
     python3-numpy: apt python3-numpy
     python3-onnxruntime-pip: pip onnxruntime
+    python3-protobuf: apt python3-protobuf
     python3-pytest: apt python3-pytest
     python3-rosbags-pip: pip rosbags
     python3-scipy: apt python3-scipy

@@ -195,11 +195,10 @@ class OnnxPolicy:
 
     def _check_constants(self) -> None:
         """Refuse an initializer or ``Constant`` node that holds NaN or inf."""
-        import onnx
-
         from rfl_inverse_controller.policy.onnx_graph import check_finite_constants
+        from rfl_inverse_controller.policy.onnx_proto import read_model
 
-        check_finite_constants(onnx.load(str(self.onnx_path)).graph, str(self.onnx_path))
+        check_finite_constants(read_model(self.onnx_path).graph, str(self.onnx_path))
 
     def _check_zero_regressor(self) -> None:
         """Evaluate once at a zero regressor: one finite voltage or a :class:`PolicyError`."""

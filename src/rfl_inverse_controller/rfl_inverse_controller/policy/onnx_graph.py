@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from rfl_inverse_controller.policy.errors import PolicyError
 from rfl_inverse_controller.policy.onnx_io import INPUT_NAME, OUTPUT_NAME
+from rfl_inverse_controller.policy.onnx_proto import attribute_value, read_model, tensor_array
 
 __all__ = [
     "ACTIVATIONS",
@@ -111,15 +112,16 @@ class LayeredGraph:
         return int(self.layers[0].weight.shape[1])
 
 
-def check_finite_constants(graph: Any, where: str) -> None:
+def check_finite_constants(graph: Any, where: str | Path) -> None:
     """Refuse a graph whose initializers or ``Constant`` nodes hold NaN or inf.
 
     Parameters
     ----------
     graph
-        The ``onnx.GraphProto``.
+        The ``GraphProto`` (:func:`~rfl_inverse_controller.policy.onnx_proto.read_model`, or
+        ``onnx``'s own).
     where
-        The file, for the message.
+        The file, for the message; its folder holds any external data.
 
     Raises
     ------
@@ -127,15 +129,14 @@ def check_finite_constants(graph: Any, where: str) -> None:
         Naming the file and the first initializer (or ``Constant`` node's output) that holds a
         non-finite value.
     """
-    import onnx
-    from onnx import numpy_helper
+    base_dir = Path(where).parent
 
     def finite(values: Any) -> bool:
         array = np.asarray(values)
         return array.dtype.kind not in "fc" or bool(np.all(np.isfinite(array)))
 
     for init in graph.initializer:
-        if not finite(numpy_helper.to_array(init)):
+        if not finite(tensor_array(init, base_dir)):
             raise PolicyError(f"{where}: initializer '{init.name}' holds non-finite values")
     for node in graph.node:
         if node.op_type != "Constant":
@@ -143,9 +144,7 @@ def check_finite_constants(graph: Any, where: str) -> None:
         for attr in node.attribute:
             if attr.name not in _CONSTANT_VALUE_ATTRIBUTES:
                 continue
-            value = (numpy_helper.to_array(attr.t) if attr.name == "value"
-                     else onnx.helper.get_attribute_value(attr))
-            if not finite(value):
+            if not finite(attribute_value(attr, base_dir)):
                 raise PolicyError(f"{where}: Constant node '{node.output[0]}' holds "
                                   "non-finite values")
 
@@ -169,11 +168,9 @@ def _linear_op(
     node: Any, current: str, inits: dict[str, FloatArray], where: str
 ) -> tuple[FloatArray, FloatArray]:
     """``(weight (out, in), bias (out,))`` of a ``Gemm`` or ``MatMul`` by constants."""
-    import onnx
-
     if node.input[0] != current or any(name not in inits for name in node.input[1:]):
         raise PolicyError(f"{where}: {node.op_type} must take the chain first and constants after")
-    attrs = {a.name: onnx.helper.get_attribute_value(a) for a in node.attribute}
+    attrs = {a.name: attribute_value(a) for a in node.attribute}
     if node.op_type == "MatMul":
         weight = np.ascontiguousarray(inits[node.input[1]].T)
         return weight, np.zeros(weight.shape[0])
@@ -208,14 +205,11 @@ def read_layered_graph(onnx_path: str | Path) -> LayeredGraph:
         single chain; inputs or outputs other than the export's; no layer, or more than one
         output; an initializer that holds NaN or inf.
     """
-    import onnx
-    from onnx import numpy_helper
-
     path = Path(onnx_path)
     where = str(path)
-    graph = onnx.load(str(path)).graph
+    graph = read_model(path).graph
     check_finite_constants(graph, where)
-    inits = {i.name: np.asarray(numpy_helper.to_array(i), dtype=np.float64)
+    inits = {i.name: np.asarray(tensor_array(i, path.parent), dtype=np.float64)
              for i in graph.initializer}
     if [i.name for i in graph.input if i.name not in inits] != [INPUT_NAME]:
         raise PolicyError(f"{where}: expected one input named '{INPUT_NAME}'")

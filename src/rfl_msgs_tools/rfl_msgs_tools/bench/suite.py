@@ -34,6 +34,17 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from rfl_msgs_tools.bench.defaults import (
+    DEFAULT_COMPARE_ROUNDS,
+    DEFAULT_COMPARE_S,
+    DEFAULT_DOCS,
+    DEFAULT_INFERENCE_CALLS,
+    DEFAULT_LOCKSTEP_S,
+    DEFAULT_OUT_DIR,
+    DEFAULT_PLATFORM_S,
+    DEFAULT_REALTIME_S,
+    DEFAULT_ROUNDS,
+)
 from rfl_msgs_tools.bench.echo_floor import bench_echo_floor
 from rfl_msgs_tools.bench.goals import GOALS
 from rfl_msgs_tools.bench.graph import (
@@ -52,16 +63,6 @@ from rfl_plant_sim.common.ros_env import claim_process_environment
 
 __all__ = ["run_bench"]
 
-#: Default settings of a run (also the ``rfl bench`` defaults).
-DEFAULT_OUT_DIR = "bench"
-DEFAULT_DOCS = "docs/benchmarks.md"
-DEFAULT_REALTIME_S = 60.0
-DEFAULT_LOCKSTEP_S = 20.0
-DEFAULT_ROUNDS = 3
-DEFAULT_COMPARE_S = 10.0
-DEFAULT_COMPARE_ROUNDS = 2
-DEFAULT_PLATFORM_S = 10.0
-DEFAULT_INFERENCE_CALLS = 20000
 #: Controllers whose offline simulation is timed (the first ones: ``lqr`` first).
 OFFLINE_CONTROLLERS = 2
 #: Decimals of the lock-step medians.

@@ -22,7 +22,7 @@ MAX_INFERENCE_CALLS = 10_000_000
 
 def add_parser(sub: Any) -> None:
     """Add ``bench`` to the subcommands ``sub``."""
-    from rfl_msgs_tools.bench.suite import (
+    from rfl_msgs_tools.bench.defaults import (
         DEFAULT_COMPARE_ROUNDS,
         DEFAULT_COMPARE_S,
         DEFAULT_DOCS,

@@ -17,7 +17,7 @@ MAX_BUDGET_MIN = 1440.0
 
 def add_parser(sub: Any) -> None:
     """Add ``commission`` to the subcommands ``sub``."""
-    from rfl_msgs_tools.commission.pipeline import DEFAULT_BUDGET_MIN
+    from rfl_msgs_tools.commission import DEFAULT_BUDGET_MIN
 
     p = sub.add_parser("commission",
                        help="identify a rig from its bags, train a robust controller over the "

@@ -26,6 +26,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from rfl_msgs_tools.commission import DEFAULT_BUDGET_MIN
 from rfl_msgs_tools.commission.bags import check_excitation, free_run_fit, io_arrays, read_bags
 from rfl_msgs_tools.commission.errors import CommissionError
 from rfl_msgs_tools.commission.recipe import (
@@ -38,8 +39,6 @@ from rfl_plant_sim.common.files import write_atomic
 
 __all__ = ["DEFAULT_BUDGET_MIN", "PROFILE_FILE", "RESULT_FILE", "commission", "rejudge"]
 
-#: Default budget of ``rfl commission``, minutes (2 shared cores).
-DEFAULT_BUDGET_MIN = 30.0
 #: The files of DIR.
 PROFILE_FILE = "profile.yaml"
 RESULT_FILE = "commission.json"
