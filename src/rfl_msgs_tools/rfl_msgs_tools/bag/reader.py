@@ -18,6 +18,7 @@ import numpy as np
 from rfl_msgs_tools.bag.errors import BagError, damaged_bag
 from rfl_msgs_tools.bag.format import RFL_TOPIC_TYPES, stamp_ns, typestore
 from rfl_msgs_tools.bag.integrity import FileCheck, check_file, damage_line
+from rfl_plant_sim.common.cdr import parse_float64, parse_joint_state
 from rfl_plant_sim.common.records import RunRecord
 from rfl_plant_sim.common.wire import (
     DEG_PER_RAD,
@@ -157,12 +158,20 @@ def read_run(path: str | Path, require_reference: bool = False) -> RunRecord:
         refs: list[tuple[int, float]] = []
         skipped_refs = 0  # reference messages without a position: counted, not used
         volts: list[float] = []
+        # rosbag2 stores the CDR wire bytes: read them as the nodes do (common.cdr), several
+        # times faster than deserialising whole messages; other bags through rosbags
+        cdr = bool(getattr(reader, "is2", False))
+        topics = (JOINT_STATES_TOPIC, REFERENCE_TOPIC, VOLTAGE_TOPIC)
         for conn, _t, raw in reader.messages(
-            connections=[c for c in reader.connections if c.topic in RFL_TOPIC_TYPES]
+            connections=[c for c in reader.connections if c.topic in topics]
         ):
             if present[conn.topic] != RFL_TOPIC_TYPES[conn.topic]:
                 continue
-            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == VOLTAGE_TOPIC:
+                volts.append(parse_float64(raw) if cdr
+                             else float(reader.deserialize(raw, conn.msgtype).data))
+                continue
+            msg = parse_joint_state(raw) if cdr else reader.deserialize(raw, conn.msgtype)
             if conn.topic == JOINT_STATES_TOPIC:
                 stamp = stamp_ns(msg)
                 if len(msg.position) < 2 or len(msg.velocity) < 2 or len(msg.effort) < 1:
@@ -184,8 +193,6 @@ def read_run(path: str | Path, require_reference: bool = False) -> RunRecord:
                     skipped_refs += 1
                     continue
                 refs.append((stamp_ns(msg), msg.position[0]))
-            elif conn.topic == VOLTAGE_TOPIC:
-                volts.append(float(msg.data))
     except BagError:
         raise
     except Exception as exc:  # a damaged chunk or message: rosbags raises many types

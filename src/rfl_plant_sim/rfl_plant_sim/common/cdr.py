@@ -1,5 +1,7 @@
 """Read sensor_msgs/JointState straight from its CDR bytes (the per-step cost; docs/realtime.md).
 
+The bag reader uses the same functions on the recorded bytes, which are the wire bytes.
+
 rclpy's deserialisation of a JointState builds a message, a header, a stamp and three Python
 lists through the generated message classes, about 30 us per message on the lab machines; the
 controller node receives two JointStates per sample. :func:`parse_joint_state` reads the same
@@ -21,7 +23,7 @@ from typing import Any
 
 from rfl_plant_sim.common.errors import RflError
 
-__all__ = ["CdrError", "JointStateView", "parse_joint_state"]
+__all__ = ["CdrError", "JointStateView", "parse_float64", "parse_joint_state"]
 
 _ORIGIN = 4  # alignment is relative to the end of the encapsulation header
 
@@ -110,6 +112,20 @@ def parse_joint_state(data: bytes | memoryview, names: bool = False) -> JointSta
     return JointStateView(
         _Header(_Stamp(sec, nanosec), frame_id), tuple(joint_names), *arrays
     )
+
+
+def parse_float64(data: bytes | memoryview) -> float:
+    """The ``data`` of serialized std_msgs/Float64 bytes (one float64 right after the header).
+
+    Raises
+    ------
+    CdrError
+        Truncated bytes.
+    """
+    try:
+        return struct.unpack_from("<d" if data[1] & 1 else ">d", data, _ORIGIN)[0]
+    except (struct.error, IndexError) as exc:
+        raise CdrError(f"not a Float64: {exc}") from exc
 
 
 def joint_state_callback(callback: Any, msg_type: Any) -> Any:
