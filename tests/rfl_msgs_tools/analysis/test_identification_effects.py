@@ -128,3 +128,34 @@ def test_a_record_at_rest_says_not_identifiable() -> None:
     assert est.deadzone_reason == "not identifiable from this bag: no input is non-zero"
     assert est.friction_reason.startswith("not identifiable from this bag: 0 theta rate")
     assert not est.deadzone_identifiable and not est.friction_identifiable
+
+
+@pytest.mark.parametrize("friction", [True, False])
+def test_the_shared_grid_fits_equal_the_fits_one_by_one(tmp_path, friction) -> None:
+    """One factorisation for the whole deadzone grid gives each candidate's own fit."""
+    from rfl_msgs_tools.analysis.identification.actuator import _Fit, _grid_fits
+    from rfl_msgs_tools.analysis.identification.response import ModelResponse
+
+    u = pseudo_random_square_voltage(6.0, MODEL.dt, seed=4)
+    u = np.where(np.arange(u.size) % 700 < 350, u, 0.1 * np.sign(u))  # and some below 0.5 V
+    record = bag_of(tmp_path, u, theta_noise_std_deg=0.01, alpha_noise_std_deg=0.01,
+                    deadzone_v=0.15, coulomb_friction_v=0.05)
+    v = record.applied_v[:-1]
+    n = v.size
+    y = np.column_stack([record.theta_deg, record.alpha_deg])[:-1]
+    resp = ModelResponse(MODEL)
+    parts = [resp.forced(np.tanh(record.theta_rate_deg_s[:-1] / 2.0))[:, :, None]] if friction \
+        else []
+    others = np.concatenate([*parts, resp.free_basis(n)], axis=2)
+
+    def columns(dz: float) -> np.ndarray:
+        return np.concatenate([resp.forced(v - np.clip(v, -dz, dz))[:, :, None], others], axis=2)
+
+    grid = np.linspace(0.0, 0.5, 41)
+    w = _Fit.weighted(y, columns(0.0)).w
+    shared = _grid_fits(resp, v, y, others, grid, w, columns)
+    one_by_one = _grid_fits(resp, v, y, others, grid, w, columns, max_levels=0)
+    assert np.unique(np.abs(v[(v != 0) & (np.abs(v) <= 0.5)])).size >= 1
+    np.testing.assert_allclose(shared[0], one_by_one[0], rtol=1e-9)
+    np.testing.assert_allclose(shared[1], one_by_one[1], rtol=1e-6, atol=1e-9)
+    assert np.argmin(shared[0]) == np.argmin(one_by_one[0])

@@ -66,6 +66,8 @@ DEFAULT_MAX_DELAY = 10
 #: The deadzone grid's upper end, V (steps of 1 % of it).
 DEFAULT_MAX_DEADZONE_V = 0.5
 _DZ_POINTS = 101
+#: Most input amplitudes for which the deadzone grid shares one factorisation (:func:`_grid_fits`).
+MAX_SHARED_LEVELS = 64
 #: Fewest theta rate reversals for the Coulomb friction (:func:`_reversals`) ...
 MIN_REVERSALS = 4
 #: ... each between excursions beyond this share of the rate's 99th percentile.
@@ -246,6 +248,49 @@ class DeadzoneFrictionEstimate:
         }
 
 
+def _grid_fits(
+    resp: ModelResponse, v: FloatArray, y: FloatArray, others: FloatArray, grid: FloatArray,
+    w: FloatArray, columns: Any, max_levels: int = MAX_SHARED_LEVELS,
+) -> tuple[FloatArray, FloatArray]:
+    """The criterion and the coefficients of :class:`_Fit` at every deadzone of ``grid``.
+
+    For ``dz`` up to the grid's end ``D``, ``v - clip(v, ±dz) = (v - dz sign(v))`` where
+    ``|v| > D``, and ``max(a_i - dz, 0) s_i`` summed over the input's amplitudes ``a_i <= D``
+    (``s_i`` the input's sign where ``|v| = a_i``, 0 elsewhere). Its response is therefore a
+    fixed combination of the responses to ``v [|v| > D]``, ``sign(v) [|v| > D]`` and the
+    ``s_i``: every candidate's columns are one basis times a small matrix, and one QR
+    factorisation of the weighted basis serves the whole grid. The same fits up to rounding,
+    for a few responses and one factorisation instead of a response and a long least squares
+    per candidate. An input with more than ``max_levels`` amplitudes up to ``D`` (or none
+    non-zero) is fitted candidate by candidate (``columns(dz)``: its (N, 2, p) columns).
+    """
+    high = np.abs(v) > grid[-1]
+    low = np.unique(np.abs(v[(v != 0) & ~high]))
+    if not np.any(v != 0) or low.size > max_levels:
+        fits = [_Fit(y, columns(dz), w) for dz in grid]
+        return np.array([f.criterion() for f in fits]), np.array([f.coef for f in fits])
+    N, q = y.shape[0], others.shape[2]
+    sign = np.sign(v)
+    parts = [v * high, sign * high, *(np.where(np.abs(v) == a, sign, 0.0) for a in low)]
+    basis = np.concatenate([np.stack([resp.forced(p) for p in parts], axis=2), others], axis=2)
+    Z = (basis * w[None, :, None]).transpose(1, 0, 2).reshape(2 * N, -1)  # output-major
+    b = (y * w[None, :]).T.reshape(2 * N)
+    Q, R = np.linalg.qr(Z)
+    qb = Q.T @ b
+    K = len(parts)
+    T = np.zeros((K + q, 1 + q))
+    T[0, 0] = 1.0
+    T[K:, 1:] = np.eye(q)
+    crit, coefs = np.empty(grid.size), np.empty((grid.size, 1 + q))
+    for i, dz in enumerate(grid):
+        T[1, 0] = -dz
+        T[2:K, 0] = np.maximum(low - dz, 0.0)
+        coef, *_ = np.linalg.lstsq(R @ T, qb, rcond=None)
+        sse = np.sum((b - Z @ (T @ coef)).reshape(2, N) ** 2, axis=1)
+        crit[i], coefs[i] = float(N * np.sum(np.log(sse / N))), coef
+    return crit, coefs
+
+
 def _reversals(rate: FloatArray) -> int:
     """Sign changes of the rate between excursions beyond ``max(w_s, REVERSAL_SHARE x``
     the 99th percentile of ``|rate|)``: the base really turning round, not a wobble.
@@ -304,20 +349,16 @@ def deadzone_friction(
         friction_why = (f"not identifiable from this bag: the rate's sign follows the input's "
                         f"(correlation {sign_corr:.3f} > {MAX_SIGN_CORRELATION})")
     grid = np.linspace(0.0, max(top, 0.0), _DZ_POINTS) if top > 0 else np.zeros(1)
-    w = None
-    crit, fits = [], []
-    for dz in grid:
-        g = resp.forced(v - np.clip(v, -dz, dz))
-        cols = [g[:, :, None], g_fric[:, :, None], free] if friction_ok else [g[:, :, None], free]
-        X = np.concatenate(cols, axis=2)
-        if w is None:  # one weighting for every candidate: their criteria compare
-            w = _Fit.weighted(y, X).w
-        fit = _Fit(y, X, w)
-        crit.append(fit.criterion())
-        fits.append((fit, X))
-    crit_a = np.asarray(crit)
+    others = np.concatenate([g_fric[:, :, None], free] if friction_ok else [free], axis=2)
+
+    def columns(dz: float) -> FloatArray:
+        return np.concatenate([resp.forced(v - np.clip(v, -dz, dz))[:, :, None], others], axis=2)
+
+    w = _Fit.weighted(y, columns(grid[0])).w  # one weighting for every candidate: they compare
+    crit_a, coefs = _grid_fits(resp, v, y, others, grid, w, columns)
     best = int(np.argmin(crit_a))
-    fit, X = fits[best]
+    X = columns(grid[best])
+    fit = _Fit(y, X, w)
     kappa = _kappa(fit.r)
     stat = (crit_a - crit_a[best]) / kappa
     inside = grid[stat <= _chi2_limit(confidence)]
@@ -344,7 +385,7 @@ def deadzone_friction(
         fc_std = float(np.sqrt(max(grad @ cov @ grad, 0.0)))
         # the deadzone's interval adds to Fc's spread: the two trade
         if inside.size > 1:
-            ends = [fits[int(np.argmin(np.abs(grid - e)))][0].coef for e in (inside[0], inside[-1])]
+            ends = [coefs[int(np.argmin(np.abs(grid - e)))] for e in (inside[0], inside[-1])]
             spread = max(abs(-c[1] / c[0] - fc) for c in ends) / z_value(confidence)
             fc_std = float(np.hypot(fc_std, spread))
     if dz_ok:
