@@ -156,9 +156,9 @@ def test_kill_9_of_a_multi_layout_launcher_takes_its_node_processes(tmp_path) ->
             if not _ended(child):
                 child.kill()
     assert len(children) == 2 and left == [], f"node processes {left} outlived the launcher"
-    assert len(scratch) == 1 and scratch[0].is_dir()  # its parameter file stayed behind
-    with scratch_dir("hil"):  # ... until the next launcher starts
-        assert not scratch[0].exists()
+    assert len(scratch) == 1  # the run's parameter folder, which no code of it removed ...
+    with scratch_dir("hil"):  # ... is gone once a launcher has started: this one, or any
+        assert not scratch[0].exists()  # other on the host that came first
 
 
 def _ended(proc: psutil.Process) -> bool:
