@@ -12,8 +12,9 @@ VENV := $(if $(filter kilted,$(ROS_DISTRO)),.venv,.venv-$(ROS_DISTRO))
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.rfl-installed
 PACKAGES := src/rfl_plant_sim src/rfl_reference src/rfl_inverse_controller src/rfl_msgs_tools
-# pytest-xdist workers of `make test`, each test graph on a free ROS domain of its own.
-TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 2)
+# pytest-xdist workers of `make test`, each test graph on a free ROS domain of its own: one more
+# than the cores, since graph tests spend part of their time waiting on their node processes.
+TEST_WORKERS ?= $(shell echo $$(( $$(nproc 2>/dev/null || echo 2) + 1 )))
 
 .PHONY: setup demo test bench clean
 

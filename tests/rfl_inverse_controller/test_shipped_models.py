@@ -53,12 +53,12 @@ def test_c5_reproduces_u_on_independent_data() -> None:
 def test_rfl_train_writes_onnx_and_sidecar(tmp_path) -> None:
     result = subprocess.run(
         [sys.executable, "-m", "rfl_msgs_tools.cli.main", "train", "--arch", "C5",
-         "--data-seconds", "100", "--seed", "1", "--out", str(tmp_path)],
+         "--data-seconds", "40", "--seed", "1", "--out", str(tmp_path)],
         capture_output=True, text=True, timeout=600,
     )
     assert result.returncode == 0, result.stderr
     side = json.loads((tmp_path / "C5.json").read_text())
-    assert side["training"]["seed"] == 1 and side["training"]["data"]["samples"] == 49_997
+    assert side["training"]["seed"] == 1 and side["training"]["data"]["samples"] == 19_997
     policy = OnnxPolicy(tmp_path / "C5.json")
     X, u = make_paper_dataset(MODEL, DataRecipe(duration_s=20.0, seed=77))
     assert np.sqrt(np.mean((policy.batch(X) - u) ** 2)) < 0.5

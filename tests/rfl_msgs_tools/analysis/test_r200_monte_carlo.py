@@ -48,7 +48,7 @@ def record(tmp_path_factory: pytest.TempPathFactory) -> dict:
     out = tmp_path_factory.mktemp("r200")
     run = subprocess.run([*RFL, "robustness", "--controllers", "R200", "--monte-carlo",
                           str(PLANTS), "--profile", "uncertain", "--seed", str(SEED),
-                          "--out", str(out), "--quiet"],
+                          "--workers", "1", "--out", str(out), "--quiet"],
                          capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stderr
     return json.loads((out / "monte_carlo.json").read_text())["controllers"]["R200"]

@@ -34,7 +34,7 @@ def evaluation(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     out = tmp / "out"
     run = subprocess.run([*RFL, "robustness", "--controllers", "lqr", "S200",
                           "--monte-carlo", "6", "--profile", str(profile), "--seed", "11",
-                          "--out", str(out), "--quiet"],
+                          "--workers", "1", "--out", str(out), "--quiet"],
                          capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stderr
     return profile, json.loads((out / "monte_carlo.json").read_text())

@@ -99,7 +99,7 @@ def test_identify_profile_out_feeds_sim_and_the_monte_carlo(tmp_path) -> None:
     assert np.load(sim)["theta_deg"].size == 1000
     mc = tmp_path / "mc"
     rfl("robustness", "--monte-carlo", "1", "--controllers", "lqr", "--profile", str(prof_path),
-        "--out", str(mc), "--no-plots", "--quiet")
+        "--workers", "1", "--out", str(mc), "--no-plots", "--quiet")
     record = json.loads((mc / "monte_carlo.json").read_text())
     assert record["plants"] == 1 and record["corners"] == 2 * d
     assert "parameters" in record["profile"]["model"]
