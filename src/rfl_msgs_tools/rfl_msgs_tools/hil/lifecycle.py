@@ -18,7 +18,9 @@ from typing import Any
 
 from rfl_msgs_tools.hil.errors import HilError
 
-__all__ = ["ACTIVATE", "CONFIGURE", "TRANSITION_TIMEOUT_S", "LifecycleClients", "transition"]
+__all__ = [
+    "ACTIVATE", "CONFIGURE", "RESEND_S", "TRANSITION_TIMEOUT_S", "LifecycleClients", "transition",
+]
 
 CONFIGURE = "configure"
 ACTIVATE = "activate"
@@ -45,8 +47,18 @@ def transition(node: Any, name: str) -> None:
         raise HilError(f"{node.get_name()}: {name} failed{detail}")
 
 
+#: After this long without an answer to a transition, the node's state is asked: a request or
+#: an answer lost while a loaded host's discovery settles is then sent again, or the transition
+#: taken as done, s.
+RESEND_S = 5.0
+#: ``lifecycle_msgs/State`` ids: the state a transition starts from and the one it reaches.
+_UNCONFIGURED, _INACTIVE, _ACTIVE = 1, 2, 3
+_FROM_TO = {CONFIGURE: (_UNCONFIGURED, _INACTIVE), ACTIVATE: (_INACTIVE, _ACTIVE)}
+
+
 class LifecycleClients:
-    """``change_state`` clients of the node processes, on the run's monitor node.
+    """``change_state`` and ``get_state`` clients of the node processes, on the run's monitor
+    node.
 
     Parameters
     ----------
@@ -57,11 +69,14 @@ class LifecycleClients:
     """
 
     def __init__(self, node: Any, names: Iterable[str]) -> None:
-        from lifecycle_msgs.srv import ChangeState
+        from lifecycle_msgs.srv import ChangeState, GetState
 
         self._request = ChangeState.Request
+        self._state_request = GetState.Request
         self._clients = {name: node.create_client(ChangeState, f"{name}/change_state")
                          for name in names}
+        self._state_clients = {name: node.create_client(GetState, f"{name}/get_state")
+                               for name in names}
 
     def change(
         self,
@@ -73,10 +88,14 @@ class LifecycleClients:
     ) -> None:
         """Ask node ``name`` for transition ``label`` and wait for its answer.
 
+        Without an answer after :data:`RESEND_S` the node's state decides: the transition's
+        goal state is done, its start state (or no answer) sends the request again, a state in
+        between waits on.
+
         Parameters
         ----------
         name, label
-            The node and the transition (``configure``, ``activate`` ...).
+            The node and the transition (``configure`` or ``activate``).
         spin
             Runs the caller's executor once (briefly).
         check
@@ -91,18 +110,44 @@ class LifecycleClients:
         """
         client = self._clients[name]
         deadline = time.monotonic() + timeout_s
+        start, goal = _FROM_TO[label]
 
-        def wait(done: Callable[[], bool], what: str) -> None:
+        def wait(done: Callable[[], bool], what: str, within_s: float | None = None) -> bool:
+            """Spin until ``done()``: True; False after ``within_s``; raises at the deadline."""
+            until = deadline if within_s is None else min(deadline, time.monotonic() + within_s)
             while not done():
                 check()
-                if time.monotonic() > deadline:
+                now = time.monotonic()
+                if now > deadline:
                     raise HilError(f"{name}: {what} within {timeout_s:g} s")
+                if now > until:
+                    return False
                 spin()
+            return True
+
+        def send() -> Any:
+            request = self._request()
+            request.transition.label = label
+            return client.call_async(request)
+
+        def state() -> int | None:
+            """The node's state id, or None without an answer within :data:`RESEND_S`."""
+            asked = self._state_clients[name]
+            if not wait(asked.service_is_ready, "no lifecycle service", RESEND_S):
+                return None
+            future = asked.call_async(self._state_request())
+            if not wait(future.done, f"no answer to '{label}'", RESEND_S):
+                return None
+            return int(future.result().current_state.id)
 
         wait(client.service_is_ready, "no lifecycle service")
-        request = self._request()
-        request.transition.label = label
-        future = client.call_async(request)
-        wait(future.done, f"no answer to '{label}'")
-        if not future.result().success:
-            raise HilError(f"{name}: {label} failed (see its log)")
+        future, resent = send(), False
+        while not wait(future.done, f"no answer to '{label}'", RESEND_S):
+            now = state()
+            if now == goal:
+                return
+            if now in (start, None):
+                future, resent = send(), True
+        if future.result().success or (resent and state() == goal):
+            return  # a failed answer to a resent request: the first one may have done it
+        raise HilError(f"{name}: {label} failed (see its log)")
