@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+import gc
 import os
 
 import pytest
+
+# No cyclic garbage collection in the test processes. An rclpy node that an earlier test left to
+# the collector, finalised in the middle of a later test, destroys its DDS participant with the
+# GIL held, while a Fast DDS listener thread of that participant waits for the GIL: the process
+# hangs for good (seen as rcl_node_fini -> destroy_participant -> DomainParticipant::
+# set_listener under gc_collect_main). Reference counting still frees everything else; what
+# sits in reference cycles stays until the worker exits (docs/testing.md).
+gc.disable()
 
 # Before any rclpy import: a domain that no other ROS 2 program of this host uses (the lock
 # files and the port probe `rfl hil` uses), held by this process for the whole run, so that
