@@ -1,11 +1,11 @@
 """Two rigs in two namespaces on one ROS domain at once: neither sees the other.
 
 ``rfl hil --namespace /rig1`` (every node in this process) and ``--namespace /rig2 --layout
-multi`` (plant and controller as node processes with ``-r __ns:=/rig2``) run 5 s of the
-lock-step step side by side. Each bag is exactly the bag of a lone run without a namespace, and
-each rig's topics are in its namespace only. The node executables started as hil.launch.py
-starts them (``-r __ns:=NS -r /clock:=clock``, the recorder on ``use_sim_time``) record the bag
-of a run without a namespace too.
+multi`` (plant and controller as node processes with ``-r __ns:=/rig2``) run the lock-step step
+side by side. Each bag is exactly the bag of a lone run without a namespace, and each rig's
+topics are in its namespace only. The node executables started as hil.launch.py starts them
+(``-r __ns:=NS -r /clock:=clock``, the recorder on ``use_sim_time``) record the bag of a run
+without a namespace too.
 """
 
 from __future__ import annotations
@@ -27,9 +27,7 @@ RIGS = {"/rig1": "single", "/rig2": "multi"}
 #: The graph's topics as a rig without a namespace has them.
 RIG_TOPICS = {"/rfl/joint_states", "/rfl/voltage", "/rfl/reference", "/clock",
               "/rfl/loop_stats", "/rfl/controller_stats", "/rfl/plant_start"}
-#: The rigs' lock-step runs, s of the step scenario (2500 samples).
-DURATION_S = "5"
-#: Upper bound for one such run (two at once on a loaded 2-core machine), s.
+#: Upper bound for one 20 s lock-step run (two at once on a loaded 2-core machine), s.
 RUN_TIMEOUT_S = 240.0
 #: How often the probe lists the domain's topics, s.
 PROBE_PERIOD_S = 0.05
@@ -42,11 +40,10 @@ def _hil(out, *extra: str) -> list[str]:
 def test_two_namespaced_rigs_share_a_domain(tmp_path, context) -> None:
     import rclpy
 
-    lone = run_rfl(_hil(tmp_path / "lone", "--duration", DURATION_S), RUN_TIMEOUT_S)
+    lone = run_rfl(_hil(tmp_path / "lone"), RUN_TIMEOUT_S)
     assert lone.returncode == 0, lone.stderr[-3000:]
     probe = rclpy.create_node("rfl_test_topic_probe", context=context)
-    procs = {ns: start_rfl(_hil(tmp_path / ns.strip("/"), "--namespace", ns, "--layout", layout,
-                                "--duration", DURATION_S))
+    procs = {ns: start_rfl(_hil(tmp_path / ns.strip("/"), "--namespace", ns, "--layout", layout))
              for ns, layout in RIGS.items()}
     seen: set[str] = set()
     both_at_once = False
@@ -61,7 +58,7 @@ def test_two_namespaced_rigs_share_a_domain(tmp_path, context) -> None:
         probe.destroy_node()
     for ns, run in done.items():
         assert run.returncode == 0, (ns, run.stderr[-3000:])
-        assert "lqr/step lockstep: 2500 samples" in run.stdout
+        assert "lqr/step lockstep: 10000 samples" in run.stdout
     assert both_at_once  # the rigs were on the domain at the same time
     for ns in RIGS:
         assert {f"{ns}{topic}" for topic in RIG_TOPICS} <= seen, sorted(seen)
