@@ -343,10 +343,15 @@ def test_dropped_and_nan_commands_in_real_time(tmp_path) -> None:
     assert began < 250  # before it the plant applied the safe voltage (DDS still connecting)
     assert np.all(u[580:701] == -0.5)  # the silence: safe voltage after the watchdog time
     assert np.any(np.isin(u[702:800], sent))  # and the commands resumed
-    # the NaN commands for samples 400..409 were ignored: the good u(399) stayed applied over
-    # them (wherever the stand-in's lag put them), and no command of 400..409 was ever applied
+    # the NaN commands for samples 400..409 were ignored: the good u(399) stayed applied from
+    # its first sample until a good command after them (or the safe voltage) replaced it,
+    # wherever the stand-in's lag put them; no command of 400..409 was ever applied
     window = u[350:480]
-    assert np.count_nonzero(window == command(399)) >= 9, window
+    held = np.flatnonzero(window == command(399))
+    assert held.size, window
+    after = window[held[0]:]
+    end = int(np.argmax(after != command(399)))
+    assert end > 0 and after[end] in [*(command(k) for k in range(410, 480)), -0.5], window
     assert not np.any(np.isin(window, [command(k) for k in range(400, 410)]))
     counts = {name: int(v) for name, v in re.findall(
         r"(late commands|non-finite commands|watchdog trips) (\d+)", final)}
