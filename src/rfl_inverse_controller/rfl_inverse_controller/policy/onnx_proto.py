@@ -15,6 +15,7 @@ that still imports ``onnx``.
 
 from __future__ import annotations
 
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +78,7 @@ _EXTERNAL = 1  # TensorProto.DataLocation.EXTERNAL
 _ATTRIBUTE_FIELDS = {1: "f", 2: "i", 3: "s", 4: "t", 6: "floats", 7: "ints"}
 
 
+@cache
 def _model_class() -> type[message.Message]:
     """The ``ModelProto`` class of the subset, built once in a descriptor pool of its own."""
     file = descriptor_pb2.FileDescriptorProto(name="rfl_onnx_subset.proto", package=_PACKAGE,
@@ -94,9 +96,6 @@ def _model_class() -> type[message.Message]:
     return message_factory.GetMessageClass(pool.FindMessageTypeByName(f"{_PACKAGE}.ModelProto"))
 
 
-_MODEL: type[message.Message] | None = None
-
-
 def read_model(path: str | Path) -> Any:
     """The ``ModelProto`` of the ONNX file at ``path`` (its graph, nodes, initializers, names).
 
@@ -105,11 +104,8 @@ def read_model(path: str | Path) -> Any:
     PolicyError
         The file cannot be read or is not a protobuf message.
     """
-    global _MODEL
-    if _MODEL is None:
-        _MODEL = _model_class()
     try:
-        return _MODEL.FromString(Path(path).read_bytes())
+        return _model_class().FromString(Path(path).read_bytes())
     except (OSError, message.DecodeError) as exc:
         raise PolicyError(f"{path}: cannot read the ONNX model ({exc})") from exc
 
