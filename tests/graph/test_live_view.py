@@ -131,6 +131,8 @@ def test_live_view_streams_a_lockstep_run(tmp_path, layout: str) -> None:
     counts = [m["samples"] for m in stats]
     assert counts == sorted(counts) and 0 < counts[-1] <= DURATION_S / DT_S
     assert all(m["mode"] == "lockstep" and m["late_commands"] == 0 for m in stats)
+    if layout == "single":  # the view takes the plant's final statistics before it closes
+        assert stats[-1]["final"] and counts[-1] == DURATION_S / DT_S, stats[-1]
 
 
 class _Run:

@@ -115,6 +115,8 @@ class LiveViewNode(Node):
                                  limits)
         self.now = BenchTime()
         self.sent = {c.topic: 0 for c in LIVE_CHANNELS}
+        #: Whether the plant's final statistics (the last ``rfl/loop_stats``) came in.
+        self.final_stats_seen = False
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64, String
@@ -133,9 +135,7 @@ class LiveViewNode(Node):
                 self._forward(VOLTAGE.topic, lambda m: voltage_record(m, self.now)),
                 command_qos(_RELIABILITY, False)),
             self.create_subscription(
-                String, relative(LOOP_STATS.topic),
-                self._forward(LOOP_STATS.topic, lambda m: loop_stats_record(m, self.now)),
-                stats_qos()),
+                String, relative(LOOP_STATS.topic), self._on_loop_stats, stats_qos()),
             self.create_subscription(
                 DiagnosticArray, relative(DIAGNOSTICS.topic),
                 self._forward(DIAGNOSTICS.topic, lambda m: diagnostics_record(m, self.now)),
@@ -165,6 +165,13 @@ class LiveViewNode(Node):
         self.now.sample(stamp_ns(msg.header.stamp))
         if self.server.wanted(JOINT_STATES.topic):
             self._send(JOINT_STATES.topic, joint_state_record(msg))
+
+    def _on_loop_stats(self, msg: Any) -> None:
+        record = loop_stats_record(msg, self.now)  # 1 Hz: parsed viewed or not, for its end
+        if record is not None and record[0]["final"]:
+            self.final_stats_seen = True
+        if self.server.wanted(LOOP_STATS.topic):
+            self._send(LOOP_STATS.topic, record)
 
     def client_counts(self) -> dict[str, Any]:
         """The clients' counts (:class:`~rfl_msgs_tools.live.guard.GuardCounts`), the messages

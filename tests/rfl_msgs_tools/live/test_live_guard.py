@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from rfl_msgs_tools.live.channels import JOINT_STATES, LIVE_CHANNELS
-from rfl_msgs_tools.live.guard import GuardLimits, frame_length
+from rfl_msgs_tools.live.guard import ClientGuard, GuardLimits, frame_length
 from rfl_msgs_tools.live.server import LiveServer
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "graph"))
@@ -80,6 +80,28 @@ def test_cap_refuses_and_handshake_timeout_closes() -> None:
     for s in (first, second, third, *held):
         s.close()
     assert counts["connected"] == 0 and counts["dropped_messages"] == 0
+
+
+def test_a_client_leaving_as_the_guard_closes_is_counted_once() -> None:
+    """Handshaking clients that hang up while the guard closes: each accepted connection ends
+    in exactly one count (their EOF may reach the guard after it counted them open at close).
+    """
+    for _ in range(10):
+        guard = ClientGuard("127.0.0.1", 0)
+        guard.serve(1)  # no client gets past the handshake: the upstream is never dialled
+        clients = [socket.create_connection(("127.0.0.1", guard.port)) for _ in range(8)]
+        deadline = time.monotonic() + READ_TIMEOUT_S
+        while guard.counts.accepted < len(clients) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        for c in clients:
+            c.shutdown(socket.SHUT_WR)  # EOF before the upgrade request is complete
+        guard.close()
+        for c in clients:
+            c.close()
+        counts = guard.counts
+        assert counts.accepted == len(clients)
+        assert counts.accepted == (counts.handshake_timeouts + counts.bad_handshakes
+                                   + counts.open_at_close), counts
 
 
 def test_slow_reader_drops_and_counts_while_a_reader_is_served() -> None:

@@ -235,7 +235,10 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
         late = plant.late_commands
         interrupted = session.stopped
         live_counts = None
-        if live is not None:  # the run is over: its clients go now, whatever they do
+        if live is not None:  # the run is over: the view takes the plant's final statistics,
+            # then its clients go, whatever they do
+            session.spin_while(lambda: plant.final_stats is not None
+                               and not live.final_stats_seen, DRAIN_TIMEOUT_S)
             live.close()
             live_counts = live.client_counts()
         # one snapshot of the plant's fault counts, now, for the summary and its statistics

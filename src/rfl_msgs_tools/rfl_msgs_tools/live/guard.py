@@ -165,6 +165,7 @@ class _Client:
         self.ready = asyncio.Event()
         self.upstream_done = False  # the server closed: deliver the queue, then close
         self.overflowed = False  # nothing droppable, twice the bound: close now
+        self.aborted_at_close = False  # counted in open_at_close: its end counts nothing more
         self.task: asyncio.Task[None] | None = None
 
     def abort(self) -> None:
@@ -250,10 +251,12 @@ class ClientGuard:
             request = await asyncio.wait_for(reader.readuntil(_HEAD_END),
                                              limits.handshake_timeout_s)
         except TimeoutError:
-            self.counts.handshake_timeouts += 1
+            if not client.aborted_at_close:
+                self.counts.handshake_timeouts += 1
             return
         except (asyncio.IncompleteReadError, asyncio.LimitOverrunError, OSError):
-            self.counts.bad_handshakes += 1
+            if not client.aborted_at_close:  # its end may be in flight as the guard closes
+                self.counts.bad_handshakes += 1
             return
         up_reader, client.upstream = await asyncio.open_connection(
             "127.0.0.1", self._upstream_port, limit=limits.max_request_bytes)
@@ -364,6 +367,7 @@ class ClientGuard:
             await asyncio.wait(relaying, timeout=CLOSE_GRACE_S)
         self.counts.open_at_close += len(self._clients)
         for client in list(self._clients):
+            client.aborted_at_close = True
             client.abort()
         for task in list(self._tasks):
             task.cancel()
