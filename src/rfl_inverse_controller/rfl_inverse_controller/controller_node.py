@@ -87,6 +87,7 @@ from rfl_plant_sim.common.node_main import (
     EXECUTOR_PARAMETER,
     RT_PRIORITY_PARAMETER,
     call_when_ready,
+    destroyed_on_error,
     run_node,
     stamp_to_ns,
 )
@@ -185,6 +186,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
 class ControllerNode(ManagedNode):
     """Closes the loop with one exported controller (lifecycle: see the module docstring)."""
 
+    @destroyed_on_error
     def __init__(self, **kwargs: object) -> None:
         self._state_sub = None
         self._handshake = None

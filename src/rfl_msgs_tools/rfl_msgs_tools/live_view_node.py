@@ -45,7 +45,7 @@ from rfl_msgs_tools.live.records import (
 )
 from rfl_msgs_tools.live.server import DEFAULT_HOST, DEFAULT_PORT, LiveServer
 from rfl_plant_sim.common.cdr import joint_state_callback
-from rfl_plant_sim.common.node_main import run_node
+from rfl_plant_sim.common.node_main import destroyed_on_error, run_node
 from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
 from rfl_plant_sim.common.qos import command_qos, diagnostics_qos, loop_qos, stats_qos
 from rfl_plant_sim.common.sim_time import fix_use_sim_time
@@ -103,6 +103,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
 class LiveViewNode(Node):
     """Serves the bench's topics to Foxglove clients; see the module docstring."""
 
+    @destroyed_on_error
     def __init__(self, **kwargs: object) -> None:
         super().__init__(NODE_NAME, **kwargs)
         declare_parameters(self, PARAMETERS)

@@ -34,7 +34,7 @@ from rfl_msgs_tools.bag import BagError, open_reader
 from rfl_msgs_tools.bag.playback import PlaybackClock, PlaybackOptions
 from rfl_msgs_tools.bag.qos import adapt_offer_to_recorded, profile_from_rosbags
 from rfl_msgs_tools.recorder_node import _message_class
-from rfl_plant_sim.common.node_main import run_node
+from rfl_plant_sim.common.node_main import destroyed_on_error, run_node
 from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
 from rfl_plant_sim.common.qos import rfl_qos
 from rfl_plant_sim.common.sim_time import fix_use_sim_time
@@ -138,6 +138,7 @@ def _publisher_qos(connection: Any) -> QoSProfile:
 class PlayerNode(Node):
     """Replays ``bag``; :attr:`done` turns True after the last message (never with ``loop``)."""
 
+    @destroyed_on_error
     def __init__(self, **kwargs: object) -> None:
         super().__init__("rfl_player", **kwargs)
         declare_parameters(self, PARAMETERS)

@@ -77,7 +77,12 @@ from rfl_msgs_tools.bag.format import GRAPH_EVENT_TOPICS, ROOT_TOPICS
 from rfl_msgs_tools.bag.provenance import run_provenance
 from rfl_msgs_tools.bag.qos import adapt_request_to_offers, profile_from_endpoint
 from rfl_msgs_tools.graph_events import GraphChange, changes_of
-from rfl_plant_sim.common.node_main import EXECUTOR_PARAMETER, call_when_ready, run_node
+from rfl_plant_sim.common.node_main import (
+    EXECUTOR_PARAMETER,
+    call_when_ready,
+    destroyed_on_error,
+    run_node,
+)
 from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
 from rfl_plant_sim.common.publisher_binding import (
     PublisherBinding,
@@ -211,6 +216,7 @@ def _event_qos(topic: str) -> Any:
 class RecorderNode(Node):
     """Records ``topics`` (default: every RFL topic) into ``output``."""
 
+    @destroyed_on_error
     def __init__(self, **kwargs: object) -> None:
         super().__init__("rfl_recorder", **kwargs)
         declare_parameters(self, PARAMETERS)

@@ -80,7 +80,12 @@ from rfl_plant_sim.common.diagnostics import (
 )
 from rfl_plant_sim.common.loop_stats import LoopStats
 from rfl_plant_sim.common.managed_node import MANAGED_PARAMETER, ManagedNode, TransitionRefused
-from rfl_plant_sim.common.node_main import EXECUTOR_PARAMETER, RT_PRIORITY_PARAMETER, run_node
+from rfl_plant_sim.common.node_main import (
+    EXECUTOR_PARAMETER,
+    RT_PRIORITY_PARAMETER,
+    destroyed_on_error,
+    run_node,
+)
 from rfl_plant_sim.common.parameters import (
     RUNNING_KEPT_ON,
     RUNNING_TIGHTER,
@@ -275,6 +280,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
 class PlantNode(ManagedNode):
     """The simulated RFL; see the module docstring for the two modes and the lifecycle."""
 
+    @destroyed_on_error
     def __init__(self, **kwargs: object) -> None:
         # Before configure (a managed plant waits unconfigured): not running, nothing to tick.
         self.started = False

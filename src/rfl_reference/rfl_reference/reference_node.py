@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 from rfl_plant_sim.common.bad_messages import BadMessages
 from rfl_plant_sim.common.bounds import MAX_PREVIEW_SAMPLES, check_dt_s
 from rfl_plant_sim.common.message_checks import joint_state_problem
-from rfl_plant_sim.common.node_main import EXECUTOR_PARAMETER, run_node
+from rfl_plant_sim.common.node_main import EXECUTOR_PARAMETER, destroyed_on_error, run_node
 from rfl_plant_sim.common.parameters import ParameterError, ParameterSpec, declare_parameters
 from rfl_plant_sim.common.publisher_binding import (
     PublisherBinding,
@@ -95,6 +95,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
 class ReferenceNode(Node):
     """Publishes a scenario's samples ahead of the plant's clock."""
 
+    @destroyed_on_error
     def __init__(self, **kwargs: object) -> None:
         super().__init__("rfl_reference", **kwargs)
         declare_parameters(self, PARAMETERS)

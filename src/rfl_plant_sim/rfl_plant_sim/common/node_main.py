@@ -8,7 +8,9 @@ conversion. Every QoS profile lives in :mod:`rfl_plant_sim.common.qos`.
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
+import functools
 import os
 import signal
 import sys
@@ -45,6 +47,7 @@ __all__ = [
     "TEARDOWN_DEADLINE_S",
     "NodeLifecycle",
     "call_when_ready",
+    "destroyed_on_error",
     "init_rclpy",
     "run_node",
     "stamp_to_ns",
@@ -117,6 +120,32 @@ def init_rclpy(args: list[str] | None = None, context: object | None = None) -> 
     """
     use_discovery_profile()
     rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+
+
+def destroyed_on_error(init: Callable[..., None]) -> Callable[..., None]:
+    """Decorate a node class's ``__init__``: when it raises after the rclpy node exists, the
+    node is destroyed before the error leaves. Its caller never got a handle to destroy it,
+    and a node left to the cyclic garbage collector (its callbacks refer back to it) is
+    finalised at an arbitrary later allocation, inside the middleware, on any thread.
+    """
+
+    @functools.wraps(init)
+    def wrapper(self: Node, *args: Any, **kwargs: Any) -> None:
+        try:
+            init(self, *args, **kwargs)
+        except BaseException:
+            try:
+                created = self.handle is not None  # AttributeError: Node.__init__ failed
+            except AttributeError:
+                created = False
+            if created:
+                # the constructor's error is the one to report; a half-built node may not
+                # destroy cleanly
+                with contextlib.suppress(Exception):
+                    self.destroy_node()
+            raise
+
+    return wrapper
 
 
 def stamp_to_ns(stamp: object) -> int:
