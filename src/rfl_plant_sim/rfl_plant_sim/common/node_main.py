@@ -2,8 +2,9 @@
 
 :func:`run_node` is the one main; :class:`NodeLifecycle` its signal, start-error and teardown
 handling; :func:`init_rclpy` and :func:`use_discovery_profile` the process's rclpy set-up;
-:func:`call_when_ready` the start-up handshakes' poll; :func:`stamp_to_ns` the stamp
-conversion. Every QoS profile lives in :mod:`rfl_plant_sim.common.qos`.
+:func:`call_when_ready` the start-up handshakes' poll; :func:`destroyed_on_error` the node
+classes' constructor guard; :func:`stamp_to_ns` the stamp conversion. Every QoS profile lives
+in :mod:`rfl_plant_sim.common.qos`.
 """
 
 from __future__ import annotations
