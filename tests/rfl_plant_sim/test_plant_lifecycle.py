@@ -121,10 +121,8 @@ def test_lockstep_watchdog_follows_a_live_change(context) -> None:
 
 
 def test_configure_errors(context) -> None:
-    from rfl_plant_sim.plant_node import PlantNode
-
-    with pytest.raises(ProfileError):  # unmanaged: out of the constructor, as before
-        PlantNode(context=context, parameter_overrides=[Parameter("profile", value="nope")])
+    # unmanaged, the error leaves the constructor (and the node is destroyed):
+    # tests/rfl_plant_sim/common/test_node_construction.py
     plant = managed_plant(context, profile="nope")
     try:  # managed: the transition fails, the node stays unconfigured, the main exits 2
         assert plant.trigger_configure() != SUCCESS and state(plant) == "unconfigured"
