@@ -44,7 +44,12 @@ def check_stats(stats: dict, n: int = N) -> None:
     assert plant["final"] is True
     for key in ("period_dev_ms", "deadline_lateness_ms", "round_trip_ms"):
         assert {"n", "p50", "p99", "max", "mean"} <= set(plant[key])
-    assert plant["round_trip_ms"]["n"] + plant["missing_commands"] >= n - 5
+    # every command is matched to a sample or counted unmatched; every sample is matched,
+    # given up by the matcher (a steady lag it took for lost commands: a busy host), or
+    # never answered, but for a few in flight at the end
+    matched = plant["round_trip_ms"]["n"]
+    assert plant["commands"] == matched + plant["unmatched_commands"]
+    assert matched + plant["unmatched_samples"] + plant["missing_commands"] >= n - 5
     assert 0 <= plant["late_commands"] <= n
     ctrl = stats["controller"]
     assert ctrl["compute_us"]["n"] > 0 and ctrl["commands_sent"] > 0
