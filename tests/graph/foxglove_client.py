@@ -53,7 +53,7 @@ class FoxgloveClient:
             f"Sec-WebSocket-Protocol: {', '.join(SUBPROTOCOLS)}\r\n\r\n"
         ).encode())
         self._buf = b""
-        head = self._read_until(b"\r\n\r\n").decode()
+        head = self._read_until(b"\r\n\r\n", deadline).decode()
         assert head.startswith("HTTP/1.1 101"), head
         self.subprotocol = next(p for p in SUBPROTOCOLS if p in head)
         self.server_info: dict[str, Any] | None = None
@@ -61,9 +61,14 @@ class FoxgloveClient:
         self.subscriptions: dict[int, int] = {}  # subscription id -> channel id
         self.messages: list[tuple[int, int, bytes]] = []  # (channel id, log time ns, payload)
 
-    def _read_until(self, marker: bytes) -> bytes:
+    def _read_until(self, marker: bytes, deadline: float) -> bytes:
+        """The buffer up to ``marker``, waiting for it until ``deadline`` (monotonic, s)."""
         while marker not in self._buf:
-            self._buf += self._recv()
+            try:
+                self._buf += self._recv()
+            except TimeoutError:  # the 1 s socket timeout: a busy server answers later
+                if time.monotonic() > deadline:
+                    raise
         head, _, self._buf = self._buf.partition(marker)
         return head
 

@@ -227,10 +227,6 @@ def test_idle_tcp_client_cannot_hold_the_run(tmp_path, mode: str, layout: str) -
     _handshaking_only(counts)
 
 
-@pytest.mark.xfail(strict=False,
-                   reason="a known defect (docs/live_view.md, Known defect): after one client "
-                          "with a 4 KiB receive window subscribed and stopped reading, the next "
-                          "client's WebSocket handshake may get no answer")
 def test_subscribers_that_never_read_cannot_hold_the_run(tmp_path) -> None:
     """Five clients subscribe to every channel and never read again; a sixth reads on. The
     slow ones lose their oldest messages (counted), the reader is served, SIGINT ends it.

@@ -9,16 +9,19 @@ that never reads loses its oldest messages (counted) while a reader gets the new
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import struct
 import sys
+import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import pytest
 
 from rfl_msgs_tools.live.channels import JOINT_STATES, LIVE_CHANNELS
-from rfl_msgs_tools.live.guard import ClientGuard, GuardLimits, frame_length
+from rfl_msgs_tools.live.guard import ClientGuard, GuardLimits, frame_length, take_frames
 from rfl_msgs_tools.live.server import LiveServer
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "graph"))
@@ -51,6 +54,73 @@ def test_frame_length_of_each_header_form() -> None:
     assert frame_length(bytes([0x82, 126]) + struct.pack(">H", 300) + bytes(300)) == 304
     assert frame_length(bytes([0x82, 127]) + struct.pack(">Q", 70000) + bytes(10)) is None
     assert frame_length(bytes([0x82, 127]) + struct.pack(">Q", 7) + bytes(7)) == 17
+
+
+def test_take_frames_takes_whole_frames_up_to_the_bound() -> None:
+    queue = deque([b"a" * 10, b"b" * 20, b"c" * 30, b"d" * 100])
+    assert take_frames(queue, 60) == b"a" * 10 + b"b" * 20 + b"c" * 30
+    assert take_frames(queue, 60) == b"d" * 100  # one frame larger than the bound goes whole
+    assert not queue
+
+
+def _toy_upstream(frames: bytes) -> tuple[socket.socket, threading.Thread]:
+    """A server on 127.0.0.1 that answers one upgrade request with 101 and ``frames`` at once,
+    then waits for its client to hang up.
+    """
+    listener = socket.create_server(("127.0.0.1", 0))
+
+    def serve() -> None:
+        conn, _ = listener.accept()
+        with conn:
+            while b"\r\n\r\n" not in conn.recv(65536):
+                pass
+            conn.sendall(b"HTTP/1.1 101 Switching Protocols\r\n\r\n" + frames)
+            conn.settimeout(READ_TIMEOUT_S)
+            with contextlib.suppress(OSError):
+                while conn.recv(65536):
+                    pass
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    return listener, thread
+
+
+def test_queued_frames_reach_a_reader_in_few_writes(monkeypatch) -> None:
+    """The guard writes what is queued for a client in batches, not a socket write per frame:
+    each write gives the GIL away, so per-frame writes let a busy run slow the guard (and the
+    handshakes of new clients waiting behind it) to a few hundred frames a second.
+    """
+    n = GuardLimits().queue_messages - 24  # all queued at once, none dropped
+    frame = bytes([0x82, 8]) + b"\x01payload"[:8]
+    listener, upstream = _toy_upstream(frame * n)
+    sends: list[int] = []
+    real_send = socket.socket.send
+
+    def counted_send(sock: socket.socket, data, *args):
+        if threading.current_thread().name == "rfl-live-guard":
+            sends.append(len(data))
+        return real_send(sock, data, *args)
+
+    monkeypatch.setattr(socket.socket, "send", counted_send)
+    guard = ClientGuard("127.0.0.1", 0)
+    guard.serve(listener.getsockname()[1])
+    client = socket.create_connection(("127.0.0.1", guard.port))
+    try:
+        client.sendall(b"GET / HTTP/1.1\r\nUpgrade: websocket\r\n\r\n")
+        client.settimeout(READ_TIMEOUT_S)
+        got = b""
+        while got.count(frame) < n:
+            data = client.recv(65536)
+            assert data, (got.count(frame), guard.counts)
+            got += data
+    finally:
+        client.close()
+        guard.close()
+        listener.close()
+        upstream.join(READ_TIMEOUT_S)
+    assert got.endswith(frame * n)
+    assert guard.counts.connected == 1 and guard.counts.dropped_messages == 0
+    assert len(sends) <= n // 10, len(sends)  # measured before batching: one per frame
 
 
 def test_limits_refuse_nonsense() -> None:

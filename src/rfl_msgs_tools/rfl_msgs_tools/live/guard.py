@@ -42,6 +42,7 @@ __all__ = [
     "GuardCounts",
     "GuardLimits",
     "frame_length",
+    "take_frames",
 ]
 
 #: How long :meth:`ClientGuard.close` lets connections deliver what is queued for them, s;
@@ -153,6 +154,22 @@ def frame_length(buf: bytes | bytearray | memoryview, start: int = 0) -> int | N
         head += 4
     total = head + n
     return total if size >= total else None
+
+
+def take_frames(queue: deque[bytes], max_bytes: int) -> bytes:
+    """The oldest whole frames of ``queue``, removed from it: at least one, then as many more
+    as fit in ``max_bytes`` bytes. One socket write for many frames: each write releases the
+    GIL, and a thread that takes it back from a busy interpreter may wait a switch interval
+    (5 ms), so a write per frame would let a busy run slow the guard to a few hundred frames
+    a second, and keep new clients' handshakes waiting behind them.
+    """
+    out = [queue.popleft()]
+    size = len(out[0])
+    while queue and size + len(queue[0]) <= max_bytes:
+        frame = queue.popleft()
+        out.append(frame)
+        size += len(frame)
+    return out[0] if len(out) == 1 else b"".join(out)
 
 
 class _Client:
@@ -346,7 +363,7 @@ class ClientGuard:
             await client.ready.wait()
             client.ready.clear()
             while client.queue and not client.overflowed:
-                writer.write(client.queue.popleft())
+                writer.write(take_frames(client.queue, _CHUNK))
                 await writer.drain()
             if client.upstream_done and not client.queue:
                 writer.close()
