@@ -42,6 +42,8 @@ RUN_TIMEOUT_S = 120.0
 LONG_DURATION_S = 600.0
 #: Exit within this long of SIGINT, s: a hang detector (measured: well under 2 s).
 HANG_BOUND_S = 30.0
+#: Length of a real-time run that ends by itself with clients connected, s.
+ENDING_RUN_S = 8.0
 #: Up to the plant's start, s (a loaded 2-core machine).
 START_TIMEOUT_S = 90.0
 #: Run time after the start before SIGINT, s, for the clients' part to happen.
@@ -138,11 +140,12 @@ def test_live_view_streams_a_lockstep_run(tmp_path, layout: str) -> None:
 class _Run:
     """A long ``rfl hil --live`` run with a summary JSON; its stderr read as it comes."""
 
-    def __init__(self, tmp_path, mode: str, layout: str = "single") -> None:
+    def __init__(self, tmp_path, mode: str, layout: str = "single",
+                 duration_s: float = LONG_DURATION_S) -> None:
         self.port = _free_port()
         self.summary_path = tmp_path / "summary.json"
         self.proc = start_rfl(["hil", "--controller", "lqr", "--scenario", "step", "--mode", mode,
-                               "--layout", layout, "--duration", str(LONG_DURATION_S),
+                               "--layout", layout, "--duration", str(duration_s),
                                "--out", tmp_path / "bag",
                                "--live", "--live-port", str(self.port),
                                "--summary-json", self.summary_path])
@@ -174,17 +177,18 @@ class _Run:
             assert self.proc.poll() is None and time.monotonic() < deadline, (
                 f"exit code {self.proc.poll()}, no start:\n{''.join(self.stderr)[-3000:]}")
 
-    def interrupt(self) -> tuple[subprocess.CompletedProcess, dict]:
-        """SIGINT; the exit (within HANG_BOUND_S, else the group is ended and the test fails)
-        and the summary JSON.
+    def interrupt(self, sig: signal.Signals = signal.SIGINT,
+                  ) -> tuple[subprocess.CompletedProcess, dict]:
+        """``sig`` (SIGINT or SIGTERM); the exit (within HANG_BOUND_S, else the group is ended
+        and the test fails) and the summary JSON.
         """
-        self.proc.send_signal(signal.SIGINT)
+        self.proc.send_signal(sig)
         try:
             self.proc.wait(HANG_BOUND_S)
         except subprocess.TimeoutExpired:
             end_group(self.proc.pid)
             raise AssertionError(f"rfl hil --live still running {HANG_BOUND_S:g} s after "
-                                 f"SIGINT:\n{''.join(self.stderr)[-3000:]}") from None
+                                 f"{sig.name}:\n{''.join(self.stderr)[-3000:]}") from None
         self._reader.join(5.0)
         run = subprocess.CompletedProcess(self.proc.args, self.proc.returncode,
                                           self.proc.stdout.read(), "".join(self.stderr))
@@ -204,11 +208,15 @@ def _handshaking_only(counts: dict) -> None:
     assert counts["stop_timed_out"] is False
 
 
-@pytest.mark.parametrize(("mode", "layout"),
-                         [("lockstep", "single"), ("realtime", "single"), ("lockstep", "multi")])
-def test_idle_tcp_client_cannot_hold_the_run(tmp_path, mode: str, layout: str) -> None:
+@pytest.mark.parametrize(("mode", "layout", "sig"),
+                         [("lockstep", "single", signal.SIGINT),
+                          ("realtime", "single", signal.SIGTERM),
+                          ("lockstep", "multi", signal.SIGTERM)])
+def test_idle_tcp_client_cannot_hold_the_run(tmp_path, mode: str, layout: str,
+                                             sig: signal.Signals) -> None:
     """A client that connects and never sends its WebSocket handshake (with ``--layout multi``
-    the view is a process of its own, which hands its counts to the launcher).
+    the view is a process of its own, which hands its counts to the launcher), the run ended
+    by SIGINT or SIGTERM.
     """
     run = _Run(tmp_path, mode, layout)
     idle = None
@@ -216,7 +224,7 @@ def test_idle_tcp_client_cannot_hold_the_run(tmp_path, mode: str, layout: str) -
         idle = run.connect_raw()
         run.wait_started()
         time.sleep(RUN_BEFORE_SIGINT_S)
-        _, summary = run.interrupt()
+        _, summary = run.interrupt(sig)
     finally:
         if idle is not None:
             idle.close()
@@ -292,3 +300,35 @@ def test_201_raw_connections_cannot_hold_the_run(tmp_path) -> None:
     assert counts["open_at_close"] <= LIMITS.max_clients
     assert counts["accepted"] + counts["refused"] <= 202  # the probe and the 201
     _handshaking_only(counts)
+
+
+def test_clients_cannot_hold_a_run_past_its_end(tmp_path) -> None:
+    """A real-time run that ends by itself, with an idle TCP client and a subscriber that never
+    reads still connected (both join at start-up, seconds before the run's end): the process
+    exits (0) with the whole run in its summary.
+    """
+    run = _Run(tmp_path, "realtime", duration_s=ENDING_RUN_S)
+    slow = idle = None
+    try:
+        idle = run.connect_raw()
+        slow = FoxgloveClient("127.0.0.1", run.port, timeout_s=START_TIMEOUT_S,
+                              recv_buffer=SLOW_WINDOW_BYTES, max_segment=SLOW_SEGMENT_BYTES)
+        slow.poll_until_advertised(len(LIVE_CHANNELS), 10.0)
+        slow.subscribe_all()
+        try:
+            run.proc.wait(ENDING_RUN_S + START_TIMEOUT_S + HANG_BOUND_S)
+        except subprocess.TimeoutExpired:
+            raise AssertionError("rfl hil --live outlived its run:\n"
+                                 + "".join(run.stderr)[-3000:]) from None
+    finally:
+        for client in (slow, idle):
+            if client is not None:
+                client.close()
+        end_rfl(run.proc)
+    assert run.proc.returncode == 0, "".join(run.stderr)[-3000:]
+    summary = json.loads(run.summary_path.read_text())
+    assert summary["interrupted"] is False
+    assert summary["samples"] == round(ENDING_RUN_S / DT_S)
+    counts = summary["live_view"]
+    assert counts["accepted"] == 2 and counts["connected"] == 1  # idle, slow
+    assert counts["stop_timed_out"] is False
