@@ -22,6 +22,7 @@ import threading
 from collections.abc import Sequence
 
 from rfl_msgs_tools.cli import analysis, bag, bench, campaign, commission, design, run, train
+from rfl_msgs_tools.cli.interrupts import STOP_SIGNALS, interrupt_handler
 from rfl_msgs_tools.cli.limits import check_limits
 from rfl_msgs_tools.hil.scratch import sweep_dead
 from rfl_plant_sim.common.errors import RflError, RunFaultError
@@ -48,14 +49,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: The signals that interrupt a command.
-_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-def _interrupt(_signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``rfl``; returns the exit code.
 
@@ -68,7 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     sweep_dead()  # what killed runs of any kind left in the temp folder (hil.scratch)
     in_main_thread = threading.current_thread() is threading.main_thread()
     # SIGINT too: a process started in the background of a script inherits it ignored
-    previous = {s: signal.signal(s, _interrupt) for s in _STOP_SIGNALS} if in_main_thread else {}
+    previous = ({s: signal.signal(s, interrupt_handler) for s in STOP_SIGNALS}
+                if in_main_thread else {})
     try:
         check_limits(args)  # every numeric option within its stated limit, before any work
         return int(args.func(args))
