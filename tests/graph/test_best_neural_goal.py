@@ -27,7 +27,7 @@ from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import PAPER_SCENARIOS as SCENARIOS
 from rfl_reference.scenarios import load_scenario
 
-pytestmark = pytest.mark.graph
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
 DT = 0.002

@@ -3,7 +3,8 @@
 Both campaigns run as ``rfl`` processes in a process group of their own (the local cluster's
 worker processes and each run's ``rfl hil`` process are in it too), and the whole group is
 ended after each, whatever the outcome. Two controllers on the step make two tasks, which the
-two workers run at the same time, each on a ROS domain of its own.
+two workers run at the same time, each on a ROS domain of its own. The serial campaign's
+tables and its HTML report (``rfl report``) are checked too.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ def _without_wall_times(campaign: dict[str, Any]) -> dict[str, Any]:
 
 def test_two_workers_give_the_serial_campaign(tmp_path: Path) -> None:
     serial, serial_err = _campaign(tmp_path / "serial")
+    _check_campaign_and_report(tmp_path / "serial", serial)
     workers, workers_err = _campaign(tmp_path / "workers", "--workers", "2")
     assert "campaign runs" in workers_err and "campaign runs" not in serial_err
     assert [(r["controller"], r["scenario"]) for r in workers["runs"]] == [
@@ -67,3 +69,18 @@ def test_two_workers_give_the_serial_campaign(tmp_path: Path) -> None:
             assert np.array_equal(getattr(x, name), getattr(y, name), equal_nan=True), name
     assert (tmp_path / "workers" / "tables.md").read_text() == \
         (tmp_path / "serial" / "tables.md").read_text()
+
+
+def _check_campaign_and_report(out: Path, campaign: dict[str, Any]) -> None:
+    """What a campaign writes for its runs, and the HTML report ``rfl report`` makes of it."""
+    lqr = next(run for run in campaign["runs"] if run["controller"] == "lqr")
+    assert lqr["metrics"]["meets_criteria"]["all"]
+    assert lqr["bibo"]["bibo_stable"] is True and max(lqr["bibo"]["pole_magnitudes"]) < 1.0
+    assert campaign["best_neural"] is None  # neither lqr nor pid is a neural controller
+    assert (out / "lqr" / SCENARIO / "bag" / "metadata.yaml").is_file()
+    tables = (out / "tables.md").read_text()
+    assert "Table 3 analogue" in tables and "| lqr |" in tables
+    subprocess.run([sys.executable, "-m", "rfl_msgs_tools.cli", "report", str(out)], check=True,
+                   capture_output=True, timeout=CAMPAIGN_TIMEOUT_S)
+    html = (out / "report.html").read_text()
+    assert "data:image/png;base64," in html and "Table 4 analogue" in html

@@ -164,23 +164,6 @@ def test_metrics_agree_with_an_independent_computation(tmp_path) -> None:
 
 
 @pytest.mark.graph
-def test_campaign_and_report(tmp_path) -> None:
-    out = tmp_path / "campaign"
-    rfl("campaign", "--out", str(out), "--controllers", "lqr", "--scenarios", "step")
-    data = json.loads((out / "campaign.json").read_text())
-    (run,) = data["runs"]
-    assert run["controller"] == "lqr" and run["metrics"]["meets_criteria"]["all"]
-    assert run["bibo"]["bibo_stable"] is True
-    assert max(run["bibo"]["pole_magnitudes"]) < 1.0
-    assert data["best_neural"] is None  # lqr is not a neural controller
-    assert (out / "lqr" / "step" / "bag" / "metadata.yaml").is_file()
-    tables = (out / "tables.md").read_text()
-    assert "Table 3 analogue" in tables and "| lqr |" in tables
-    rfl("report", str(out))
-    html = (out / "report.html").read_text()
-    assert "data:image/png;base64," in html and "Table 4 analogue" in html
-
-
 def test_identify_reports_the_sensors_and_actuator_of_a_profiled_rig(tmp_path) -> None:
     """`rfl excite --profile` of a rig with a 2-sample delay, an encoder on theta and a noisy
     alpha; `rfl identify` finds them (JSON, summary) and writes them into the profile.
