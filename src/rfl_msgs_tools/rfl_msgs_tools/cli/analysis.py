@@ -217,14 +217,11 @@ def _given(**options: Any) -> dict[str, Any]:
 
 
 def _cmd_metrics(args: argparse.Namespace) -> int:
-    from rfl_msgs_tools.bag import read_run
-    from rfl_reference.tracking.metrics import compute_metrics
+    from rfl_msgs_tools import api
 
-    record = read_run(args.bag, require_reference=True)
+    record = api.read_run(args.bag, require_reference=True)
     _note_skipped(record)
-    m = compute_metrics(
-        record.t_s, record.theta_deg, record.alpha_deg, record.ref_deg, args.dt
-    )
+    m = api.run_metrics(record, args.dt)
     if args.json:
         write_json(args.json, m.to_dict())
     print(
@@ -238,16 +235,11 @@ def _cmd_metrics(args: argparse.Namespace) -> int:
 
 
 def _cmd_bibo(args: argparse.Namespace) -> int:
-    import numpy as np
+    from rfl_msgs_tools import api
 
-    from rfl_msgs_tools.analysis.bibo import fit_bibo
-    from rfl_msgs_tools.bag import read_run
-
-    record = read_run(args.bag, require_reference=True)
+    record = api.read_run(args.bag, require_reference=True)
     _note_skipped(record)
-    ok = np.isfinite(record.ref_deg)
-    result = fit_bibo(record.ref_deg[ok], record.theta_deg[ok], args.dt,
-                      **_given(na=args.na, nb=args.nb, delay=args.delay))
+    result = api.bibo(record, args.dt, **_given(na=args.na, nb=args.nb, delay=args.delay))
     if args.json:
         write_json(args.json, result.to_dict())
     if args.plot:
@@ -266,14 +258,11 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    import numpy as np
-
-    from rfl_msgs_tools.analysis.identification import identify
+    from rfl_msgs_tools import api
     from rfl_msgs_tools.analysis.identification.profile import (
         DEFAULT_PROFILE_CONFIDENCE,
         identified_profile,
     )
-    from rfl_msgs_tools.bag import read_run
     from rfl_msgs_tools.present.identification import uncertainty_lines
     from rfl_plant_sim.common.files import check_output_path
     from rfl_plant_sim.plant.model import save_model_file
@@ -283,23 +272,16 @@ def _cmd_identify(args: argparse.Namespace) -> int:
                     else args.profile_confidence)
     if args.profile_out:
         check_output_path(args.profile_out, "--profile-out")
-    record = read_run(args.bag)
+    record = api.read_run(args.bag)
     _note_skipped(record)
-    u = record.applied_v[:-1]
-    y = np.column_stack([record.theta_deg, record.alpha_deg])[:-1]
-    dt = float(np.median(np.diff(record.t_s)))
     start = time.perf_counter()
     orders = parse_orders(args.orders) if args.orders is not None else None
-    result = identify(u, y, dt, discretization=args.discretization,
-                      progress=lambda line: print(line, flush=True),
-                      **_given(orders=orders, split=args.split, confidence=args.confidence))
-    effects = None
-    if not args.no_effects:
-        from rfl_msgs_tools.analysis.identification.effects import record_effects
-
-        effects = record_effects(result, record, **_given(confidence=args.confidence))
-    data = result.to_dict()
-    data["effects"] = effects.to_dict() if effects is not None else None
+    found = api.identify_run(record, orders, discretization=args.discretization,
+                             effects=not args.no_effects,
+                             progress=lambda line: print(line, flush=True),
+                             **_given(split=args.split, confidence=args.confidence))
+    result, effects = found.result, found.effects
+    data = found.to_dict()
     data["bag"] = str(args.bag)
     data["seconds"] = round(time.perf_counter() - start, 2)
     if args.json:
@@ -383,10 +365,10 @@ def _cmd_excite(args: argparse.Namespace) -> int:
 
 
 def _cmd_certificate(args: argparse.Namespace) -> int:
-    from rfl_msgs_tools.analysis.certificate import certificate_record
+    from rfl_msgs_tools import api
     from rfl_plant_sim.plant.model import load_model_file
 
-    data = certificate_record(
+    data = api.certificate(
         args.controller,
         include_origin=args.origin,
         model=load_model_file(args.model) if args.model else None,
