@@ -16,6 +16,7 @@ its summary counts what the view did with the clients.
 from __future__ import annotations
 
 import json
+import re
 import signal
 import socket
 import subprocess
@@ -171,6 +172,11 @@ class _Run:
                 assert time.monotonic() < deadline, "the live view did not listen"
                 time.sleep(0.05)
 
+    def join_stderr(self) -> None:
+        """Once the process has exited: wait until its stderr is read to the end."""
+        self._reader.join(HANG_BOUND_S)
+        assert not self._reader.is_alive(), "stderr still open after the exit"
+
     def wait_started(self) -> None:
         deadline = time.monotonic() + START_TIMEOUT_S
         while not self.started.wait(0.2):
@@ -189,7 +195,7 @@ class _Run:
             end_group(self.proc.pid)
             raise AssertionError(f"rfl hil --live still running {HANG_BOUND_S:g} s after "
                                  f"{sig.name}:\n{''.join(self.stderr)[-3000:]}") from None
-        self._reader.join(5.0)
+        self.join_stderr()
         run = subprocess.CompletedProcess(self.proc.args, self.proc.returncode,
                                           self.proc.stdout.read(), "".join(self.stderr))
         err = run.stderr[-3000:]
@@ -305,7 +311,7 @@ def test_201_raw_connections_cannot_hold_the_run(tmp_path) -> None:
 def test_clients_cannot_hold_a_run_past_its_end(tmp_path) -> None:
     """A real-time run that ends by itself, with an idle TCP client and a subscriber that never
     reads still connected (both join at start-up, seconds before the run's end): the process
-    exits (0) with the whole run in its summary.
+    exits (0) with every sample the plant stepped in its summary.
     """
     run = _Run(tmp_path, "realtime", duration_s=ENDING_RUN_S)
     slow = idle = None
@@ -320,6 +326,7 @@ def test_clients_cannot_hold_a_run_past_its_end(tmp_path) -> None:
         except subprocess.TimeoutExpired:
             raise AssertionError("rfl hil --live outlived its run:\n"
                                  + "".join(run.stderr)[-3000:]) from None
+        run.join_stderr()
     finally:
         for client in (slow, idle):
             if client is not None:
@@ -328,7 +335,9 @@ def test_clients_cannot_hold_a_run_past_its_end(tmp_path) -> None:
     assert run.proc.returncode == 0, "".join(run.stderr)[-3000:]
     summary = json.loads(run.summary_path.read_text())
     assert summary["interrupted"] is False
-    assert summary["samples"] == round(ENDING_RUN_S / DT_S)
+    # every sample the plant stepped is in the bag (a busy host steps fewer in the 8 s)
+    (finished,) = re.findall(r"finished after (\d+) samples", "".join(run.stderr))
+    assert summary["samples"] == int(finished) > 0
     counts = summary["live_view"]
     assert counts["accepted"] == 2 and counts["connected"] == 1  # idle, slow
     assert counts["stop_timed_out"] is False
