@@ -198,7 +198,10 @@ def monte_carlo(
     plants: int = 1000,
     seed: int = 0,
     *,
+    model: str | Path | None = None,
+    chunk: int | None = None,
     workers: int | None = None,
+    scheduler: str | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """The controllers over ``plants`` plants drawn from a plant profile and its corners, on
@@ -216,8 +219,14 @@ def monte_carlo(
         Plants drawn from the profile (its corners come on top).
     seed
         Seed of the draw.
+    model
+        A plant model YAML in place of the profile's own model (None: the profile's).
+    chunk
+        Plants per batch (None: the Monte-Carlo's default).
     workers
         Processes of a local Dask cluster (None: this process).
+    scheduler
+        Address of a running Dask scheduler (``tcp://host:8786``) instead.
     progress
         Called with one line per stage, or None.
     """
@@ -225,9 +234,10 @@ def monte_carlo(
     from rfl_msgs_tools.analysis.robustness.monte_carlo import DEFAULT_CHUNK
     from rfl_plant_sim.plant.profile import load_profile
 
-    model = load_profile(profile).load_model(None)
-    return evaluate_robustness(list(controllers), profile, plants, seed, model,
-                               chunk=DEFAULT_CHUNK, workers=workers, progress=progress)
+    plant = load_profile(profile).load_model(model)
+    return evaluate_robustness(list(controllers), profile, plants, seed, plant,
+                               chunk=chunk or DEFAULT_CHUNK, workers=workers,
+                               scheduler=scheduler, progress=progress)
 
 
 def plot_run(run: str | Path | RunRecord, path: str | Path, title: str = "") -> Path:

@@ -420,16 +420,13 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
 
 def _monte_carlo(args: argparse.Namespace) -> int:
     """``rfl robustness --monte-carlo N``: the robust evaluation over a plant profile."""
-    from rfl_msgs_tools.analysis.robustness.evaluation import evaluate_robustness
-    from rfl_msgs_tools.analysis.robustness.monte_carlo import DEFAULT_CHUNK
+    from rfl_msgs_tools import api
     from rfl_msgs_tools.present.monte_carlo_report import monte_carlo_tables, write_monte_carlo
-    from rfl_plant_sim.plant.profile import load_profile
 
     # the profile's own model (model.file or model.parameters) unless --model names one
-    model = load_profile(args.profile).load_model(args.model)
-    record = evaluate_robustness(
-        args.controllers, args.profile, args.monte_carlo, args.seed, model,
-        chunk=args.chunk or DEFAULT_CHUNK, workers=args.workers, scheduler=args.scheduler,
+    record = api.monte_carlo(
+        args.controllers, args.profile, args.monte_carlo, args.seed, model=args.model,
+        chunk=args.chunk, workers=args.workers, scheduler=args.scheduler,
         progress=None if args.quiet else (lambda line: print(line, flush=True)))
     paths = write_monte_carlo(record, args.out, plots=not args.no_plots)
     goal = monte_carlo_tables(record)[1]
