@@ -196,6 +196,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     from rclpy.parameter import Parameter
 
     from rfl_msgs_tools.bag import BagError
+    from rfl_msgs_tools.hil.stop_latch import STOP_SIGNALS
     from rfl_msgs_tools.player_node import PlayerNode
     from rfl_plant_sim.common.node_main import init_rclpy
 
@@ -206,7 +207,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     init_rclpy(context=context)
     stopped: list[int] = []
     previous = {s: signal.signal(s, lambda signum, _frame: stopped.append(signum))
-                for s in (signal.SIGINT, signal.SIGTERM)}
+                for s in STOP_SIGNALS}
     node = executor = None
     try:
         node = PlayerNode(context=context,

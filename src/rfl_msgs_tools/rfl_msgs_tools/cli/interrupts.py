@@ -14,15 +14,12 @@ from __future__ import annotations
 
 import gc
 import os
-import signal
 import threading
 import weakref
 from types import CodeType, FrameType
 
-__all__ = ["REDELIVER_S", "STOP_SIGNALS", "interrupt_handler", "swallows_exceptions"]
+__all__ = ["REDELIVER_S", "interrupt_handler", "swallows_exceptions"]
 
-#: The signals that interrupt a command.
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 #: Delay before a signal that landed where its exception would be lost is sent again, s.
 REDELIVER_S = 0.05
 
@@ -62,4 +59,3 @@ def interrupt_handler(signum: int, frame: FrameType | None) -> None:
         timer.start()
         return
     raise KeyboardInterrupt
-

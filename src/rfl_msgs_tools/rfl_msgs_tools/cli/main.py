@@ -22,9 +22,10 @@ import threading
 from collections.abc import Sequence
 
 from rfl_msgs_tools.cli import analysis, bag, bench, campaign, commission, design, run, train
-from rfl_msgs_tools.cli.interrupts import STOP_SIGNALS, interrupt_handler
+from rfl_msgs_tools.cli.interrupts import interrupt_handler
 from rfl_msgs_tools.cli.limits import check_limits
 from rfl_msgs_tools.hil.scratch import sweep_dead
+from rfl_msgs_tools.hil.stop_latch import STOP_SIGNALS
 from rfl_plant_sim.common.errors import RflError, RunFaultError
 from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_INTERRUPTED
 

@@ -19,7 +19,7 @@ from typing import Any
 from rfl_msgs_tools.hil.errors import HilError
 from rfl_msgs_tools.hil.node_parameters import NodeFiles, parameter_overrides
 from rfl_msgs_tools.hil.options import LoopOptions
-from rfl_msgs_tools.hil.stop_latch import take_pending_stop
+from rfl_msgs_tools.hil.stop_latch import STOP_SIGNALS, take_pending_stop
 
 __all__ = [
     "DISCOVERY_TIMEOUT_S",
@@ -39,8 +39,6 @@ DISCOVERY_TIMEOUT_S = 20.0
 STALL_TIMEOUT_S = 10.0
 #: After the plant finished, wait at most this long for the recorder to drain, s.
 DRAIN_TIMEOUT_S = 5.0
-#: The signals that end a run early.
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _log(line: str) -> None:
