@@ -16,6 +16,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+import psutil
 import pytest
 
 from rfl_msgs_tools.hil.children import stop_child
@@ -136,6 +137,14 @@ class Proc:
 
 #: ``python -m rfl_msgs_tools.cli``: the ``rfl`` command of this interpreter.
 RFL = [sys.executable, "-m", "rfl_msgs_tools.cli"]
+
+
+def process_ended(proc: psutil.Process) -> bool:
+    """Whether ``proc`` has exited (gone, or a zombie its parent has not reaped)."""
+    try:
+        return proc.status() == psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return True
 
 
 def end_group(pgid: int, grace_s: float = STOP_TIMEOUT_S) -> None:

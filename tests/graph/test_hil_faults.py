@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import psutil
 import pytest
-from node_processes import BIN, START_TIMEOUT_S, Proc
+from node_processes import BIN, START_TIMEOUT_S, Proc, process_ended
 
 from rfl_inverse_controller.controller_node import ControllerNode
 from rfl_msgs_tools.bag import bag_info, read_run
@@ -74,12 +74,6 @@ def _children(pid: int) -> list[psutil.Process]:
     return psutil.Process(pid).children(recursive=True)
 
 
-def _ended(proc: psutil.Process) -> bool:
-    try:
-        return proc.status() == psutil.STATUS_ZOMBIE
-    except psutil.NoSuchProcess:
-        return True
-
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 @pytest.mark.parametrize("mode,layout", [("lockstep", "single"), ("realtime", "single"),
@@ -99,7 +93,7 @@ def test_a_signal_ends_a_long_run_with_the_bag_closed(tmp_path, mode, layout, si
     assert code == EXIT_INTERRUPTED, hil.log
     assert "(interrupted)" in hil.stdout
     assert len(children) == (2 if layout == "multi" else 0)  # plant and controller
-    assert all(_ended(child) for child in children)
+    assert all(process_ended(child) for child in children)
     info = bag_info(bag)  # closed: the standard readers open it
     samples = info.topics["/rfl/joint_states"]["count"]
     assert samples > 0

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import psutil
 import pytest
-from node_processes import BIN, STOP_TIMEOUT_S, Proc, node
+from node_processes import BIN, STOP_TIMEOUT_S, Proc, node, process_ended
 from numpy.testing import assert_allclose
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
@@ -147,25 +147,19 @@ def test_kill_9_of_a_multi_layout_launcher_takes_its_node_processes(tmp_path) ->
         hil.p.kill()  # kill -9: none of the launcher's own code runs
         hil.p.wait()
         deadline = time.monotonic() + ORPHAN_S
-        while not all(_ended(c) for c in children) and time.monotonic() < deadline:
+        while not all(process_ended(c) for c in children) and time.monotonic() < deadline:
             time.sleep(0.05)
-        left = [c.pid for c in children if not _ended(c)]
+        left = [c.pid for c in children if not process_ended(c)]
     finally:
         hil.stop()
         for child in children:  # whatever the outcome, nothing of the run survives the test
-            if not _ended(child):
+            if not process_ended(child):
                 child.kill()
     assert len(children) == 2 and left == [], f"node processes {left} outlived the launcher"
     assert len(scratch) == 1  # the run's parameter folder, which no code of it removed ...
     with scratch_dir("hil"):  # ... is gone once a launcher has started: this one, or any
         assert not scratch[0].exists()  # other on the host that came first
 
-
-def _ended(proc: psutil.Process) -> bool:
-    try:
-        return proc.status() == psutil.STATUS_ZOMBIE
-    except psutil.NoSuchProcess:
-        return True
 
 
 def test_a_node_started_alone_logs_its_domain_and_discovery_range(own_ros_domain) -> None:

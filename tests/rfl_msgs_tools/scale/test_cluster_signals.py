@@ -12,7 +12,9 @@ import sys
 import time
 from pathlib import Path
 
+import psutil
 import pytest
+from node_processes import process_ended
 
 from rfl_plant_sim.common.exit_codes import EXIT_INTERRUPTED
 
@@ -20,32 +22,6 @@ from rfl_plant_sim.common.exit_codes import EXIT_INTERRUPTED
 #: detectors sized for a loaded host.
 START_TIMEOUT_S = 240.0
 EXIT_TIMEOUT_S = 60.0
-
-
-def _descendants(pid: int) -> set[int]:
-    """The processes below ``pid`` now (Linux /proc)."""
-    found: set[int] = set()
-    todo = [pid]
-    while todo:
-        parent = todo.pop()
-        for task in Path(f"/proc/{parent}/task").glob("*"):
-            try:
-                children = (task / "children").read_text().split()
-            except OSError:
-                continue
-            for child in map(int, children):
-                if child not in found:
-                    found.add(child)
-                    todo.append(child)
-    return found
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
 
 
 def _scratch_with_workers(tmp: Path, pid: int, proc: subprocess.Popen) -> Path:
@@ -69,24 +45,24 @@ def test_a_workers_run_ended_by_a_signal_leaves_nothing(tmp_path: Path,
             "--quiet", "--no-plots", "--no-linear"]
     proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
-    children: set[int] = set()
+    children: list[psutil.Process] = []
     try:
         folder = _scratch_with_workers(tmp_path, proc.pid, proc)
-        children = _descendants(proc.pid)
+        children = psutil.Process(proc.pid).children(recursive=True)
         assert len(children) >= 2, children  # the workers (and Python's resource tracker)
         os.kill(proc.pid, sig)
         _, stderr = proc.communicate(timeout=EXIT_TIMEOUT_S)
         deadline = time.monotonic() + EXIT_TIMEOUT_S
-        while any(map(_alive, children)) and time.monotonic() < deadline:
+        while not all(map(process_ended, children)) and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert not any(map(_alive, children)), "worker processes outlived the run"
+        assert all(map(process_ended, children)), "worker processes outlived the run"
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
         for child in children:
-            if _alive(child):
-                os.kill(child, signal.SIGKILL)
+            if not process_ended(child):
+                child.kill()
     if sig == signal.SIGINT:
         assert proc.returncode == EXIT_INTERRUPTED, stderr[-3000:]
         assert not folder.exists()  # removed on the way out
