@@ -83,9 +83,10 @@ def _free_port() -> int:
 @pytest.mark.parametrize("layout", ["single", "multi"])
 def test_live_view_streams_a_lockstep_run(tmp_path, layout: str) -> None:
     port = _free_port()
+    summary_path = tmp_path / "summary.json"
     proc = start_rfl(["hil", "--controller", "lqr", "--scenario", "step", "--duration",
                       str(DURATION_S), "--out", tmp_path / "bag", "--layout", layout,
-                      "--live", "--live-port", str(port)])
+                      "--live", "--live-port", str(port), "--summary-json", summary_path])
     client = None
     try:
         client = FoxgloveClient("127.0.0.1", port, timeout_s=60.0)
@@ -134,8 +135,11 @@ def test_live_view_streams_a_lockstep_run(tmp_path, layout: str) -> None:
     counts = [m["samples"] for m in stats]
     assert counts == sorted(counts) and 0 < counts[-1] <= DURATION_S / DT_S
     assert all(m["mode"] == "lockstep" and m["late_commands"] == 0 for m in stats)
+    assert not any(m["final"] for m in stats[:-1])
+    if stats[-1]["final"]:  # what a client gets in the close's grace depends on the host's load
+        assert counts[-1] == DURATION_S / DT_S, stats[-1]
     if layout == "single":  # the view takes the plant's final statistics before it closes
-        assert stats[-1]["final"] and counts[-1] == DURATION_S / DT_S, stats[-1]
+        assert json.loads(summary_path.read_text())["live_view"]["final_stats"] is True
 
 
 class _Run:

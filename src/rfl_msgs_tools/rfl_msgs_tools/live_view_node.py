@@ -176,9 +176,11 @@ class LiveViewNode(Node):
 
     def client_counts(self) -> dict[str, Any]:
         """The clients' counts (:class:`~rfl_msgs_tools.live.guard.GuardCounts`), the messages
-        sent per channel and whether the server's stop outlasted its timeout.
+        sent per channel, whether the plant's final statistics came in (``final_stats``) and
+        whether the server's stop outlasted its timeout.
         """
         return {**self.server.client_counts, "sent": dict(self.sent),
+                "final_stats": self.final_stats_seen,
                 "stop_timed_out": self.server.stop_timed_out}
 
     def close(self) -> None:
