@@ -351,7 +351,7 @@ def main(argv: list[str] | None = None) -> int:
         "parts_us_per_sample_scaled": {k: v * scale for k, v in parts.items()},
         "runs": {"graph": graph, "floor": floor, "ping_pong": pong},
     }
-    out = Path(args.out)
+    out = Path(args.out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
     Path(args.doc).write_text(render_doc(result, out), encoding="utf-8")

@@ -280,7 +280,6 @@ def _run(case: Case, fx: Path) -> None:
     if case.code == EXIT_BAD_INPUT:
         lines = [line for line in r.stderr.splitlines() if line.strip()]
         assert lines and lines[-1].startswith("rfl: error: "), r.stderr
-        assert "unexpected" not in lines[-1], lines[-1]
         assert case.fragment in lines[-1], lines[-1]
         if not case.args.startswith("hil"):  # hil: its nodes may log their start first
             assert len(lines) == 1, r.stderr

@@ -83,7 +83,7 @@ from rfl_plant_sim.common.node_main import (
     destroyed_on_error,
     run_node,
 )
-from rfl_plant_sim.common.parameters import ParameterSpec, declare_parameters
+from rfl_plant_sim.common.parameters import ParameterError, ParameterSpec, declare_parameters
 from rfl_plant_sim.common.publisher_binding import (
     PublisherBinding,
     bound_callback,
@@ -224,11 +224,12 @@ class RecorderNode(Node):
         p = self.get_parameter
         chunk_interval = float(p("chunk_interval_s").value)
         if not chunk_interval > 0:
-            raise ValueError(f"parameter chunk_interval_s must be positive, got {chunk_interval}")
+            raise ParameterError(
+                f"parameter chunk_interval_s must be positive, got {chunk_interval}")
         topics = [str(t) for t in p("topics").value]
         unknown = [t for t in topics if t not in RFL_TOPIC_TYPES]
         if unknown:
-            raise ValueError(
+            raise ParameterError(
                 f"parameter topics: no known type for {', '.join(unknown)}; "
                 f"known: {', '.join(RFL_TOPIC_TYPES)}"
             )
@@ -449,7 +450,7 @@ class RecorderNode(Node):
         self._clock_topic = CLOCK_TOPIC if source == CLOCK_SOURCES[1] else None
         self._sim_now_ns = 0
         if self._clock_topic is not None and self._clock_topic not in self.writer.topics:
-            raise ValueError("parameter clock_source clock_topic needs /clock among the topics")
+            raise ParameterError("parameter clock_source clock_topic needs /clock among the topics")
 
     def _log_time_ns(self, topic: str, data: bytes) -> int:
         if self._clock_topic is None:

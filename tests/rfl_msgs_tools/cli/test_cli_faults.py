@@ -21,6 +21,7 @@ from rfl_inverse_controller.policy.exported import models_dir
 from rfl_msgs_tools.bag import record_to_bag, write_messages
 from rfl_msgs_tools.cli import bag as cli_bag
 from rfl_msgs_tools.cli import main as cli
+from rfl_plant_sim.common.errors import RflError, RunFaultError
 from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT
 from rfl_plant_sim.common.records import RunRecord
 
@@ -210,16 +211,34 @@ def test_hil_parameter_file_typos_are_named(capfd, tmp_path) -> None:
     assert "safe_voltage_v" in line
 
 
-def test_unexpected_errors_are_one_line_too(capsys, monkeypatch) -> None:
+@pytest.mark.parametrize("error", [TypeError, ValueError, KeyError, RuntimeError])
+def test_a_bug_is_an_internal_error_not_bad_input(capsys, monkeypatch, error) -> None:
+    """Only the packages' own errors (and the OS's) are the user's mistake; a ``KeyError`` or a
+    ``ValueError`` from inside is a bug and says so (exit 1, one line).
+    """
     def boom(_args) -> int:
-        raise TypeError("something nobody validated")
+        raise error("something nobody validated")
 
     monkeypatch.setattr(cli_bag, "_cmd_info", boom)
     code = cli.main(["bag", "info", "x"])
     err = capsys.readouterr().err
     assert code == EXIT_FAULT and "Traceback" not in err
-    assert err.strip() == ("rfl: error: unexpected TypeError: something nobody validated "
-                           "(rerun with --debug for the traceback)")
+    text = str(error("something nobody validated"))
+    assert err.strip() == (f"rfl: internal error: {error.__name__}: {text} "
+                           "(a bug in rfl; rerun with --debug for the traceback)")
+
+
+@pytest.mark.parametrize("error, code", [(RflError, EXIT_BAD_INPUT),
+                                         (FileNotFoundError, EXIT_BAD_INPUT),
+                                         (RunFaultError, EXIT_FAULT)])
+def test_the_packages_own_errors_and_the_os_are_one_line(capsys, monkeypatch, error,
+                                                          code) -> None:
+    def boom(_args) -> int:
+        raise error("x.yaml: field k is missing")
+
+    monkeypatch.setattr(cli_bag, "_cmd_info", boom)
+    assert cli.main(["bag", "info", "x"]) == code
+    assert capsys.readouterr().err.strip() == "rfl: error: x.yaml: field k is missing"
 
 
 @pytest.mark.parametrize("flags, needle", [

@@ -6,11 +6,17 @@ from pathlib import Path
 
 from rfl_plant_sim.common.errors import RflError
 
-__all__ = ["BagError", "damaged_bag"]
+__all__ = ["BagError", "CorruptRecordError", "damaged_bag"]
 
 
 class BagError(RflError):
     """A bag is missing, unreadable, or lacks the topics or types an analysis needs."""
+
+
+class CorruptRecordError(BagError):
+    """An MCAP record is cut short, or its fields disagree with its length, its CRC or its
+    compression (the file checks and the repair find these and go on past them).
+    """
 
 
 def damaged_bag(path: Path, exc: Exception) -> BagError:

@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rfl_msgs_tools.bag.errors import CorruptRecordError
+
 __all__ = [
     "MCAP_MAGIC",
     "ChunkCheck",
@@ -145,7 +147,7 @@ def read_chunk(data: bytes, offset: int, limit: int | None = None) -> ChunkData:
 
     Raises
     ------
-    ValueError
+    CorruptRecordError
         No well-formed chunk there, or its data does not decompress, has the wrong size or
         fails its CRC (the message says which).
     """
@@ -154,21 +156,21 @@ def read_chunk(data: bytes, offset: int, limit: int | None = None) -> ChunkData:
 
     end = len(data) if limit is None else limit
     if offset + RECORD_HEAD + CHUNK_FIXED > end or data[offset] != OP_CHUNK:
-        raise ValueError("no chunk record")
+        raise CorruptRecordError("no chunk record")
     length = _u64(data, offset + 1)
     body = offset + RECORD_HEAD
     if length < CHUNK_FIXED + 8 or body + length > end:
-        raise ValueError("chunk length out of the file")
+        raise CorruptRecordError("chunk length out of the file")
     start, stop, size, crc, name_len = _CHUNK_HEAD.unpack_from(data, body)
     if name_len > 4 or body + CHUNK_FIXED + name_len + 8 > end:
-        raise ValueError("bad compression field")
+        raise CorruptRecordError("bad compression field")
     compression = bytes(data[body + CHUNK_FIXED:body + CHUNK_FIXED + name_len]).decode(
         "ascii", "replace")
     if compression not in CHUNK_COMPRESSIONS:
-        raise ValueError(f"unknown compression {compression!r}")
+        raise CorruptRecordError(f"unknown compression {compression!r}")
     packed = _u64(data, body + CHUNK_FIXED + name_len)
     if CHUNK_FIXED + name_len + 8 + packed != length or stop < start:
-        raise ValueError("chunk fields disagree with its length")
+        raise CorruptRecordError("chunk fields disagree with its length")
     payload = bytes(data[body + CHUNK_FIXED + name_len + 8:body + length])
     chunk = Chunk(compression=compression, data=payload, message_end_time=stop,
                   message_start_time=start, uncompressed_crc=crc, uncompressed_size=size)
@@ -176,11 +178,11 @@ def read_chunk(data: bytes, offset: int, limit: int | None = None) -> ChunkData:
         stream, n = get_chunk_data_stream(chunk, validate_crc=False)
         raw = stream.read(n) if n else b""
     except Exception as exc:  # noqa: BLE001 - zstd/lz4 raise their own error types
-        raise ValueError(f"data does not decompress ({type(exc).__name__})") from exc
+        raise CorruptRecordError(f"data does not decompress ({type(exc).__name__})") from exc
     if len(raw) != size:
-        raise ValueError(f"data is {len(raw)} bytes, its record says {size}")
+        raise CorruptRecordError(f"data is {len(raw)} bytes, its record says {size}")
     if crc and zlib.crc32(raw) != crc:
-        raise ValueError("data fails its CRC")
+        raise CorruptRecordError("data fails its CRC")
     if not crc:
         _records(raw)  # without a CRC, at least every record inside must frame exactly
     return ChunkData(offset, RECORD_HEAD + length, start, stop, crc, compression, packed, size,
@@ -192,17 +194,17 @@ def _records(raw: bytes) -> list[tuple[int, int, int]]:
 
     Raises
     ------
-    ValueError
+    CorruptRecordError
         A record runs past the end of the data.
     """
     out = []
     at = 0
     while at < len(raw):
         if at + RECORD_HEAD > len(raw):
-            raise ValueError("a record in the chunk is cut")
+            raise CorruptRecordError("a record in the chunk is cut")
         opcode, length = raw[at], _u64(raw, at + 1)
         if at + RECORD_HEAD + length > len(raw):
-            raise ValueError("a record in the chunk runs past its end")
+            raise CorruptRecordError("a record in the chunk runs past its end")
         out.append((opcode, at + RECORD_HEAD, length))
         at += RECORD_HEAD + length
     return out
@@ -235,21 +237,21 @@ def _read_message_indexes(data: bytes, at: int, end: int) -> dict[int, list[tupl
 
     Raises
     ------
-    ValueError
+    CorruptRecordError
         Something other than well-formed message index records is there.
     """
     found: dict[int, list[tuple[int, int]]] = {}
     while at < end:
         if data[at] != OP_MESSAGE_INDEX or at + RECORD_HEAD > end:
-            raise ValueError("not a message index record")
+            raise CorruptRecordError("not a message index record")
         length = _u64(data, at + 1)
         body = at + RECORD_HEAD
         if body + length > end or length < 6:
-            raise ValueError("message index runs past its place")
+            raise CorruptRecordError("message index runs past its place")
         channel = int.from_bytes(data[body:body + 2], "little")
         n_bytes = int.from_bytes(data[body + 2:body + 6], "little")
         if 6 + n_bytes != length or n_bytes % 16:
-            raise ValueError("message index fields disagree with its length")
+            raise CorruptRecordError("message index fields disagree with its length")
         pairs = struct.unpack_from(f"<{n_bytes // 8}Q", data, body + 6)
         found[channel] = list(zip(pairs[0::2], pairs[1::2]))
         at = body + length
@@ -273,7 +275,7 @@ def scan_chunks(data: bytes, start: int = len(MCAP_MAGIC), end: int | None = Non
             return
         try:
             chunk = read_chunk(data, at, stop)
-        except (ValueError, struct.error):
+        except (CorruptRecordError, struct.error):
             at += 1
             continue
         yield chunk
@@ -320,7 +322,7 @@ def _check_indexed(data: bytes, report: FileCheck, indexes: list[Any], data_end:
                     data, chunk.end_offset, chunk.end_offset + index.message_index_length)
                 if found != expected_message_index(chunk):
                     problem = "its message index disagrees with its messages"
-        except (ValueError, struct.error) as exc:
+        except (CorruptRecordError, struct.error) as exc:
             problem = str(exc)
         report.chunks.append(ChunkCheck(number, index.chunk_start_offset,
                                         index.message_start_time, index.message_end_time,

@@ -23,6 +23,7 @@ from typing import Any
 
 import yaml
 
+from rfl_msgs_tools.bag.errors import BagError
 from rfl_plant_sim.common.wire import NS_PER_S
 
 __all__ = [
@@ -95,14 +96,14 @@ def load_profiles(text: str | Sequence[QosProfile] | None) -> list[QosProfile]:
 
     Raises
     ------
-    ValueError
+    BagError
         The text is not a YAML list of mappings.
     """
     if not text:
         return []
     items = yaml.safe_load(text) if isinstance(text, str) else list(text)
     if not isinstance(items, list) or not all(isinstance(p, dict) for p in items):
-        raise ValueError(f"offered_qos_profiles is not a list of profiles: {str(text)[:60]!r}")
+        raise BagError(f"offered_qos_profiles is not a list of profiles: {str(text)[:60]!r}")
     return [dict(p) for p in items]
 
 

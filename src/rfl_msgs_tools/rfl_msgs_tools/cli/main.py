@@ -4,7 +4,8 @@ Every subcommand reports bad input as one line ``rfl: error: ...`` on stderr wit
 and no traceback; ``--debug`` shows the traceback. Exit codes (docs/conventions.md, Exit codes
 and errors): 0 done, 1 a fault at run time (a lock-step controller that went silent, a second
 publisher of commands, a stalled lock-step: :class:`~rfl_plant_sim.common.errors.RunFaultError`)
-or an unexpected internal error (both one line), 2 bad input (nothing was run), 3 a run the
+or an internal error (a bug: any error that is not the packages' own ``RflError`` or the
+OS's ``OSError``; both one line), 2 bad input (nothing was run), 3 a run the
 plant stopped at its alpha safety limit, 4 an ``rfl sim`` closed loop that diverged, 130
 interrupted by SIGINT or SIGTERM (the bag is closed).
 
@@ -33,11 +34,10 @@ __all__ = ["BAD_INPUT_ERRORS", "COMMAND_GROUPS", "build_parser", "main"]
 
 #: The command groups, in the order ``rfl --help`` lists their commands.
 COMMAND_GROUPS = (run, bench, bag, analysis, design, train, campaign, commission)
-#: Errors that are bad input (or a failed run): one line, exit 2. :class:`RflError` is the
-#: packages' own; the others come from the standard library and third-party readers.
-BAD_INPUT_ERRORS: tuple[type[BaseException], ...] = (
-    RflError, ValueError, OSError, RuntimeError, KeyError,
-)
+#: Errors that are bad input: one line, exit 2. :class:`RflError` is the packages' own (each
+#: reader of a user's file turns what its library raises into one); ``OSError`` is the OS's
+#: about the user's paths. Anything else is a bug: "internal error", exit 1.
+BAD_INPUT_ERRORS: tuple[type[BaseException], ...] = (RflError, OSError)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -80,12 +80,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"rfl: error: {_first_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except Exception as exc:  # a bug, or input nobody validated: still one line, no traceback
+    except Exception as exc:  # a bug: one line, no traceback, and said to be one
         if args.debug:
             raise
         text = str(exc).splitlines()[0] if str(exc) else ""
-        print(f"rfl: error: unexpected {exc.__class__.__name__}{': ' + text if text else ''} "
-              f"(rerun with --debug for the traceback)", file=sys.stderr)
+        print(f"rfl: internal error: {exc.__class__.__name__}{': ' + text if text else ''} "
+              f"(a bug in rfl; rerun with --debug for the traceback)", file=sys.stderr)
         return EXIT_FAULT
     finally:
         for s, handler in previous.items():

@@ -14,11 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from rfl_msgs_tools.present.html import image_html, read_figure, table_html
+from rfl_msgs_tools.present.html import ReportError, image_html, read_figure, table_html
 from rfl_msgs_tools.present.markdown import table_markdown
 from rfl_msgs_tools.present.plots import pyplot, save_figure
 from rfl_msgs_tools.present.tables import MISSING, Table, acceptance_text, format_number
-from rfl_plant_sim.common.files import write_atomic
+from rfl_plant_sim.common.files import content_of, read_json_file, write_atomic
 from rfl_reference.tracking.criteria import ACCEPTANCE, ROBUST_GOAL
 
 __all__ = ["monte_carlo_html", "monte_carlo_markdown", "monte_carlo_tables",
@@ -196,7 +196,13 @@ def monte_carlo_html(path: str | Path, root: str | Path) -> str:
     Figures must lie inside ``root`` (the campaign folder), as every report figure.
     """
     path = Path(path)
-    record = json.loads(path.read_text())
+    record = read_json_file(path, "Monte-Carlo record", ReportError)
+    with content_of(path, ReportError):
+        return _monte_carlo_body(record, path, root)
+
+
+def _monte_carlo_body(record: dict[str, Any], path: Path, root: str | Path) -> str:
+    """:func:`monte_carlo_html` of the record read from ``path``."""
     parts = [f"<p>{record['plants']} plants drawn from the plant profile "
              f"<b>{html.escape(record['profile']['name'])}</b> (seed {record['seed']}) and its "
              f"{record['corners']} corners; the batched offline loop (the lock-step graph's "

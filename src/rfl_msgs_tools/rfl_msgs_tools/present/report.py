@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import html
-import json
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +11,7 @@ from rfl_msgs_tools.present.campaign_tables import campaign_tables
 from rfl_msgs_tools.present.html import ReportError, image_html, read_figure, table_html
 from rfl_msgs_tools.present.monte_carlo_report import monte_carlo_html
 from rfl_msgs_tools.present.robustness_report import robustness_html
-from rfl_plant_sim.common.files import write_atomic
+from rfl_plant_sim.common.files import content_of, read_json_file, write_atomic
 
 __all__ = ["STYLE", "ReportError", "render_report"]
 
@@ -43,13 +42,24 @@ def render_report(folder: str | Path, extra_sections: list[tuple[str, str]] | No
     source = folder / "campaign.json"
     if not source.is_file():
         raise ReportError(f"{source}: not found; run 'rfl campaign --out {folder}' first")
-    try:
-        campaign: dict[str, Any] = json.loads(source.read_text())
-    except json.JSONDecodeError as exc:
-        raise ReportError(f"{source}: not valid JSON (line {exc.lineno})") from exc
+    campaign = read_json_file(source, "campaign", ReportError)
+    if not isinstance(campaign, dict):
+        raise ReportError(f"{source}: expected a JSON object")
     for key in ("runs", "paper"):
         if key not in campaign:
             raise ReportError(f"{source}: missing field '{key}'")
+    with content_of(source, ReportError):
+        parts = _campaign_parts(folder, source, campaign)
+    for title, body in extra_sections or []:
+        parts.append(f"<h2>{html.escape(title)}</h2>{body}")
+    parts.append("</body></html>")
+    out = folder / "report.html"
+    write_atomic(out, "\n".join(parts))
+    return out
+
+
+def _campaign_parts(folder: Path, source: Path, campaign: dict[str, Any]) -> list[str]:
+    """The report's HTML up to its extra sections, from ``campaign`` (read from ``source``)."""
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'><title>RFL-HIL campaign</title>",
         f"<style>{STYLE}</style></head><body>",
@@ -81,9 +91,4 @@ def render_report(folder: str | Path, extra_sections: list[tuple[str, str]] | No
     if robustness is not None:
         parts.append("<h2>Robustness sweeps (paper §3.13, future work)</h2>")
         parts.append(robustness_html(robustness, root=folder))
-    for title, body in extra_sections or []:
-        parts.append(f"<h2>{html.escape(title)}</h2>{body}")
-    parts.append("</body></html>")
-    out = folder / "report.html"
-    write_atomic(out, "\n".join(parts))
-    return out
+    return parts

@@ -10,11 +10,11 @@ from pathlib import Path
 from typing import Any
 
 from rfl_msgs_tools.analysis.robustness import RobustnessResult
-from rfl_msgs_tools.present.html import image_html, read_figure, table_html
+from rfl_msgs_tools.present.html import ReportError, image_html, read_figure, table_html
 from rfl_msgs_tools.present.markdown import table_markdown
 from rfl_msgs_tools.present.robustness_plots import plot_robustness
 from rfl_msgs_tools.present.robustness_tables import robustness_tables
-from rfl_plant_sim.common.files import write_atomic
+from rfl_plant_sim.common.files import content_of, read_json_file, write_atomic
 
 __all__ = ["robustness_html", "robustness_markdown", "write_robustness"]
 
@@ -75,8 +75,9 @@ def robustness_html(path: str | Path, root: str | Path | None = None) -> str:
     """
     path = Path(path)
     root = path.parent if root is None else Path(root)
-    data = json.loads(path.read_text())
-    result = RobustnessResult.from_dict(data)
+    data = read_json_file(path, "robustness result", ReportError)
+    with content_of(path, ReportError):
+        result = RobustnessResult.from_dict(data)
     parts = [f"<p>Scenario <b>{html.escape(result.scenario)}</b>, "
              f"{result.duration_s:g} s, offline simulator (the lock-step graph's code). "
              "Controllers fixed, one plant parameter perturbed at a time.</p>"]

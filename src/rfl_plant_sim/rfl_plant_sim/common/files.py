@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import contextlib
 import importlib.util
+import json
 import os
 import secrets
 import stat
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +30,9 @@ __all__ = [
     "TEXT_ENCODING",
     "PackageDataError",
     "check_output_path",
+    "content_of",
     "package_data_dir",
+    "read_json_file",
     "read_yaml_mapping",
     "write_atomic",
 ]
@@ -125,6 +129,42 @@ def read_yaml_mapping(
     if not isinstance(data, dict):
         raise error(f"{path}: expected a mapping in the {what}")
     return data
+
+
+def read_json_file(path: str | Path, what: str, error: type[Exception] = RflError) -> Any:
+    """The JSON document in ``path`` (``what`` names it in messages).
+
+    Raises
+    ------
+    error
+        ``<path>: <what> not found``, ``<path>: not valid JSON (line N)`` or
+        ``<path>: not a text file``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"{path}: {what} not found")
+    try:
+        return json.loads(path.read_text(encoding=TEXT_ENCODING))
+    except json.JSONDecodeError as exc:
+        raise error(f"{path}: not valid JSON (line {exc.lineno})") from exc
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not a text file ({exc.reason})") from exc
+
+
+@contextlib.contextmanager
+def content_of(path: str | Path, error: type[Exception] = RflError) -> Iterator[None]:
+    """Read a user's file's content inside this: a field it lacks or holds with the wrong type
+    (the ``KeyError``, ``TypeError``, ``IndexError`` or ``ValueError`` of walking it) becomes
+    ``error``, one line naming the file; the packages' own errors pass as they are.
+    """
+    try:
+        yield
+    except RflError:
+        raise
+    except (KeyError, TypeError, IndexError, ValueError, AttributeError) as exc:
+        detail = str(exc).splitlines()[0] if str(exc) else ""
+        raise error(f"{path}: unexpected content ({type(exc).__name__}"
+                    f"{': ' + detail if detail else ''})") from exc
 
 
 def check_output_path(

@@ -20,7 +20,7 @@ from typing import Any
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -175,8 +175,9 @@ RT_PRIORITY_PARAMETER = ParameterSpec(
     minimum=0, maximum=MAX_RT_PRIORITY,
 )
 #: Errors of a node's constructor that are bad input, reported as one line
-#: (docs/conventions.md, Exit codes and errors).
-START_ERRORS = (RflError, ValueError, OSError, KeyError, RuntimeError, ParameterException)
+#: (docs/conventions.md, Exit codes and errors): the packages' own, the OS's, and rclpy's for
+#: a parameter or a name. Anything else is a bug: one line too, "internal error", exit 1.
+START_ERRORS = (RflError, OSError, ParameterException, NameValidationException)
 #: How long a stopping node process may spend in ROS teardown (node destroyed, executor and
 #: rclpy shut down, interpreter exit) once its own ``close()`` is done, s. Rarely (the
 #: four-node graph: 2 of some 200 whole-graph SIGINTs, one in CI; eight node processes
@@ -230,7 +231,9 @@ class NodeLifecycle:
         return self
 
     def build(self, factory: Callable[[], Node]) -> Node | None:
-        """``factory()``, or None after logging a one-line start error (``EXIT_BAD_INPUT``)."""
+        """``factory()``, or None after logging one line: a start error (``EXIT_BAD_INPUT``) or
+        an internal error (``EXIT_FAULT``).
+        """
         try:
             return factory()
         except START_ERRORS as exc:
@@ -240,6 +243,16 @@ class NodeLifecycle:
             name = getattr(factory, "__name__", "rfl")
             rclpy.logging.get_logger(name).fatal(f"cannot start: {text}")
             self.code = EXIT_BAD_INPUT
+            return None
+        except Exception as exc:  # a bug: said to be one, with no traceback unless asked
+            if os.environ.get("RFL_DEBUG"):
+                raise
+            text = str(exc).splitlines()[0] if str(exc) else ""
+            name = getattr(factory, "__name__", "rfl")
+            rclpy.logging.get_logger(name).fatal(
+                f"cannot start: internal error: {type(exc).__name__}{': ' + text if text else ''}"
+                " (a bug; RFL_DEBUG=1 for the traceback)")
+            self.code = EXIT_FAULT
             return None
 
     def drain(self, node: Node | None, spin: Callable[[float], object]) -> None:

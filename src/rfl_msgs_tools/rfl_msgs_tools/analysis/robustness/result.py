@@ -5,13 +5,13 @@ Tables, Markdown, HTML and figures of a result are in :mod:`rfl_msgs_tools.prese
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from rfl_msgs_tools.analysis.robustness.errors import RobustnessError
+from rfl_plant_sim.common.files import content_of, read_json_file
 from rfl_plant_sim.common.numeric import json_ready
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "RobustnessResult", "find_robustness_json"]
@@ -62,9 +62,9 @@ class RobustnessResult:
         path = Path(path)
         if path.is_dir():
             path = path / "robustness.json"
-        if not path.is_file():
-            raise RobustnessError(f"{path}: not found")
-        return cls.from_dict(json.loads(path.read_text()))
+        data = read_json_file(path, "robustness result", RobustnessError)
+        with content_of(path, RobustnessError):
+            return cls.from_dict(data)
 
     def select(self, controller: str, sweep: str) -> list[dict[str, Any]]:
         """The points of one controller in one sweep, in sweep order."""
