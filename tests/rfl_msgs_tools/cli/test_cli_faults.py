@@ -255,3 +255,16 @@ def test_excite_profile_with_noise_is_one_line(tmp_path, capsys) -> None:
     err = main_error(capsys, "excite", "--profile", "realistic", "--noise-deg", "0.1",
                      "--out", str(tmp_path / "b"))
     assert "--noise-deg: the noise of a --profile plant is its sensors'" in err
+
+
+@pytest.mark.parametrize("text, needle", [
+    ('{"runs": [{"x": 1}], "paper": {}}', "unexpected content (KeyError: 'controller')"),
+    ('{"runs": 5, "paper": 1}', "unexpected content (TypeError"),
+    ('[1, 2]', "expected a JSON object"),
+    ('{"runs": [', "not valid JSON (line 1)"),
+])
+def test_a_malformed_campaign_json_is_bad_input_naming_the_file(capsys, tmp_path, text,
+                                                                 needle) -> None:
+    (tmp_path / "campaign.json").write_text(text)
+    line = main_error(capsys, "report", str(tmp_path))
+    assert line.startswith(f"rfl: error: {tmp_path / 'campaign.json'}: ") and needle in line
