@@ -192,6 +192,94 @@ def test_package_xml_declares_the_rosdep_key_of_every_third_party_import(package
     assert not problems, "undeclared third-party imports:\n" + "\n".join(problems)
 
 
+#: The layers inside each package, lowest first: a folder or top-level module of the package
+#: imports (lazily too) only from itself and from those before it. Its ``__init__`` and
+#: ``__main__`` and the launch files are outside the order.
+INNER_LAYERS: dict[str, tuple[str, ...]] = {
+    "rfl_plant_sim": ("common", "plant", "plant_node"),
+    "rfl_reference": ("scenarios", "tracking", "reference_node"),
+    "rfl_inverse_controller": ("policy", "loop", "training", "design", "controller_node"),
+    "rfl_msgs_tools": ("bag", "graph_events", "recorder_node", "player_node", "live",
+                       "live_view_node", "hil", "scale", "analysis", "present", "commission",
+                       "campaign", "bench", "api", "cli"),
+}
+
+
+def _inner_part(path: Path, package: str, src: Path = SRC) -> str | None:
+    """The folder or top-level module of ``package`` that ``path`` belongs to; None for the
+    package's own ``__init__``/``__main__``, setup.py and launch files.
+    """
+    root = src / package / package
+    if not path.is_relative_to(root):
+        return None
+    first = path.relative_to(root).parts[0].removesuffix(".py")
+    return None if first in ("__init__", "__main__") else first
+
+
+def _inner_imports(path: Path, package: str) -> list[tuple[int, str]]:
+    """(line, folder or top-level module of ``package``) for each import of ``package`` in
+    ``path`` (lazy ones too), ``from package import x`` counted as ``x``.
+    """
+    tree = ast.parse(path.read_text(), filename=str(path))
+    found = []
+    for node in _import_nodes([tree], type_checking=True):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif node.level == 0 and node.module == package:
+            names = [f"{package}.{alias.name}" for alias in node.names]
+        elif node.level == 0 and node.module:
+            names = [node.module]
+        else:
+            continue
+        found += [(node.lineno, n.split(".")[1]) for n in names
+                  if n.split(".")[0] == package and n.count(".") >= 1]
+    return found
+
+
+def _inner_problems(package: str, paths: Iterable[Path], src: Path = SRC) -> list[str]:
+    """Each import in ``paths`` (under ``src``) that points up the order of INNER_LAYERS."""
+    order = INNER_LAYERS[package]
+    problems = []
+    for path in paths:
+        part = _inner_part(path, package, src)
+        if part is None:
+            continue
+        if part not in order:
+            problems.append(f"{path.relative_to(src)}: {part} has no place in "
+                            f"INNER_LAYERS[{package!r}]")
+            continue
+        for line, target in _inner_imports(path, package):
+            if target != part and (target not in order
+                                   or order.index(target) > order.index(part)):
+                problems.append(f"{path.relative_to(src)}:{line} ({part}) imports {target}")
+    return problems
+
+
+@pytest.mark.parametrize("package", LAYERS)
+def test_imports_inside_a_package_point_down_its_layers(package: str) -> None:
+    """The shared layer (``rfl_plant_sim.common``) imports nothing else of its package, the
+    numerical cores import no node, and the ``rfl`` command is on top of everything.
+    """
+    problems = _inner_problems(package, _sources(package))
+    assert not problems, "imports against INNER_LAYERS:\n" + "\n".join(problems)
+
+
+def test_the_inner_check_sees_an_upward_import(tmp_path: Path) -> None:
+    root = tmp_path / "rfl_plant_sim" / "rfl_plant_sim"
+    (root / "common").mkdir(parents=True)
+    bad = root / "common" / "x.py"
+    bad.write_text("def f():\n    from rfl_plant_sim.plant import batch\n"
+                   "from rfl_plant_sim import plant_node\nfrom rfl_plant_sim.common import y\n")
+    stray = root / "extra.py"
+    stray.write_text("")
+    assert _inner_problems("rfl_plant_sim", [bad, stray], tmp_path) == [
+        "rfl_plant_sim/rfl_plant_sim/common/x.py:2 (common) imports plant",
+        "rfl_plant_sim/rfl_plant_sim/common/x.py:3 (common) imports plant_node",
+        "rfl_plant_sim/rfl_plant_sim/extra.py: extra has no place in "
+        "INNER_LAYERS['rfl_plant_sim']",
+    ]
+
+
 def test_the_check_sees_an_upward_import(tmp_path: Path) -> None:
     bad = tmp_path / "bad.py"
     bad.write_text("def f():\n    from rfl_msgs_tools.bag import io\n")

@@ -3,7 +3,7 @@
 <package format="3">
   <name>rfl_inverse_controller</name>
   <version>0.1.0</version>
-  <description>ONNX neural inverse-model and baseline controllers for RFL-HIL, and their training.</description>
+  <description>Controllers for RFL-HIL: ONNX neural inverse models and the LQR and PID baselines, the controller node, the offline closed loop, linearisation and margins, and training (robust training included).</description>
   <maintainer email="rfl-hil@example.org">RFL-HIL developers</maintainer>
   <license>Apache-2.0</license>
 

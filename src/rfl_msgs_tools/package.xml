@@ -3,7 +3,7 @@
 <package format="3">
   <name>rfl_msgs_tools</name>
   <version>0.1.0</version>
-  <description>Bag recording, playback, conversions and offline analysis for RFL-HIL (the rfl command).</description>
+  <description>The RFL-HIL bench around the nodes: bags (record, replay, verify, repair), HIL runs and campaigns, analyses over bags (identification, BIBO, certificates, robustness sweeps and Monte-Carlo), commissioning, the live view, reports, benchmarks and the rfl command.</description>
   <maintainer email="rfl-hil@example.org">RFL-HIL developers</maintainer>
   <license>Apache-2.0</license>
 

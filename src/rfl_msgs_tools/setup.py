@@ -1,6 +1,7 @@
 """ament_python package rfl_msgs_tools: colcon build on ROS 2, pip install -e elsewhere."""
 
 import os
+import xml.etree.ElementTree as ET
 
 from setuptools import find_packages, setup
 
@@ -17,6 +18,12 @@ def _tree_files(folder):
     return entries
 
 
+def _description():
+    """The package's description, stated once: in its package.xml."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    return ET.parse(os.path.join(here, 'package.xml')).getroot().findtext('description').strip()
+
+
 setup(
     name=package_name,
     version='0.1.0',
@@ -31,9 +38,7 @@ setup(
     zip_safe=False,
     maintainer='RFL-HIL developers',
     maintainer_email='rfl-hil@example.org',
-    description=(
-        'Bag recording, playback, conversions and offline analysis for RFL-HIL (the rfl command).'
-    ),
+    description=_description(),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -3,7 +3,7 @@
 <package format="3">
   <name>rfl_plant_sim</name>
   <version>0.1.0</version>
-  <description>Simulated Quanser rotary flexible link plant (HIL) for RFL-HIL.</description>
+  <description>Simulated Quanser rotary flexible link plant (HIL) for RFL-HIL, and the layer the RFL packages share (common/: errors and exit codes, the node main, QoS and topics, parameter tables, run records, wire checks, isolation).</description>
   <maintainer email="rfl-hil@example.org">RFL-HIL developers</maintainer>
   <license>Apache-2.0</license>
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>rfl_reference</name>
   <version>0.1.0</version>
-  <description>Reference scenario generator for RFL-HIL.</description>
+  <description>Reference scenarios for RFL-HIL (the reference node), and the tracking metrics and acceptance criteria.</description>
   <maintainer email="rfl-hil@example.org">RFL-HIL developers</maintainer>
   <license>Apache-2.0</license>
 
