@@ -9,7 +9,6 @@ from __future__ import annotations
 import importlib.metadata
 import signal
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -21,6 +20,7 @@ from mcap_ros2.decoder import DecoderFactory
 from node_processes import STOP_TIMEOUT_S, Proc, node
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
+from spun_node import SpunNode
 
 from rfl_msgs_tools.bag import BagWriter, bag_info, read_run
 from rfl_msgs_tools.bag.provenance import file_sha256
@@ -69,12 +69,10 @@ def one_second_bag(tmp_path_factory) -> Path:
     return path
 
 
-class Listener:
+class Listener(SpunNode):
     """Subscriptions in the test process: per topic (receive time, message), spun in a thread."""
 
     def __init__(self) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
@@ -82,9 +80,7 @@ class Listener:
 
         from rfl_plant_sim.common.qos import rfl_qos
 
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("rfl_test_listener", context=self.context)
+        super().__init__("rfl_test_listener", spin_timeout_s=0.02)
         self.got: dict[str, list[tuple[float, object]]] = {t: [] for t in TOPICS}
         for topic, cls, qos in (
             ("/rfl/joint_states", JointState, rfl_qos(False)),
@@ -93,15 +89,8 @@ class Listener:
         ):
             self.node.create_subscription(
                 cls, topic, lambda m, t=topic: self.got[t].append((time.monotonic(), m)), qos)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self.start()
 
-    def _spin(self) -> None:
-        while self._running:
-            self.executor.spin_once(timeout_sec=0.02)
 
     def wait(self, topic: str, n: int, timeout: float = PLAY_TIMEOUT_S) -> None:
         deadline = time.monotonic() + timeout
@@ -109,14 +98,6 @@ class Listener:
             assert time.monotonic() < deadline, f"{len(self.got[topic])} of {n} on {topic}"
             time.sleep(0.01)
 
-    def close(self) -> None:
-        import rclpy
-
-        self._running = False
-        self._thread.join(5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 @pytest.fixture

@@ -15,13 +15,13 @@ import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from node_processes import START_TIMEOUT_S, STOP_TIMEOUT_S, Proc, node
+from spun_node import SpunNode
 
 from rfl_msgs_tools.bag import bag_info, read_run
 
@@ -34,7 +34,7 @@ UDP_ONLY = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4", "ROS_AUTOMATIC_DISCOVERY_RANG
 KILL_AFTER_SAMPLES = 1500
 
 
-class GraphNode:
+class GraphNode(SpunNode):
     """An rclpy node in the test process, spun in a thread: observer or stand-in controller.
 
     ``reply(k)`` (optional) maps each received sample index to the command to publish, or None
@@ -44,16 +44,12 @@ class GraphNode:
     """
 
     def __init__(self, lockstep: bool, reply=None, watch_commands: bool = False) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64
 
         from rfl_plant_sim.common.qos import rfl_qos
 
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("rfl_fault_injector", context=self.context)
+        super().__init__("rfl_fault_injector", spin_timeout_s=0.05)
         qos = rfl_qos(lockstep)
         self.lockstep = lockstep
         self._origin: int | None = None
@@ -68,11 +64,7 @@ class GraphNode:
             self.node.create_subscription(
                 Float64, "/rfl/voltage", lambda _m: self.commands.append(time.monotonic()), qos
             )
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self.start()
 
     def _on_state(self, msg) -> None:
         # Real-time stamps are ROS time: k counts from the first sample (lock-step: from 0).
@@ -88,9 +80,6 @@ class GraphNode:
                 self._out.data = float(value)
                 self.pub.publish(self._out)
 
-    def _spin(self) -> None:
-        while self._running:
-            self.executor.spin_once(timeout_sec=0.05)
 
     def wait_samples(self, n: int, timeout: float = START_TIMEOUT_S) -> float:
         deadline = time.monotonic() + timeout
@@ -100,14 +89,6 @@ class GraphNode:
             time.sleep(0.005)
         return self.samples[n - 1][0]
 
-    def close(self) -> None:
-        import rclpy
-
-        self._running = False
-        self._thread.join(5.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def efforts(bag: Path) -> np.ndarray:

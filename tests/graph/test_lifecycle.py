@@ -7,11 +7,11 @@ it answers every real-time sample with 1 V until told to stop.
 from __future__ import annotations
 
 import re
-import threading
 import time
 
 import pytest
 from node_processes import START_TIMEOUT_S, STOP_TIMEOUT_S, Proc, node
+from spun_node import SpunNode
 
 from rfl_plant_sim.common.rclpy_compat import has
 
@@ -21,26 +21,22 @@ CALL_TIMEOUT_S = 20.0
 VOLTS = 1.0
 
 
-class User:
+class User(SpunNode):
     """The test's node: lifecycle and parameter clients of ``rfl_plant``, a controller that
     answers each joint_states sample with :data:`VOLTS` while ``answering``, and the plant's
     ``/diagnostics`` loop statuses.
     """
 
     def __init__(self, commanding: bool = True) -> None:
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from lifecycle_msgs.srv import ChangeState, GetState
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter_client import AsyncParameterClient
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64
 
         from rfl_plant_sim.common.qos import command_qos, diagnostics_qos, loop_qos
 
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("rfl_test_user", context=self.context)
+        super().__init__("rfl_test_user", spin_timeout_s=0.05)
         self.efforts: list[float] = []
         self.diagnostics: list[dict[str, str]] = []
         self.answering = commanding
@@ -55,15 +51,8 @@ class User:
         self.get = self.node.create_client(GetState, "/rfl_plant/get_state")
         self.params = AsyncParameterClient(self.node, "/rfl_plant")
         self._ChangeState, self._GetState = ChangeState, GetState
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self.start()
 
-    def _spin(self) -> None:
-        while self._running:
-            self.executor.spin_once(timeout_sec=0.05)
 
     def _on_state(self, msg) -> None:
         from std_msgs.msg import Float64
@@ -110,14 +99,6 @@ class User:
             assert time.monotonic() < deadline, f"only {len(self.efforts)} samples arrived"
             time.sleep(0.01)
 
-    def close(self) -> None:
-        import rclpy
-
-        self._running = False
-        self._thread.join(5.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def plant_process(*params: str) -> Proc:

@@ -16,6 +16,7 @@ import time
 
 import pytest
 from node_processes import BIN, START_TIMEOUT_S, Proc
+from spun_node import SpunNode
 
 from rfl_msgs_tools.bag import bag_info, iter_messages
 from rfl_plant_sim.common.exit_codes import EXIT_STOPPED_FROM_OUTSIDE
@@ -28,20 +29,13 @@ CALL_TIMEOUT_S = 20.0
 END_TIMEOUT_S = 30.0
 
 
-class Outsider:
+class Outsider(SpunNode):
     """A node of the test's own on the run's domain: lifecycle and parameter clients of any
-    node, and a count of the plant's samples.
+    node, and a count of the plant's samples. It spins in the test's thread, while it waits.
     """
 
     def __init__(self) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("outsider", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__("outsider")
 
     def wait_samples(self, n: int) -> None:
         """Until ``n`` plant samples arrived (subscribed now: after the run's start, so that this
@@ -115,13 +109,6 @@ class Outsider:
         assert client.wait_for_services(timeout_sec=START_TIMEOUT_S)
         (result,) = self._result(client.set_parameters([Parameter(name, value=value)])).results
         return result
-
-    def close(self) -> None:
-        import rclpy
-
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 @pytest.fixture

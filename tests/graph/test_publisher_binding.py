@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import json
 import signal
-import threading
 import time
 
 import numpy as np
 import pytest
 from node_processes import RFL, Proc, finish_rfl, needs_publisher_gid, start_rfl
+from spun_node import SpunNode
 
 from rfl_msgs_tools.bag import bag_info, read_run
 from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_INTERRUPTED
@@ -31,23 +31,20 @@ INTRUDER_PERIOD_S = 0.002
 START_AFTER_SAMPLES = 50
 
 
-class Intruder:
+class Intruder(SpunNode):
     """A node of its own context that publishes on ``topic`` every period once the run is
     under way, until closed; its publisher exists from the start (``from_start``) or turns
     up when it starts publishing.
     """
 
     def __init__(self, topic: str, from_start: bool = False) -> None:
-        import rclpy
         from rclpy.qos import qos_profile_sensor_data
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64
 
         from rfl_plant_sim.common.qos import rfl_qos
 
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("rfl_intruder", context=self.context)
+        super().__init__("rfl_intruder", spin_timeout_s=INTRUDER_PERIOD_S / 4)
         self.seen_samples = 0
         self.sent = 0
         qos = rfl_qos(True)
@@ -62,37 +59,22 @@ class Intruder:
             self.message = JointState()
             self.message.position = [0.5]
         self.pub = self.node.create_publisher(*self._publisher_args) if from_start else None
-        self._running = True
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
+        self._next_t = time.monotonic()
+        self.start()
 
     def _on_state(self, _msg) -> None:
         self.seen_samples += 1
 
-    def _run(self) -> None:
-        import rclpy
-
-        executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        executor.add_node(self.node)
-        next_t = time.monotonic()
-        while self._running:
-            executor.spin_once(timeout_sec=INTRUDER_PERIOD_S / 4)
-            now = time.monotonic()
-            if self.seen_samples >= START_AFTER_SAMPLES and now >= next_t:
-                if self.pub is None:  # it turns up in the middle of the run
-                    self.pub = self.node.create_publisher(*self._publisher_args)
-                self.pub.publish(self.message)
-                self.sent += 1
-                next_t = now + INTRUDER_PERIOD_S
-        executor.shutdown()
-
-    def close(self) -> None:
-        import rclpy
-
-        self._running = False
-        self._thread.join(5.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+    def spin_step(self) -> None:
+        """Take what came in; once the run is under way, publish every period."""
+        super().spin_step()
+        now = time.monotonic()
+        if self.seen_samples >= START_AFTER_SAMPLES and now >= self._next_t:
+            if self.pub is None:  # it turns up in the middle of the run
+                self.pub = self.node.create_publisher(*self._publisher_args)
+            self.pub.publish(self.message)
+            self.sent += 1
+            self._next_t = now + INTRUDER_PERIOD_S
 
 
 @pytest.fixture

@@ -20,6 +20,7 @@ import time
 
 import pytest
 from node_processes import START_TIMEOUT_S, STOP_TIMEOUT_S, Proc, needs_publisher_gid, node
+from spun_node import SpunNode
 
 pytestmark = pytest.mark.graph
 
@@ -32,21 +33,17 @@ def _stamp_ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-class Wire:
+class Wire(SpunNode):
     """The test's rclpy node: watches the RFL topics and publishes the bad messages."""
 
     def __init__(self, lockstep: bool) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64, String
 
         from rfl_plant_sim.common.qos import command_qos, rfl_qos, stats_qos
 
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("rfl_wire_spoofer", context=self.context)
+        super().__init__("rfl_wire_spoofer", spin_timeout_s=0.05)
         qos = rfl_qos(lockstep)
         self.lock = threading.Lock()
         self.states: list[tuple[float, int]] = []  # (receive time, stamp ns), 2 joints
@@ -64,11 +61,7 @@ class Wire:
         self.pub_reference = self.node.create_publisher(JointState, "/rfl/reference", qos)
         self.pub_clock = self.node.create_publisher(Clock, "/clock", qos)
         self.JointState, self.Clock = JointState, Clock
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self.start()
 
     def _add(self, target: list, item) -> None:
         with self.lock:
@@ -88,9 +81,6 @@ class Wire:
         with self.lock:
             self.controller_stats = json.loads(msg.data)
 
-    def _spin(self) -> None:
-        while self._running:
-            self.executor.spin_once(timeout_sec=0.05)
 
     def wait_states(self, n: int, timeout: float = START_TIMEOUT_S) -> None:
         deadline = time.monotonic() + timeout
@@ -127,14 +117,6 @@ class Wire:
         msg.clock.sec, msg.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
         return msg
 
-    def close(self) -> None:
-        import rclpy
-
-        self._running = False
-        self._thread.join(5.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def _in_window(times: list[float], start: float, end: float) -> int:
