@@ -18,10 +18,10 @@ from rfl_inverse_controller.design.pid import (
     pid_weights,
     spectral_radius,
 )
+from rfl_inverse_controller.loop.offline_metrics import closed_loop_metrics
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import OnnxPolicy, load_policy, models_dir
 from rfl_inverse_controller.policy.regressor import RegressorSpec
-from rfl_inverse_controller.training.goal import closed_loop_metrics
 from rfl_plant_sim.common.files import package_data_dir
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from rfl_inverse_controller.loop.offline_metrics import closed_loop_metrics
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import OnnxPolicy, load_policy, models_dir
 from rfl_inverse_controller.policy.mlp import MlpWeights
-from rfl_inverse_controller.training.goal import closed_loop_metrics, goal_check
 from rfl_inverse_controller.training.preview import PREVIEW_KIND, train_preview
 from rfl_inverse_controller.training.preview_data import (
     PreviewRecipe,
@@ -26,7 +26,7 @@ from rfl_inverse_controller.training.preview_data import (
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import PAPER_SCENARIOS, load_scenario
-from rfl_reference.tracking.criteria import GOAL
+from rfl_reference.tracking.criteria import GOAL, goal_check
 from rfl_reference.tracking.metrics import compute_metrics
 
 MODEL = load_model_file(paper_model_path())

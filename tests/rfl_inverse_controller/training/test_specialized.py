@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from rfl_inverse_controller.loop.offline_metrics import closed_loop_metrics
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import OnnxPolicy, load_policy, models_dir
-from rfl_inverse_controller.training.goal import closed_loop_metrics, goal_check
 from rfl_inverse_controller.training.initialisation import init_weights
 from rfl_inverse_controller.training.rollout import (
     Episodes,
@@ -41,7 +41,7 @@ from rfl_plant_sim.common.files import package_data_dir
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario, seconds_to_ns
-from rfl_reference.tracking.criteria import GOAL
+from rfl_reference.tracking.criteria import GOAL, goal_check
 
 MODEL = load_model_file(paper_model_path())
 SHIPPED = "S200"

@@ -11,7 +11,7 @@ import pytest
 
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_msgs_tools.analysis.certificate import certify
-from rfl_msgs_tools.campaign.campaign import _robust_best_neural
+from rfl_msgs_tools.campaign.ranking import robust_best_neural
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.profile import load_profile
 
@@ -88,15 +88,15 @@ def test_robust_best_neural_follows_the_robust_goal() -> None:
     record = {"controllers": {"A": summary(True, 1.0, 1.0, 20.0),
                               "B": summary(True, 1.0, 1.0, 10.0),
                               "lqr": summary(True, 1.0, 1.0, 1.0)}}
-    assert _robust_best_neural(record, kinds)[0] == "B"
+    assert robust_best_neural(record, kinds)[0] == "B"
     record["controllers"]["B"] = summary(False, 0.9, 0.95, 5.0)
-    assert _robust_best_neural(record, kinds)[0] == "A"
+    assert robust_best_neural(record, kinds)[0] == "A"
     record["controllers"]["A"] = summary(False, 0.8, 0.99, 5.0)
-    best, rule = _robust_best_neural(record, kinds)
+    best, rule = robust_best_neural(record, kinds)
     assert best == "B" and "no neural controller meets" in rule
     # a tie on both shares: the faster worst plant, and a plateau that never settles is slowest
     record["controllers"]["A"] = summary(False, 0.9, 0.95, 5.0, worst=2.55)
     record["controllers"]["B"] = summary(False, 0.9, 0.95, 5.0, worst=2.57)
-    assert _robust_best_neural(record, kinds)[0] == "A"
+    assert robust_best_neural(record, kinds)[0] == "A"
     record["controllers"]["A"] = summary(False, 0.9, 0.95, 5.0, worst=None)
-    assert _robust_best_neural(record, kinds)[0] == "B"
+    assert robust_best_neural(record, kinds)[0] == "B"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from rfl_msgs_tools.campaign.campaign import _best_neural, _goal_checks
+from rfl_msgs_tools.campaign.ranking import best_neural, goal_checks
 
 
 def _run(controller: str, kind: str, scenario: str, ts: float | None, iae: float,
@@ -27,7 +27,7 @@ def _campaign(slow_ts: float | None) -> list[dict[str, Any]]:
 
 
 def test_goal_is_checked_per_scenario_against_this_campaigns_lqr() -> None:
-    goal = _goal_checks(_campaign(2.05))
+    goal = goal_checks(_campaign(2.05))
     assert goal["lqr_iae"]["step"] == 100.0
     assert goal["checks"]["fast"]["variable_periodic_step"]["settling"] is False
     assert goal["checks"]["good"]["step"]["iae"] is True  # 110 <= 1.3 x 100
@@ -37,12 +37,12 @@ def test_goal_is_checked_per_scenario_against_this_campaigns_lqr() -> None:
 
 def test_a_controller_meeting_the_goal_wins_over_a_lower_step_iae() -> None:
     runs = _campaign(2.05)
-    best, rule = _best_neural(runs, _goal_checks(runs))
+    best, rule = best_neural(runs, goal_checks(runs))
     assert best == "good" and "nominal goal" in rule
 
 
 def test_when_none_meets_the_goal_the_step_rule_decides() -> None:
     runs = _campaign(None)
     runs = [r for r in runs if r["controller"] != "good"]
-    best, rule = _best_neural(runs, _goal_checks(runs))
+    best, rule = best_neural(runs, goal_checks(runs))
     assert best == "fast" and rule.startswith("no neural controller meets")

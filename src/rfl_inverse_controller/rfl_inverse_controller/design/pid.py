@@ -389,8 +389,8 @@ def export_pid(
     )
     path = write_sidecar(sidecar, out_dir / f"{name}.json")
     if evaluate:
+        from rfl_inverse_controller.loop.offline_metrics import OFFLINE_SOURCE, closed_loop_metrics
         from rfl_inverse_controller.policy.exported import OnnxPolicy
-        from rfl_inverse_controller.training.goal import OFFLINE_SOURCE, closed_loop_metrics
 
         policy = OnnxPolicy(path)
         metrics = {

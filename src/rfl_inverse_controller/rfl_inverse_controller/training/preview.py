@@ -5,7 +5,7 @@ The network learns the h-step inverse of the plant from open-loop data
 the reference. This module trains the MLP with Levenberg-Marquardt
 (:func:`~rfl_inverse_controller.training.lm.train_lm`) and exports ``P<h>.onnx`` + ``P<h>.json``
 (kind ``mlp_preview``), with the offline closed-loop metrics and goal check
-(:mod:`~rfl_inverse_controller.training.goal`) in the sidecar.
+(:mod:`~rfl_inverse_controller.loop.offline_metrics`) in the sidecar.
 
 Preview and horizon
 -------------------
@@ -40,10 +40,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from rfl_inverse_controller.loop.offline_metrics import closed_loop_metrics, goal_metrics_record
 from rfl_inverse_controller.policy.exported import Sidecar, write_sidecar
 from rfl_inverse_controller.policy.mlp import MlpWeights, mlp_architecture
 from rfl_inverse_controller.policy.onnx_export import export_onnx
-from rfl_inverse_controller.training.goal import closed_loop_metrics, goal_metrics_record
 from rfl_inverse_controller.training.preview_data import (
     PreviewError,
     PreviewRecipe,

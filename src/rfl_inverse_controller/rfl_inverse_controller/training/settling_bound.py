@@ -134,7 +134,7 @@ def settling_bounds(
     model
         The plant.
     runs
-        :func:`~rfl_inverse_controller.training.goal.closed_loop_metrics` of a controller.
+        :func:`~rfl_inverse_controller.loop.offline_metrics.closed_loop_metrics` of a controller.
     preview
         Samples of reference preview the controller has.
 

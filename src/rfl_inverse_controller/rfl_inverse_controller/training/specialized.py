@@ -30,8 +30,8 @@ plant model in torch.
 The rollout (:mod:`~rfl_inverse_controller.training.rollout`) is the plant of
 :class:`~rfl_plant_sim.plant.simulator.PlantSimulator` written in torch. A test holds the two
 equal to round-off for the exported network, and the metrics are always computed by
-:func:`~rfl_inverse_controller.training.goal.closed_loop_metrics` on the exported ONNX, i.e. on
-exactly what the lock-step graph runs. The recipe is
+:func:`~rfl_inverse_controller.loop.offline_metrics.closed_loop_metrics` on the exported
+ONNX, i.e. on exactly what the lock-step graph runs. The recipe is
 :mod:`~rfl_inverse_controller.training.specialized_recipe`, the warm start
 :mod:`~rfl_inverse_controller.training.warm_start`.
 """
@@ -48,15 +48,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rfl_inverse_controller.loop.offline_metrics import closed_loop_metrics, goal_metrics_record
 from rfl_inverse_controller.policy.exported import Sidecar, load_policy, write_sidecar
 from rfl_inverse_controller.policy.mlp import MlpWeights, mapminmax_ranges, mlp_architecture
 from rfl_inverse_controller.policy.onnx_export import export_onnx
 from rfl_inverse_controller.policy.regressor import RegressorSpec
-from rfl_inverse_controller.training.goal import (
-    closed_loop_metrics,
-    goal_check,
-    goal_metrics_record,
-)
 from rfl_inverse_controller.training.margin_penalty import MarginPenalty
 from rfl_inverse_controller.training.robust import build_rows, margin_check, robust_score
 from rfl_inverse_controller.training.rollout import (
@@ -83,6 +79,7 @@ from rfl_inverse_controller.training.warm_start import (
 from rfl_plant_sim.plant.limits import SATURATION_V
 from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.plant.profile import load_profile
+from rfl_reference.tracking.criteria import goal_check
 
 __all__ = ["CLOSED_LOOP_KIND", "train_specialized"]
 

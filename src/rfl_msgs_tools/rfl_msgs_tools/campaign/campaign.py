@@ -22,7 +22,6 @@ no table is written, and ``rfl campaign`` exits 130.
 from __future__ import annotations
 
 import json
-import math
 import shutil
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -35,6 +34,12 @@ import yaml
 from rfl_inverse_controller.policy.exported import Sidecar, resolve_controller
 from rfl_msgs_tools.analysis.bibo import BiboError, fit_bibo
 from rfl_msgs_tools.bag import read_run
+from rfl_msgs_tools.campaign.ranking import (
+    STEP_SCENARIO,
+    best_neural,
+    goal_checks,
+    robust_best_neural,
+)
 from rfl_msgs_tools.hil.errors import HilError
 from rfl_msgs_tools.hil.external import EXTERNAL_KIND, ExternalController, parse_external
 from rfl_msgs_tools.hil.options import MODE_LOCKSTEP
@@ -51,20 +56,12 @@ from rfl_reference.scenarios import PAPER_SCENARIOS
 from rfl_reference.tracking.metrics import compute_metrics
 
 __all__ = [
-    "NEURAL_KINDS",
     "load_paper_results",
     "run_campaign",
 ]
 
-#: Sidecar kinds that count as neural controllers when choosing ``best_neural``.
-NEURAL_KINDS = ("mlp_inverse", "mlp_preview", "mlp_specialized")
 #: The plant's ``alpha_limit_rad`` that turns its alpha safety stop off.
 ALPHA_LIMIT_OFF = 0.0
-#: The single step: its runs get the BIBO fit and the certificate, and rank neural controllers
-#: when none meets the goal.
-STEP_SCENARIO = PAPER_SCENARIOS[0]
-#: The baseline whose IAE the goal compares with.
-BASELINE_CONTROLLER = "lqr"
 
 
 def load_paper_results() -> dict[str, Any]:
@@ -85,78 +82,6 @@ def _add_certificate(entry: dict[str, Any], controller: str, ref_deg: Any) -> No
         entry["certificate_error"] = str(exc)
 
 
-def _is_neural(kind: str) -> bool:
-    return kind in NEURAL_KINDS
-
-
-def _step_rank(metrics: dict[str, Any]) -> tuple[int, float]:
-    """Sort key of a step run: meeting all criteria first, then the lower IAE."""
-    return (0 if metrics["meets_criteria"]["all"] else 1, float(metrics["iae"]))
-
-
-def _goal_checks(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """The nominal goal (rfl_reference.tracking.criteria.GOAL) for every neural controller,
-    from its runs' bag metrics.
-
-    The IAE limit is 1.3x the IAE of this campaign's ``lqr`` run on the same scenario when
-    there is one, else the shipped LQR's offline IAE.
-    """
-    from rfl_inverse_controller.training.goal import LQR_IAE_REFERENCE, goal_check
-    from rfl_reference.tracking.criteria import GOAL
-
-    lqr_iae = dict(LQR_IAE_REFERENCE)
-    lqr_iae.update({r["scenario"]: float(r["metrics"]["iae"]) for r in runs
-                    if r["controller"] == BASELINE_CONTROLLER})
-    by_controller: dict[str, dict[str, Any]] = {}
-    for r in runs:
-        if _is_neural(r["kind"]):
-            by_controller.setdefault(r["controller"], {})[r["scenario"]] = r["metrics"]
-    checks = {c: goal_check(m, lqr_iae) for c, m in by_controller.items()}
-    return {"goal": dict(GOAL), "lqr_iae": lqr_iae, "checks": checks,
-            "met": sorted(c for c, v in checks.items() if all(x["all"] for x in v.values()))}
-
-
-def _best_neural(runs: Sequence[dict[str, Any]], goal: dict[str, Any]) -> tuple[str | None, str]:
-    """``best_neural`` and the rule that chose it (see :func:`run_campaign`)."""
-    if goal["met"]:
-        ratio = {c: np.mean([r["metrics"]["iae"] / goal["lqr_iae"][r["scenario"]]
-                             for r in runs if r["controller"] == c]) for c in goal["met"]}
-        return min(goal["met"], key=lambda c: ratio[c]), (
-            "among neural controllers meeting the nominal goal on every scenario (from their "
-            "bags), the lowest mean IAE relative to the LQR")
-    neural_steps = [r for r in runs if r["scenario"] == STEP_SCENARIO and _is_neural(r["kind"])]
-    best = min(neural_steps, key=lambda r: _step_rank(r["metrics"]))["controller"] \
-        if neural_steps else None
-    return best, ("no neural controller meets the nominal goal on every scenario: among neural "
-                  "controllers, the step run meeting criteria (15)-(17) with the lowest IAE")
-
-
-def _robust_best_neural(record: Mapping[str, Any],
-                        kinds: Mapping[str, str]) -> tuple[str | None, str]:
-    """``robust_best_neural`` and the rule that chose it, from a robust evaluation."""
-    neural = {c: s for c, s in record["controllers"].items() if _is_neural(kinds.get(c, ""))}
-    if not neural:
-        return None, "no neural controller was evaluated over the profile"
-    met = [c for c, s in neural.items() if s["robust_goal"]["met"]]
-    if met:
-        best = min(met, key=lambda c: np.mean([d["iae"]["median"] for d in
-                                               neural[c]["scenarios"].values()]))
-        return best, ("among neural controllers meeting the robust goal over the profile, the "
-                      "lowest median IAE")
-
-    def rank(c: str) -> tuple[float, float, float]:
-        scen = neural[c]["scenarios"].values()
-        worst = (neural[c].get("worst_plant") or {}).get("slowest_plateau_s")
-        return (min(d["criteria_pass_rate"] for d in scen),
-                neural[c]["robust_goal"]["worst_scenario_fraction"],
-                -math.inf if worst is None else -float(worst))  # None: a plateau never settles
-
-    best = max(neural, key=rank)
-    return best, ("no neural controller meets the robust goal over the profile: the highest "
-                  "worst-scenario criteria pass rate, then the most plants within the robust "
-                  "goal, then the fastest worst plant")
-
-
 def _robust_evaluation(out: Path, controllers: Sequence[str], kinds: Mapping[str, str],
                        scenarios: Sequence[str], count: int, profile: str, seed: int,
                        workers: int | None, scheduler: str | None,
@@ -169,7 +94,7 @@ def _robust_evaluation(out: Path, controllers: Sequence[str], kinds: Mapping[str
                                  load_model_file(paper_model_path()), scenarios,
                                  workers=workers, scheduler=scheduler, progress=progress)
     paths = write_monte_carlo(record, out / "monte_carlo")
-    best, rule = _robust_best_neural(record, kinds)
+    best, rule = robust_best_neural(record, kinds)
     return {"robust_best_neural": best, "robust_best_neural_rule": rule,
             "monte_carlo": str(paths["json"].relative_to(out))}
 
@@ -372,8 +297,8 @@ def run_campaign(
             path = plot_runs(recs, out / "figures" / f"{scenario}.png",
                              title=f"θ and α, {SCENARIO_TITLES.get(scenario, scenario)}")
             figures[scenario] = str(path.relative_to(out))
-    goal = _goal_checks(runs)
-    best, rule = _best_neural(runs, goal)
+    goal = goal_checks(runs)
+    best, rule = best_neural(runs, goal)
     robust: dict[str, Any] = {}
     if monte_carlo is not None:
         robust = _robust_evaluation(out, [c for c in kinds if c not in externals], kinds,

@@ -46,8 +46,8 @@ RESULT_FILE = "commission.json"
 
 def _nominal_runs(controller: Path, model: Any) -> dict[str, Any]:
     """:meth:`RunMetrics.to_dict` of the controller on ``model`` (noise-free), per scenario."""
+    from rfl_inverse_controller.loop.offline_metrics import closed_loop_runs
     from rfl_inverse_controller.policy.exported import load_policy
-    from rfl_inverse_controller.training.goal import closed_loop_runs
 
     policy = load_policy(str(controller))
     return {name: metrics.to_dict() for name, (_rec, metrics)

@@ -1,11 +1,10 @@
-"""Offline closed-loop metrics of an exported controller and its check against the goal.
+"""Offline closed-loop metrics of an exported controller, as its sidecar records them.
 
 :func:`closed_loop_metrics` runs a controller offline on the paper's scenarios with
 :func:`~rfl_inverse_controller.loop.simulate.simulate_closed_loop` (the same trajectories as the
 lock-step graph) and reports the tracking metrics of docs/metrics.md;
-:func:`goal_check` compares them with the nominal goal
-(:data:`rfl_reference.tracking.criteria.GOAL`), the IAE against the shipped LQR's;
-:func:`goal_metrics_record` is the form a trained controller's sidecar stores as ``metrics``.
+:func:`goal_metrics_record` is the form a controller's sidecar stores as ``metrics``, with the
+check against the nominal goal (:func:`rfl_reference.tracking.criteria.goal_check`).
 """
 
 from __future__ import annotations
@@ -22,26 +21,17 @@ from rfl_plant_sim.plant.limits import SATURATION_V
 from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import PAPER_SCENARIOS, load_scenario
-from rfl_reference.tracking.criteria import GOAL
+from rfl_reference.tracking.criteria import GOAL, LQR_IAE_REFERENCE, goal_check
 from rfl_reference.tracking.metrics import RunMetrics, compute_metrics
 
 __all__ = [
-    "LQR_IAE_REFERENCE",
     "OFFLINE_SOURCE",
     "closed_loop_metrics",
     "closed_loop_runs",
-    "goal_check",
     "goal_metrics_record",
 ]
 
 FloatArray = NDArray[np.float64]
-
-#: IAE of the shipped LQR (load_policy('lqr')) on the default scenarios, deg*s (measured).
-LQR_IAE_REFERENCE: dict[str, float] = {
-    "step": 15.04,
-    "variable_periodic_step": 117.28,
-    "constant_periodic_step": 172.94,
-}
 
 #: Where the metrics of :func:`closed_loop_metrics` come from (recorded in sidecars).
 OFFLINE_SOURCE = (
@@ -115,40 +105,6 @@ def closed_loop_metrics(
             "u_max_v": float(np.max(np.abs(rec.command_v))),
             "step_settling_s": [s["settling_time_s"] for s in d["steps"]],
         }
-    return out
-
-
-def goal_check(
-    metrics: Mapping[str, Mapping[str, Any]],
-    lqr_iae: Mapping[str, float] | None = None,
-    goal: Mapping[str, float] = GOAL,
-) -> dict[str, dict[str, bool]]:
-    """Per scenario, which points of the goal hold (``all`` = every one).
-
-    Parameters
-    ----------
-    metrics
-        :func:`closed_loop_metrics` (or the same keys from a recorded run), per scenario.
-    lqr_iae
-        The LQR's IAE per scenario, deg s (default :data:`LQR_IAE_REFERENCE`); a scenario
-        without one gets no ``iae`` point.
-    goal
-        The thresholds (:data:`rfl_reference.tracking.criteria.GOAL`).
-    """
-    lqr_iae = LQR_IAE_REFERENCE if lqr_iae is None else lqr_iae
-    out: dict[str, dict[str, bool]] = {}
-    for name, m in metrics.items():
-        ts = m["settling_time_s"]
-        checks = {
-            "settling": ts is not None and ts <= goal["settling_time_s"],
-            "overshoot": m["overshoot_pct"] <= goal["overshoot_pct"],
-            "ess": abs(m["ess_deg"]) <= goal["ess_deg"],
-            "alpha": m["alpha_peak_deg"] < goal["alpha_peak_deg"],
-        }
-        if name in lqr_iae:
-            checks["iae"] = m["iae"] <= goal["iae_ratio_to_lqr"] * lqr_iae[name]
-        checks["all"] = all(checks.values())
-        out[name] = checks
     return out
 
 
