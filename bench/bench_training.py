@@ -28,6 +28,7 @@ from rfl_inverse_controller.training.initialisation import init_weights
 from rfl_inverse_controller.training.lm import jtj_flops, jtj_jte
 from rfl_inverse_controller.training.pipeline import make_paper_dataset
 from rfl_msgs_tools.bench.goals import GOALS
+from rfl_plant_sim.common.markdown import markdown_grid
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
 from rfl_reference.scenarios import load_scenario
@@ -114,16 +115,13 @@ def main() -> None:
         f"; {n_train} training rows ({TRAIN_FRACTION * 100:g} % of the "
         f"{X.shape[0] * model.dt:g} s paper set); medians of {args.repeats}.",
         "",
-        "| arch | hidden | params | LM epoch [s] | J^T J [GFLOP/s] | matmul [GFLOP/s] | ratio "
-        "| epochs trained | training wall [s] |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        *markdown_grid(
+            ("arch", "hidden", "params", "LM epoch [s]", "J^T J [GFLOP/s]", "matmul [GFLOP/s]",
+             "ratio", "epochs trained", "training wall [s]"),
+            [tuple(str(r[k]) for k in ("arch", "hidden", "n_params", "epoch_s", "jtj_gflops",
+                                       "matmul_gflops", "jtj_over_matmul", "trained_epochs",
+                                       "trained_wall_s")) for r in rows], "llrrrrrrr"),
     ]
-    for r in rows:
-        lines.append(
-            f"| {r['arch']} | {r['hidden']} | {r['n_params']} | {r['epoch_s']} | "
-            f"{r['jtj_gflops']} | {r['matmul_gflops']} | {r['jtj_over_matmul']} | "
-            f"{r['trained_epochs']} | {r['trained_wall_s']} |"
-        )
     lines += ["", f"Total wall time to train all six (from the shipped sidecars, measured while "
               f"other jobs loaded the machine): {total:.0f} s (goal ≤ {TRAINING_GOAL_S:g} s). "
               "The J^T J passes "

@@ -30,6 +30,7 @@ import sys
 import time
 from pathlib import Path
 
+from rfl_plant_sim.common.markdown import markdown_grid
 from rfl_plant_sim.common.ros_domain import claim_domain
 from rfl_plant_sim.common.ros_env import LOCALHOST, RANGE_VARIABLE
 
@@ -132,13 +133,12 @@ def main() -> None:
            "load_average": os.getloadavg(), "results": results}
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(out, indent=2) + "\n")
-    rows = "\n".join(
-        f"| {label} | {r['median_s']:.2f} | {r['max_s']:.2f} | "
-        f"{round(r['slow_fraction'] * args.trials)} of {args.trials} |"
-        for label, r in results.items()
-    )
-    table = (f"| participant profile | worst pair, median [s] | worst pair, max [s] | "
-             f"trials with a pair > {SLOW_S:g} s |\n|---|---:|---:|---:|\n{rows}\n")
+    table = "\n".join(markdown_grid(
+        ("participant profile", "worst pair, median [s]", "worst pair, max [s]",
+         f"trials with a pair > {SLOW_S:g} s"),
+        [(label, f"{r['median_s']:.2f}", f"{r['max_s']:.2f}",
+          f"{round(r['slow_fraction'] * args.trials)} of {args.trials}")
+         for label, r in results.items()], "lrrr")) + "\n"
     text = DOC.read_text() if DOC.exists() else ""
     begin, end = "<!-- bench/discovery.py begin -->", "<!-- bench/discovery.py end -->"
     if begin in text and end in text:

@@ -37,6 +37,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rfl_plant_sim.common.markdown import markdown_grid
+
 RESULTS = Path(__file__).resolve().parent / "results" / "engine_choice.json"
 #: The scratch venvs, one per engine, and the empty baseline.
 VENV_ROOT = Path("/tmp")
@@ -291,10 +293,9 @@ def table(result: dict[str, Any]) -> str:
          lambda e: "built in" if e["api"]["progress_builtin"] else "by hand"),
     ]
     names = list(result["engines"])
-    lines = ["| | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
-    for label, cell in rows:
-        lines.append(f"| {label} | " + " | ".join(cell(result["engines"][n]) for n in names)
-                     + " |")
+    lines = markdown_grid(("", *names),
+                          [(label, *(cell(result["engines"][n]) for n in names))
+                           for label, cell in rows], "l" + "r" * len(names))
     return "\n".join(lines)
 
 

@@ -42,6 +42,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from rfl_plant_sim.common.markdown import markdown_grid
+
 ROOT = Path(__file__).resolve().parent.parent
 #: The real-time factor goal of a lock-step run in one process.
 GOAL_X_REAL_TIME = 20.0
@@ -257,14 +259,14 @@ def render_doc(result: dict, out: Path) -> str:
         f"{m['load_avg_start'][0]:.2f} at start and {m['load_avg_end'][0]:.2f} at the end. "
         "The three measurements alternate, round by round, and the medians are quoted.",
         "",
-        "| measurement | µs per sample | × real time |",
-        "| --- | ---: | ---: |",
-        f"| `rfl hil` lock-step, LQR on the step (plant, reference, controller, recorder) | "
-        f"{result['graph_us_per_sample']:.1f} | {result['graph_x_real_time']:.1f} |",
-        f"| the floor: the same graph, callbacks that only answer (4 publishes, 8 deliveries) "
-        f"| {result['floor_us_per_sample']:.1f} | {result['floor_x_real_time']:.1f} |",
-        f"| the goal, ≥ {result['goal_x_real_time']:g}× real time | {goal_us:.0f} | "
-        f"{result['goal_x_real_time']:g} |",
+        *markdown_grid(("measurement", "µs per sample", "× real time"), [
+            ("`rfl hil` lock-step, LQR on the step (plant, reference, controller, recorder)",
+             f"{result['graph_us_per_sample']:.1f}", f"{result['graph_x_real_time']:.1f}"),
+            ("the floor: the same graph, callbacks that only answer (4 publishes, 8 deliveries)",
+             f"{result['floor_us_per_sample']:.1f}", f"{result['floor_x_real_time']:.1f}"),
+            (f"the goal, ≥ {result['goal_x_real_time']:g}× real time", f"{goal_us:.0f}",
+             f"{result['goal_x_real_time']:g}"),
+        ], "lrr"),
         "",
         f"One publish and its delivery between two nodes (a Float64 ping-pong): "
         f"{result['ping_pong_us_per_message']:.1f} µs.",
@@ -275,10 +277,9 @@ def render_doc(result: dict, out: Path) -> str:
         f"profiler's slow-down spread evenly; profiled {result['profiled_us_per_sample']:.0f} "
         "µs per sample).",
         "",
-        "| part | µs per sample |",
-        "| --- | ---: |",
-        *[f"| {name} | {us:.1f} |" for name, us in rows],
-        f"| **total** | **{sum(v for _, v in rows):.1f}** |",
+        *markdown_grid(("part", "µs per sample"),
+                       [*((name, f"{us:.1f}") for name, us in rows),
+                        ("**total**", f"**{sum(v for _, v in rows):.1f}**")], "lr"),
         "",
         "## What it shows",
         "",

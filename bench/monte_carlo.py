@@ -42,6 +42,7 @@ from rfl_msgs_tools.analysis.robustness.monte_carlo import (
     sample_plants,
 )
 from rfl_msgs_tools.bench.machine import matmul_gflops
+from rfl_plant_sim.common.markdown import markdown_grid
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.profile import load_profile
 from rfl_plant_sim.plant.simulator import PlantSimulator
@@ -237,35 +238,35 @@ def render_markdown(r: dict) -> str:
         f"({r['samples_per_plant']} samples per plant), "
         f"controller {r['controller']}, tracking metrics of every run included.",
         "",
-        "| measure | value | goal | |",
-        "| --- | --- | --- | --- |",
-        f"| Monte-Carlo, batched (`run_monte_carlo`, {r['workers']} process(es)) | "
-        f"{r['monte_carlo_s']:.1f} s | "
-        f"≤ {goals['monte_carlo_s']:g} s | "
-        f"{_verdict(r['monte_carlo_s'] <= goals['monte_carlo_s'])} |",
-        f"| serial simulator on the first {r['serial_plants']} plants, scaled | "
-        f"{r['serial_scaled_s']:.0f} s | | |",
-        f"| ratio serial / batched | {r['ratio']:.1f}× | ≥ {goals['ratio']:g}× | "
-        f"{_verdict(r['ratio'] >= goals['ratio'])} |",
-        f"| peak resident memory, largest process | {r['peak_memory_mb']:.0f} MB | "
-        f"≤ {goals['peak_memory_mb']:g} MB "
-        f"| {_verdict(r['peak_memory_mb'] <= goals['peak_memory_mb'])} |",
-        f"| batched throughput | {r['plant_steps_per_s'] / 1e6:.2f} M plant-steps/s | | |",
-        f"| one core's time per plant-step (wall × workers / plant-steps) | "
-        f"{r['core_ns_per_step']:.0f} ns | ≤ {goals['core_ns_per_step']:g} ns | "
-        f"{_verdict(r['core_ns_per_step'] <= goals['core_ns_per_step'])} |",
+    ]
+    measures = [
+        (f"Monte-Carlo, batched (`run_monte_carlo`, {r['workers']} process(es))",
+         f"{r['monte_carlo_s']:.1f} s", f"≤ {goals['monte_carlo_s']:g} s",
+         _verdict(r['monte_carlo_s'] <= goals['monte_carlo_s'])),
+        (f"serial simulator on the first {r['serial_plants']} plants, scaled",
+         f"{r['serial_scaled_s']:.0f} s", "", ""),
+        ("ratio serial / batched", f"{r['ratio']:.1f}×", f"≥ {goals['ratio']:g}×",
+         _verdict(r['ratio'] >= goals['ratio'])),
+        ("peak resident memory, largest process", f"{r['peak_memory_mb']:.0f} MB",
+         f"≤ {goals['peak_memory_mb']:g} MB",
+         _verdict(r['peak_memory_mb'] <= goals['peak_memory_mb'])),
+        ("batched throughput", f"{r['plant_steps_per_s'] / 1e6:.2f} M plant-steps/s", "", ""),
+        ("one core's time per plant-step (wall × workers / plant-steps)",
+         f"{r['core_ns_per_step']:.0f} ns", f"≤ {goals['core_ns_per_step']:g} ns",
+         _verdict(r['core_ns_per_step'] <= goals['core_ns_per_step'])),
     ]
     big = r.get("large")
     if big:
-        lines += [
-            f"| Monte-Carlo of {big['plants']} plants ({big['workers']} process(es)) | "
-            f"{big['wall_s']:.1f} s | ≤ {goals['large_s']:g} s | "
-            f"{_verdict(big['wall_s'] <= goals['large_s'])} |",
-            f"| its one core's time per plant-step | {big['core_ns_per_step']:.0f} ns | | |",
-            f"| peak resident memory, largest process, both runs | "
-            f"{big['peak_memory_mb']:.0f} MB | ≤ {goals['peak_memory_mb']:g} MB | "
-            f"{_verdict(big['peak_memory_mb'] <= goals['peak_memory_mb'])} |",
+        measures += [
+            (f"Monte-Carlo of {big['plants']} plants ({big['workers']} process(es))",
+             f"{big['wall_s']:.1f} s", f"≤ {goals['large_s']:g} s",
+             _verdict(big['wall_s'] <= goals['large_s'])),
+            ("its one core's time per plant-step", f"{big['core_ns_per_step']:.0f} ns", "", ""),
+            ("peak resident memory, largest process, both runs",
+             f"{big['peak_memory_mb']:.0f} MB", f"≤ {goals['peak_memory_mb']:g} MB",
+             _verdict(big['peak_memory_mb'] <= goals['peak_memory_mb'])),
         ]
+    lines += markdown_grid(("measure", "value", "goal", ""), measures)
     lines += [
         "",
         "Pass rate of the acceptance criteria over the sampled plants: "
@@ -276,11 +277,10 @@ def render_markdown(r: dict) -> str:
         "The Monte-Carlo's own batched run (`scenario_metrics`: the loop, then the metrics) "
         "on the first plants of the same draw, step scenario (10000 samples).",
         "",
-        "| batch | plant-steps/s | µs per step of the whole batch |",
-        "| ---: | ---: | ---: |",
+        *markdown_grid(("batch", "plant-steps/s", "µs per step of the whole batch"),
+                       [(str(row["batch"]), f"{row['plant_steps_per_s']:,.0f}",
+                         f"{row['us_per_step']:.0f}") for row in r["throughput_curve"]], "rrr"),
     ]
-    lines += [f"| {row['batch']} | {row['plant_steps_per_s']:,.0f} | {row['us_per_step']:.0f} |"
-              for row in r["throughput_curve"]]
     prof = r["profile"]
     steps = r["plants"] * r["samples_per_plant"]
     core_s = steps * prof["total_us_per_step"] / prof["batch"] / 1e6

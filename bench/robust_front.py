@@ -34,6 +34,8 @@ from pathlib import Path
 
 import yaml
 
+from rfl_plant_sim.common.markdown import markdown_grid
+
 ROOT = Path(__file__).resolve().parent.parent
 #: θ weights of the LQR family, in units of the shipped recipe's (30 /deg²).
 Q_THETA_SCALES = (0.1, 0.3, 1.0, 3.0, 10.0, 30.0)
@@ -141,15 +143,15 @@ def render(result: dict, out: Path, figure: Path) -> str:
         f"plant and on {result['plants']} plants drawn from `uncertain` (seed 0) plus U's "
         f"{result['corners']} corners, in the batched offline loop.",
         "",
-        "| controller | nominal slowest plateau [s] | over U: every plateau ≤ 2.5 s, ≤ 5 % OS | "
-        "over U: criteria on all scenarios | nominal GM / PM |",
-        "| --- | ---: | ---: | ---: | --- |",
+        *markdown_grid(
+            ("controller", "nominal slowest plateau [s]",
+             "over U: every plateau ≤ 2.5 s, ≤ 5 % OS", "over U: criteria on all scenarios",
+             "nominal GM / PM"),
+            [(r["controller"], num(r["nominal_slowest_plateau_s"], ".3f"),
+              f"{r['in_robust_goal_pct']:.1f} %", f"{r['criteria_all_scenarios_pct']:.1f} %",
+              f"{num(r['gain_margin_db'], '.1f')} dB / {num(r['phase_margin_deg'], '.1f')}°")
+             for r in result["rows"]], "lrrrl"),
     ]
-    for r in result["rows"]:
-        lines.append(
-            f"| {r['controller']} | {num(r['nominal_slowest_plateau_s'], '.3f')} | "
-            f"{r['in_robust_goal_pct']:.1f} % | {r['criteria_all_scenarios_pct']:.1f} % | "
-            f"{num(r['gain_margin_db'], '.1f')} dB / {num(r['phase_margin_deg'], '.1f')}° |")
     lines += [
         "",
         "The goal is the corner up and left of (2.0 s, 99 %).",

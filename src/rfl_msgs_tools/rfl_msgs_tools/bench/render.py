@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from rfl_msgs_tools.bench.goals import GOALS
+from rfl_plant_sim.common.markdown import markdown_grid
 
 __all__ = ["fmt", "render_markdown", "summary_line", "verdict"]
 
@@ -65,34 +66,37 @@ def _realtime_section(results: dict[str, Any]) -> list[str]:
         "beat the floor's. The period deviation is the same deadline loop in both, so there "
         "the two differ by the host's noise only.",
         "",
-        "| metric | measured | floor | goal | |",
-        "| --- | --- | --- | --- | --- |",
-        f"| achieved rate (plant) | {fmt(rt.get('rate_hz'), 6)} Hz "
-        f"({fmt(rate_error)} %) | {fmt(floor.get('rate_hz'), 6)} Hz | "
-        f"within {GOALS['rate_error_pct']:g} % | "
-        f"{verdict(rate_error_abs, GOALS['rate_error_pct'])} |",
-        f"| plant period deviation p50 / p99 / max | {fmt(rt.get('period_dev_p50_ms'))} / "
-        f"{fmt(rt.get('period_dev_p99_ms'))} / {fmt(rt.get('period_dev_max_ms'))} ms | "
-        f"{_three(floor.get('period_dev_ms'))} ms | "
-        f"p99 ≤ {GOALS['period_dev_p99_ms']:g} ms | "
-        f"{verdict(rt.get('period_dev_p99_ms'), GOALS['period_dev_p99_ms'])} |",
-        f"| round trip p50 / p99 / max | {fmt(rt.get('round_trip_p50_ms'))} / "
-        f"{fmt(rt.get('round_trip_p99_ms'))} / {fmt(rt.get('round_trip_max_ms'))} ms | "
-        f"{_three(floor.get('round_trip_ms'))} ms | "
-        f"p99 ≤ {GOALS['round_trip_p99_ms']:g} ms | "
-        f"{verdict(rt.get('round_trip_p99_ms'), GOALS['round_trip_p99_ms'])} |",
-        f"| late commands | {fmt(rt.get('late_pct'))} % (missing "
-        f"{fmt(rt.get('missing_commands'))}) | {fmt(floor.get('late_pct'))} % | "
-        f"≤ {GOALS['late_pct']:g} % | {verdict(rt.get('late_pct'), GOALS['late_pct'])} |",
-        f"| controller compute p50 (callback / policy step) | {fmt(rt.get('compute_p50_us'))}"
-        f" / {fmt(rt.get('policy_p50_us'))} µs | | ≤ {GOALS['compute_p50_us']:g} µs | "
-        f"{verdict(rt.get('compute_p50_us'), GOALS['compute_p50_us'])} |",
-        f"| recorder log times: rate, period deviation p99 | {fmt(rt.get('bag_rate_hz'), 6)} Hz,"
-        f" {fmt(rt.get('bag_period_dev_p99_ms'))} ms | "
-        f"{fmt((floor.get('recorder_period_dev_ms') or {}).get('p99'))} ms | "
-        f"≤ {GOALS['recorder_period_dev_p99_ms']:g} ms | "
-        f"{verdict(rt.get('bag_period_dev_p99_ms'), GOALS['recorder_period_dev_p99_ms'])} |",
-        f"| /rfl/voltage per sample (bag) | {fmt(rt.get('voltage_per_sample'), 5)} | | ≥ 0.98 | |",
+        *markdown_grid(("metric", "measured", "floor", "goal", ""), [
+            ("achieved rate (plant)",
+             f"{fmt(rt.get('rate_hz'), 6)} Hz ({fmt(rate_error)} %)",
+             f"{fmt(floor.get('rate_hz'), 6)} Hz", f"within {GOALS['rate_error_pct']:g} %",
+             verdict(rate_error_abs, GOALS['rate_error_pct'])),
+            ("plant period deviation p50 / p99 / max",
+             f"{fmt(rt.get('period_dev_p50_ms'))} / {fmt(rt.get('period_dev_p99_ms'))} / "
+             f"{fmt(rt.get('period_dev_max_ms'))} ms", f"{_three(floor.get('period_dev_ms'))} ms",
+             f"p99 ≤ {GOALS['period_dev_p99_ms']:g} ms",
+             verdict(rt.get('period_dev_p99_ms'), GOALS['period_dev_p99_ms'])),
+            ("round trip p50 / p99 / max",
+             f"{fmt(rt.get('round_trip_p50_ms'))} / {fmt(rt.get('round_trip_p99_ms'))} / "
+             f"{fmt(rt.get('round_trip_max_ms'))} ms", f"{_three(floor.get('round_trip_ms'))} ms",
+             f"p99 ≤ {GOALS['round_trip_p99_ms']:g} ms",
+             verdict(rt.get('round_trip_p99_ms'), GOALS['round_trip_p99_ms'])),
+            ("late commands",
+             f"{fmt(rt.get('late_pct'))} % (missing {fmt(rt.get('missing_commands'))})",
+             f"{fmt(floor.get('late_pct'))} %", f"≤ {GOALS['late_pct']:g} %",
+             verdict(rt.get('late_pct'), GOALS['late_pct'])),
+            ("controller compute p50 (callback / policy step)",
+             f"{fmt(rt.get('compute_p50_us'))} / {fmt(rt.get('policy_p50_us'))} µs", "",
+             f"≤ {GOALS['compute_p50_us']:g} µs",
+             verdict(rt.get('compute_p50_us'), GOALS['compute_p50_us'])),
+            ("recorder log times: rate, period deviation p99",
+             f"{fmt(rt.get('bag_rate_hz'), 6)} Hz, {fmt(rt.get('bag_period_dev_p99_ms'))} ms",
+             f"{fmt((floor.get('recorder_period_dev_ms') or {}).get('p99'))} ms",
+             f"≤ {GOALS['recorder_period_dev_p99_ms']:g} ms",
+             verdict(rt.get('bag_period_dev_p99_ms'), GOALS['recorder_period_dev_p99_ms'])),
+            ("/rfl/voltage per sample (bag)", fmt(rt.get('voltage_per_sample'), 5), "",
+             "≥ 0.98", ""),
+        ]),
         "",
     ]
 
@@ -112,17 +116,15 @@ def _compare_section(results: dict[str, Any]) -> list[str]:
         f"{results['settings']['compare_s']:g} s each, interleaved round by round "
         "(medians over the rounds).",
         "",
-        "| variant | rate Hz | period dev p99 / max ms | round trip p50 / p99 ms | late % |"
-        " compute p50 µs | bag period dev p99 ms |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        *markdown_grid(
+            ("variant", "rate Hz", "period dev p99 / max ms", "round trip p50 / p99 ms",
+             "late %", "compute p50 µs", "bag period dev p99 ms"),
+            [(r["variant"], fmt(r.get("rate_hz"), 6),
+              f"{fmt(r.get('period_dev_p99_ms'))} / {fmt(r.get('period_dev_max_ms'))}",
+              f"{fmt(r.get('round_trip_p50_ms'))} / {fmt(r.get('round_trip_p99_ms'))}",
+              fmt(r.get("late_pct")), fmt(r.get("compute_p50_us")),
+              fmt(r.get("bag_period_dev_p99_ms"))) for r in results["compare"]]),
     ]
-    for r in results["compare"]:
-        lines.append(
-            f"| {r['variant']} | {fmt(r.get('rate_hz'), 6)} | {fmt(r.get('period_dev_p99_ms'))}"
-            f" / {fmt(r.get('period_dev_max_ms'))} | {fmt(r.get('round_trip_p50_ms'))} / "
-            f"{fmt(r.get('round_trip_p99_ms'))} | {fmt(r.get('late_pct'))} | "
-            f"{fmt(r.get('compute_p50_us'))} | {fmt(r.get('bag_period_dev_p99_ms'))} |"
-        )
     lines.append("")
     return lines
 
@@ -154,23 +156,20 @@ def _lockstep_and_offline_section(results: dict[str, Any]) -> list[str]:
         f"{settings['lockstep_s']:g} s of simulated time, median of "
         f"{settings['rounds']} runs.",
         "",
-        "| samples/s | × real time | goal | |",
-        "| --- | --- | --- | --- |",
-        f"| {fmt(ls.get('samples_per_s'), 5)} | {fmt(ls.get('x_real_time'))} | "
-        f"≥ {lockstep_goal:g}× | {verdict(ls.get('x_real_time'), lockstep_goal, True)} |",
+        *markdown_grid(("samples/s", "× real time", "goal", ""), [
+            (fmt(ls.get("samples_per_s"), 5), fmt(ls.get("x_real_time")), f"≥ {lockstep_goal:g}×",
+             verdict(ls.get("x_real_time"), lockstep_goal, True))]),
         "",
         "## (c) Offline simulation (`simulate_closed_loop`)",
         "",
-        "| controller | scenario | × real time, numpy evaluator | × real time, onnxruntime |"
-        " max θ difference (deg) | goal |",
-        "| --- | --- | --- | --- | --- | --- |",
+        *markdown_grid(
+            ("controller", "scenario", "× real time, numpy evaluator",
+             "× real time, onnxruntime", "max θ difference (deg)", "goal"),
+            [(r["controller"], r["scenario"], fmt(r["x_real_time_numpy"]),
+              fmt(r["x_real_time_onnxruntime"]), f"{r['max_abs_theta_diff_deg']:.2g}",
+              f"≥ {offline_goal:g}× {verdict(r['x_real_time_numpy'], offline_goal, True)}")
+             for r in results.get("offline", [])]),
     ]
-    for r in results.get("offline", []):
-        lines.append(
-            f"| {r['controller']} | {r['scenario']} | {fmt(r['x_real_time_numpy'])} | "
-            f"{fmt(r['x_real_time_onnxruntime'])} | {r['max_abs_theta_diff_deg']:.2g} | "
-            f"≥ {offline_goal:g}× {verdict(r['x_real_time_numpy'], offline_goal, True)} |"
-        )
     return lines
 
 
@@ -181,14 +180,13 @@ def _inference_section(results: dict[str, Any]) -> list[str]:
         "",
         "One regressor vector per call, interleaved rounds, medians.",
         "",
-        "| controller | kind | inputs | onnxruntime µs | numpy µs | speed-up | max difference V |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        *markdown_grid(
+            ("controller", "kind", "inputs", "onnxruntime µs", "numpy µs", "speed-up",
+             "max difference V"),
+            [(r["controller"], r["kind"], str(r["inputs"]), fmt(r["onnxruntime_us"]),
+              fmt(r["numpy_us"]), f"{fmt(r['speedup'])}×", f"{r['max_abs_diff_v']:.2g}")
+             for r in results.get("inference", [])]),
     ]
-    for r in results.get("inference", []):
-        lines.append(
-            f"| {r['controller']} | {r['kind']} | {r['inputs']} | {fmt(r['onnxruntime_us'])} | "
-            f"{fmt(r['numpy_us'])} | {fmt(r['speedup'])}× | {r['max_abs_diff_v']:.2g} |"
-        )
     lines.append("")
     return lines
 

@@ -24,6 +24,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from rfl_plant_sim.common.markdown import markdown_grid
+
 __all__ = [
     "CONTROLLER_CHECKS",
     "ERROR",
@@ -88,7 +90,7 @@ CHANGES_MEANING = ("parameter changes and lifecycle transitions during the run, 
 
 PLANT_CHECKS: tuple[Check, ...] = (
     Check("loop", "rate_hz", "achieved step rate, last window, Hz"),
-    Check("loop", "rate_error_pct", "\\|achieved − nominal rate\\| / nominal, last window, %",
+    Check("loop", "rate_error_pct", "|achieved − nominal rate| / nominal, last window, %",
           0.2, 5.0, realtime_only=True),
     Check("loop", "period_dev_p99_ms", "period deviation p99, last window, ms",
           0.25, 1.0, realtime_only=True),
@@ -329,12 +331,11 @@ def to_message(statuses: Iterable[Status], stamp_ns: int, hardware_id: str) -> A
 
 def render_table() -> str:
     """The Markdown table of every check, for docs/diagnostics.md."""
-    lines = ["| node: status | key | meaning | WARN above | ERROR above | real time only |",
-             "| --- | --- | --- | ---: | ---: | --- |"]
-    for node, checks in (("rfl_plant", PLANT_CHECKS), ("rfl_controller", CONTROLLER_CHECKS)):
-        for c in checks:
-            warn = "–" if c.warn_above is None else f"{c.warn_above:g}"
-            error = "–" if c.error_above is None else f"{c.error_above:g}"
-            lines.append(f"| {node}: {c.status} | `{c.key}` | {c.meaning} | {warn} | {error} | "
-                         f"{'yes' if c.realtime_only else 'no'} |")
-    return "\n".join(lines) + "\n"
+    rows = [(f"{node}: {c.status}", f"`{c.key}`", c.meaning,
+             "–" if c.warn_above is None else f"{c.warn_above:g}",
+             "–" if c.error_above is None else f"{c.error_above:g}",
+             "yes" if c.realtime_only else "no")
+            for node, checks in (("rfl_plant", PLANT_CHECKS), ("rfl_controller", CONTROLLER_CHECKS))
+            for c in checks]
+    return "\n".join(markdown_grid(("node: status", "key", "meaning", "WARN above",
+                                     "ERROR above", "real time only"), rows, "lllrrl")) + "\n"
