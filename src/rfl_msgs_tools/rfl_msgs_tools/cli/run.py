@@ -122,24 +122,20 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     import numpy as np
 
     from rfl_inverse_controller.loop.divergence import find_divergence
-    from rfl_inverse_controller.loop.simulate import simulate_closed_loop
-    from rfl_inverse_controller.policy.exported import load_policy
+    from rfl_inverse_controller.loop.sim_request import SimRequest
     from rfl_plant_sim.common.files import check_output_path
-    from rfl_plant_sim.plant.profile import load_profile, run_seed
-    from rfl_plant_sim.plant.simulator import PlantSimulator
-    from rfl_reference.scenarios import load_scenario
 
     check_output_path(npz_path(args.out), "--out")
-    policy = load_policy(args.controller)
-    scenario = load_scenario(args.scenario, args.scenarios_file)
-    profile = load_profile(args.profile)
-    seed = run_seed(args.profile_seed)  # as the plant node's profile_seed
-    concrete, spec = profile.realise(profile.load_model(args.model), seed)
-    plant = PlantSimulator.from_spec(spec)
+    plan = SimRequest(controller=args.controller, scenario=args.scenario,
+                      duration_s=args.duration, scenarios_file=args.scenarios_file,
+                      model_file=args.model, profile=args.profile,
+                      profile_seed=args.profile_seed).resolve()
+    policy, scenario = plan.policy, plan.scenario
     if args.profile != "nominal":
-        print(f"rfl sim: plant {concrete.describe()}; profile_seed {seed}", file=sys.stderr)
+        print(f"rfl sim: plant {plan.profile.describe()}; profile_seed {plan.seed}",
+              file=sys.stderr)
     start = time.perf_counter()
-    record = simulate_closed_loop(plant, policy, policy.regressor, scenario, args.duration)
+    record = plan.run()
     wall = time.perf_counter() - start
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -152,7 +148,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     rmse = float(np.sqrt(np.mean((record.ref_deg - record.theta_deg) ** 2)))
     print(
         f"{policy.name}/{scenario.name} offline: {record.n_samples} samples in {wall:.2f} s "
-        f"({record.n_samples * plant.dt / wall:.0f}x real time), theta RMSE {rmse:.3f} deg "
+        f"({record.n_samples * plan.dt_s / wall:.0f}x real time), theta RMSE {rmse:.3f} deg "
         f"-> {out}"
     )
     return EXIT_OK
