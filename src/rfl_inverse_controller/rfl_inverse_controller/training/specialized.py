@@ -42,6 +42,7 @@ import json
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +57,7 @@ from rfl_inverse_controller.policy.regressor import RegressorSpec
 from rfl_inverse_controller.training.margin_penalty import MarginPenalty
 from rfl_inverse_controller.training.robust import build_rows, margin_check, robust_score
 from rfl_inverse_controller.training.rollout import (
+    Episodes,
     RolloutPlants,
     TorchMlp,
     closed_loop_loss,
@@ -120,6 +122,248 @@ def _initial_weights(spec: RegressorSpec, hidden: Sequence[int], X: FloatArray,
                       input_max=hi, output_min=-SATURATION_V, output_max=SATURATION_V)
 
 
+@dataclass
+class _Training:
+    """What the rounds of one run share: the network, the plants and rows it is trained on,
+    the current stage and the parts of the last loss.
+    """
+
+    net: TorchMlp
+    spec: RegressorSpec
+    offsets: Any
+    model: PlantModel
+    episodes: Episodes
+    plants: PlantModel | RolloutPlants
+    x0: Any
+    u0: Any
+    R: Any
+    robust: Mapping[str, Any] | None = None
+    perturbed: Episodes | None = None
+    margin: MarginPenalty | None = None
+    corners: list[Any] = field(default_factory=list)
+    stage: dict[str, Any] = field(default_factory=dict)
+    last: dict[str, Any] = field(default_factory=dict)
+
+    def loss(self, opt: Any) -> Any:
+        """The closed-loop loss of the current stage, its gradient taken (an optimiser's
+        closure): nominal rows, and with ``robust`` the perturbed rows and the margin penalty.
+        """
+        opt.zero_grad()
+        stage, robust, ep = self.stage, self.robust, self.episodes
+        theta, _alpha, commands = rollout(self.plants, self.net, self.offsets, self.R,
+                                          ep.n, self.x0, self.u0,
+                                          leak=float(stage["saturation_leak"]))
+        if robust is None:
+            total, parts = closed_loop_loss(theta, commands, ep, stage["loss"], self.model.dt)
+        else:
+            e0 = ep.r0.size
+            total, parts = closed_loop_loss(theta[:e0], commands[:e0], ep, stage["loss"],
+                                            self.model.dt)
+            loose = {**stage["loss"], **dict(robust.get("loss") or {})}
+            perturbed, _ = closed_loop_loss(theta[e0:], commands[e0:], self.perturbed, loose,
+                                            self.model.dt)
+            penalty, margin_info = self.margin(self.net)
+            total = total + float(robust["weight"]) * perturbed \
+                + float(robust["margins"]["weight"]) * penalty
+            parts.update(robust_loss=float(perturbed.detach()),
+                         margin_penalty=float(penalty.detach()), **margin_info)
+        total.backward()
+        self.last.update(parts, total=float(total.detach()))
+        return total
+
+    def score(self, weights: MlpWeights, name: str) -> tuple[tuple[int, float], dict[str, Any],
+                                                           dict[str, Any]]:
+        """(goal points, -slowest settling time) of the exported network (higher is better),
+        its runs, and (robust training) its margins and corner runs.
+
+        A robust round earns ROBUST_POINTS more for each of: the nominal margins, the
+        criteria on every corner run, every corner plateau within the robust goal.
+        """
+        spec, model, robust = self.spec, self.model, self.robust
+        extra: dict[str, Any] = {}
+        # scored from a scratch folder: out_dir keeps its files until the best round is known
+        with tempfile.TemporaryDirectory(prefix="rfl_specialized_") as scratch:
+            policy = _as_policy(weights, spec, Path(scratch), name)
+            runs = closed_loop_metrics(policy, spec, model)
+            checks = goal_check(runs)
+            times = [np.inf if m["settling_time_s"] is None else m["settling_time_s"]
+                     for m in runs.values()]
+            points = sum(sum(c.values()) for c in checks.values())
+            if robust is not None:
+                margins = margin_check(policy, spec, model, robust["margins"]["levels_deg"])
+                over = robust_score(policy, spec, model, self.corners)
+                extra = {"margins": margins, "corners": over}
+                points += ROBUST_POINTS * (int(margins["meets"])
+                                           + int(over["criteria_met"] == over["runs"])
+                                           + int(over["plateaus_in_goal"] == over["plateaus"]))
+        return (points, -max(times)), runs, extra
+
+
+def _warm_start(model: PlantModel, recipe: SpecializedRecipe, spec: RegressorSpec,
+                rng: np.random.Generator, say: Callable[[str], None]) -> tuple[TorchMlp,
+                                                                            float | None]:
+    """The network training starts from, and its warm start's MSE (V², None without one):
+    the weights of ``robust.warm_start_from`` (widened to the recipe's inputs, projected on the
+    margins when asked), else an imitation of the recipe's teacher.
+    """
+    offsets, lead, dt = recipe.preview_offsets, recipe.preview, model.dt
+    ep_cfg, warm, robust = recipe.episodes, recipe.warm_start, recipe.robust
+    if robust is None or not robust.get("warm_start_from"):
+        teacher_ep = step_episodes(random_pairs(int(warm["episodes"]), rng), ep_cfg["pre_s"],
+                                   ep_cfg["post_s"], lead, dt)
+        say(f"warm start: {warm['teacher']} on {teacher_ep.r0.size} random steps")
+        X, Y = teacher_dataset(model, str(warm["teacher"]), offsets, teacher_ep)
+        net = TorchMlp(_initial_weights(spec, recipe.hidden, X, rng, recipe.input_half_ranges))
+        return net, fit_teacher(net, X, Y, warm, rng, say)
+    source = load_policy(str(robust["warm_start_from"]))
+    start_weights = weights_of_exported(source.onnx_path)
+    if list(start_weights.hidden) != list(recipe.hidden):
+        raise SpecializedError(f"robust.warm_start_from: {source.name} has hidden layers "
+                               f"{list(start_weights.hidden)}, the recipe {recipe.hidden}")
+    if source.regressor.labels != spec.labels:
+        try:
+            start_weights = widen_inputs(
+                start_weights, source.regressor.labels, spec.labels,
+                [float(recipe.input_half_ranges[t.signal]) for t in spec.terms])
+        except SpecializedError as exc:
+            raise SpecializedError(f"robust.warm_start_from: {source.name}: {exc}") from None
+        say(f"warm start: the weights of {source.name}, zero on the recipe's other inputs")
+    else:
+        say(f"warm start: the weights of {source.name}")
+    net = TorchMlp(start_weights)
+    projection = robust.get("margin_projection")
+    if not projection:
+        return net, None
+    source_ep = step_episodes(random_pairs(int(warm["episodes"]), rng), ep_cfg["pre_s"],
+                              ep_cfg["post_s"], lead, dt)
+    X, Y = teacher_dataset(model, source.sidecar_path, offsets, source_ep)
+    return net, project_on_margins(net, X, Y, MarginPenalty(model, spec, robust["margins"]),
+                                   projection, rng, say)
+
+
+def _training(net: TorchMlp, model: PlantModel, recipe: SpecializedRecipe, spec: RegressorSpec,
+              say: Callable[[str], None]) -> _Training:
+    """The rows ``net`` is trained on: the recipe's grid of steps on the nominal plant, and
+    with ``robust`` the same steps on plants of the profile, with the margin penalty.
+    """
+    ep_cfg, robust = recipe.episodes, recipe.robust
+    train_ep = step_episodes(grid_pairs(ep_cfg), ep_cfg["pre_s"], ep_cfg["post_s"],
+                             recipe.preview, model.dt)
+    x0, u0 = initial_state(model, train_ep.r0)
+    run = _Training(net=net, spec=spec, offsets=recipe.preview_offsets, model=model,
+                    episodes=train_ep, plants=model, x0=x0, u0=u0, R=train_ep.R)
+    if robust is not None:
+        rows = build_rows(model, robust, train_ep, recipe.preview)
+        run.plants, run.x0, run.u0 = rows.plants, rows.x0, rows.u0
+        run.R = np.concatenate([rows.nominal.R, rows.perturbed.R])
+        run.robust, run.perturbed = robust, rows.perturbed
+        run.margin = MarginPenalty(model, spec, robust["margins"])
+        run.corners = load_profile(str(robust["profile"])).corners()
+        say(f"robust rows: {rows.nominal.r0.size} nominal, {rows.perturbed.r0.size} on plants "
+            f"of {robust['profile']} ({len(run.corners)} corners)")
+    return run
+
+
+def _texts(recipe: SpecializedRecipe, stages: Sequence[Mapping[str, Any]],
+           dt: float) -> tuple[str, str]:
+    """The sidecar's ``training.algorithm`` and ``description`` of a run of ``recipe``."""
+    lead, robust = recipe.preview, recipe.robust
+    optimisers = " then ".join(dict.fromkeys("Adam" if st["adam"] else "L-BFGS"
+                                             for st in stages))
+    if robust is None:
+        return (("warm start by imitation of the teacher (Adam, L-BFGS), then "
+                 f"{optimisers} on a closed-loop loss by back-propagation through time through "
+                 "the plant model in torch (float64)"),
+                (f"Neural inverse controller with {lead} samples ({lead * dt:g} s) of "
+                 "reference preview, trained in closed loop through the plant model "
+                 "(specialized inverse learning) from a warm start on the preview inverse "
+                 "model."))
+    start_from = robust.get("warm_start_from")
+    algorithm = ((f"warm start from the weights of {start_from}" if start_from else
+                  "warm start by imitation of the teacher (Adam, L-BFGS)")
+                 + f", then {optimisers} by back-propagation through time on the "
+                 "closed-loop loss "
+                 f"over the nominal plant and plants of the profile {robust['profile']} "
+                 "(drawn and corners), plus a bound on the nominal loop's distance to -1 "
+                 "(docs/robustness.md)")
+    description = (f"Robust neural inverse controller with {lead} samples "
+                   f"({lead * dt:g} s) of reference preview, trained in closed loop over "
+                   f"the nominal plant and the plant profile {robust['profile']}, with a "
+                   "bound on its nominal stability margins.")
+    return algorithm, description
+
+
+def _optimizer(run: _Training, lbfgs: Mapping[str, Any]) -> Any:
+    """A fresh optimiser of the current stage (Adam, else L-BFGS)."""
+    torch = torch_float64()
+    if run.stage["adam"] is not None:
+        return torch.optim.Adam(run.net.params, lr=run.stage["adam"]["lr"])
+    return lbfgs_optimizer(run.net.params, max_iter=int(lbfgs["max_iter"]),
+                           history=int(lbfgs["history"]))
+
+
+def _rounds(run: _Training, recipe: SpecializedRecipe, log_file: Any, start: float,
+            say: Callable[[str], None], evaluate: bool, rounds_dir: str | Path | None,
+            stop_after_s: float | None) -> tuple[MlpWeights, dict[str, Any] | None,
+                                                  dict[str, Any]]:
+    """The training rounds, stage by stage, each logged to ``log_file``: the weights of the
+    best round (most goal points, then shortest slowest settling, then lowest loss; the
+    lowest loss without ``evaluate``), its runs and its extra scores.
+    """
+    name, stages = recipe.name, recipe.stages()
+    best: tuple[tuple[int, float, float], MlpWeights, dict[str, Any] | None,
+                dict[str, Any]] | None = None
+    i = 0
+    for stage_index, stage in enumerate(stages):
+        run.stage = stage
+        opt = _optimizer(run, recipe.lbfgs)  # a new loss or gradient: a fresh curvature history
+        previous = None
+        for _ in range(int(stage["rounds"])):
+            if i and stop_after_s is not None and \
+                    time.perf_counter() - start > float(stop_after_s):
+                say(f"{name}: time budget of {float(stop_after_s):.0f} s spent after "
+                    f"{i} round(s)")
+                break
+            i += 1
+            closure = (lambda o=opt: run.loss(o))  # noqa: E731 - the optimiser calls it
+            if stage["adam"] is None:
+                value = float(opt.step(closure).detach())
+            else:  # the loss before the round's last step, as L-BFGS reports its first
+                for _step in range(stage["adam"]["steps"]):
+                    value = float(opt.step(closure).detach())
+            if previous is not None and abs(previous - value) <= STALL_RTOL * max(1.0, value):
+                opt = _optimizer(run, recipe.lbfgs)  # the line search stalled: drop the history
+            previous = value
+            weights = run.net.weights()
+            if rounds_dir is not None:
+                _as_policy(weights, run.spec, Path(rounds_dir), f"{name}_r{i:02d}")
+            last = run.last
+            entry: dict[str, Any] = {"round": i, "stage": stage_index + 1, "loss": value,
+                                     **{k: v for k, v in last.items() if k != "total"},
+                                     "wall_s": round(time.perf_counter() - start, 1)}
+            runs = None
+            extra: dict[str, Any] = {}
+            points: tuple[int, float] = (0, 0.0)
+            if evaluate:
+                points, runs, extra = run.score(weights, name)
+                entry["goal_points"] = points[0]
+                entry["worst_settling_s"] = {k: v["settling_time_s"] for k, v in runs.items()}
+                entry.update(extra)
+            log_file.write(json.dumps(entry) + "\n")
+            log_file.flush()
+            say(f"{name} round {i:2d} (stage {stage_index + 1}): loss {value:.5g} "
+                + " ".join(f"{k} {v:.3g}" for k, v in last.items() if k != "total")
+                + (f" | goal points {points[0]}, settling {entry['worst_settling_s']}"
+                   if evaluate else "")
+                + "".join(f" | {k} {v}" for k, v in extra.items()))
+            key = (*points, -value)
+            if best is None or key > best[0]:
+                best = (key, weights, runs, extra)
+    if best is None:  # every stage has at least one round
+        raise SpecializedError("the recipe ran no training round")
+    return best[1], best[2], best[3]
+
+
 def train_specialized(
     model: PlantModel,
     out_dir: str | Path,
@@ -153,223 +397,38 @@ def train_specialized(
     say = progress or (lambda _msg: None)
     start = time.perf_counter()
     rng = np.random.default_rng(recipe.seed)
-    offsets = recipe.preview_offsets
-    spec = specialized_spec(offsets)
-    lead = recipe.preview
-    dt = model.dt
-    ep_cfg = recipe.episodes
-    warm = recipe.warm_start
-    robust = recipe.robust
-    warm_mse: float | None = None
-    if robust is not None and robust.get("warm_start_from"):
-        source = load_policy(str(robust["warm_start_from"]))
-        start_weights = weights_of_exported(source.onnx_path)
-        if list(start_weights.hidden) != list(recipe.hidden):
-            raise SpecializedError(f"robust.warm_start_from: {source.name} has hidden layers "
-                                   f"{list(start_weights.hidden)}, the recipe {recipe.hidden}")
-        if source.regressor.labels != spec.labels:
-            try:
-                start_weights = widen_inputs(
-                    start_weights, source.regressor.labels, spec.labels,
-                    [float(recipe.input_half_ranges[t.signal]) for t in spec.terms])
-            except SpecializedError as exc:
-                raise SpecializedError(f"robust.warm_start_from: {source.name}: {exc}") from None
-            say(f"warm start: the weights of {source.name}, zero on the recipe's other inputs")
-        else:
-            say(f"warm start: the weights of {source.name}")
-        net = TorchMlp(start_weights)
-        projection = robust.get("margin_projection")
-        if projection:
-            source_ep = step_episodes(random_pairs(int(warm["episodes"]), rng), ep_cfg["pre_s"],
-                                      ep_cfg["post_s"], lead, dt)
-            X, Y = teacher_dataset(model, source.sidecar_path, offsets, source_ep)
-            warm_mse = project_on_margins(net, X, Y, MarginPenalty(model, spec,
-                                                                   robust["margins"]),
-                                          projection, rng, say)
-    else:
-        teacher_ep = step_episodes(random_pairs(int(warm["episodes"]), rng), ep_cfg["pre_s"],
-                                   ep_cfg["post_s"], lead, dt)
-        say(f"warm start: {warm['teacher']} on {teacher_ep.r0.size} random steps")
-        X, Y = teacher_dataset(model, str(warm["teacher"]), offsets, teacher_ep)
-        net = TorchMlp(_initial_weights(spec, recipe.hidden, X, rng, recipe.input_half_ranges))
-        warm_mse = fit_teacher(net, X, Y, warm, rng, say)
-
-    train_ep = step_episodes(grid_pairs(ep_cfg), ep_cfg["pre_s"], ep_cfg["post_s"], lead, dt)
-    x0, u0 = initial_state(model, train_ep.r0)
-    plants: PlantModel | RolloutPlants = model
-    R = train_ep.R
-    if robust is not None:
-        rows = build_rows(model, robust, train_ep, lead)
-        plants, x0, u0 = rows.plants, rows.x0, rows.u0
-        R = np.concatenate([rows.nominal.R, rows.perturbed.R])
-        margin = MarginPenalty(model, spec, robust["margins"])
-        corners = load_profile(str(robust["profile"])).corners()
-        say(f"robust rows: {rows.nominal.r0.size} nominal, {rows.perturbed.r0.size} on plants "
-            f"of {robust['profile']} ({len(corners)} corners)")
+    spec = specialized_spec(recipe.preview_offsets)
+    net, warm_mse = _warm_start(model, recipe, spec, rng, say)
+    run = _training(net, model, recipe, spec, say)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    name = recipe.name
-    cfg = recipe.lbfgs
-    stages = recipe.stages()
-
-    def new_optimizer():  # type: ignore[no-untyped-def]
-        if stage["adam"] is not None:
-            return torch.optim.Adam(net.params, lr=stage["adam"]["lr"])
-        return lbfgs_optimizer(net.params, max_iter=int(cfg["max_iter"]),
-                               history=int(cfg["history"]))
-
-    last: dict[str, Any] = {}
-    stage: dict[str, Any] = stages[0]
-    opt = new_optimizer()
-
-    def closure():  # type: ignore[no-untyped-def]
-        opt.zero_grad()
-        theta, _alpha, commands = rollout(plants, net, offsets, R, train_ep.n, x0, u0,
-                                          leak=float(stage["saturation_leak"]))
-        if robust is None:
-            total, parts = closed_loop_loss(theta, commands, train_ep, stage["loss"], dt)
-        else:
-            e0 = train_ep.r0.size
-            total, parts = closed_loop_loss(theta[:e0], commands[:e0], train_ep,
-                                            stage["loss"], dt)
-            loose = {**stage["loss"], **dict(robust.get("loss") or {})}
-            perturbed, _ = closed_loop_loss(theta[e0:], commands[e0:], rows.perturbed, loose,
-                                            dt)
-            penalty, margin_info = margin(net)
-            total = total + float(robust["weight"]) * perturbed \
-                + float(robust["margins"]["weight"]) * penalty
-            parts.update(robust_loss=float(perturbed.detach()),
-                         margin_penalty=float(penalty.detach()), **margin_info)
-        total.backward()
-        last.update(parts, total=float(total.detach()))
-        return total
-
-    def score(weights: MlpWeights) -> tuple[tuple[int, float], dict[str, Any], dict[str, Any]]:
-        """(goal points, -slowest settling time) of the exported network (higher is better),
-        its runs, and (robust training) its margins and corner runs.
-
-        A robust round earns ROBUST_POINTS more for each of: the nominal margins, the
-        criteria on every corner run, every corner plateau within the robust goal.
-        """
-        extra: dict[str, Any] = {}
-        # scored from a scratch folder: out_dir keeps its files until the best round is known
-        with tempfile.TemporaryDirectory(prefix="rfl_specialized_") as scratch:
-            policy = _as_policy(weights, spec, Path(scratch), name)
-            runs = closed_loop_metrics(policy, spec, model)
-            checks = goal_check(runs)
-            times = [np.inf if m["settling_time_s"] is None else m["settling_time_s"]
-                     for m in runs.values()]
-            points = sum(sum(c.values()) for c in checks.values())
-            if robust is not None:
-                margins = margin_check(policy, spec, model, robust["margins"]["levels_deg"])
-                over = robust_score(policy, spec, model, corners)
-                extra = {"margins": margins, "corners": over}
-                points += ROBUST_POINTS * (int(margins["meets"])
-                                           + int(over["criteria_met"] == over["runs"])
-                                           + int(over["plateaus_in_goal"] == over["plateaus"]))
-        return (points, -max(times)), runs, extra
-
-    total_rounds = sum(int(st["rounds"]) for st in stages)
-    say(f"closed-loop training: {train_ep.r0.size} episodes of {train_ep.n} samples, "
-        f"{total_rounds} l-bfgs rounds in {len(stages)} stage(s)")
-    best: tuple[tuple[int, float, float], MlpWeights, dict[str, Any] | None,
-                dict[str, Any]] | None = None
+    name, stages = recipe.name, recipe.stages()
+    say(f"closed-loop training: {run.episodes.r0.size} episodes of {run.episodes.n} samples, "
+        f"{sum(int(st['rounds']) for st in stages)} l-bfgs rounds in {len(stages)} stage(s)")
     log_path = out_dir / f"{name}.log.jsonl"
-    i = 0
     with log_path.open("w") as log_file:
-        for stage_index, stage in enumerate(stages):
-            opt = new_optimizer()  # a new loss or gradient: a fresh curvature history
-            previous = None
-            for _ in range(int(stage["rounds"])):
-                if i and stop_after_s is not None and \
-                        time.perf_counter() - start > float(stop_after_s):
-                    say(f"{name}: time budget of {float(stop_after_s):.0f} s spent after "
-                        f"{i} round(s)")
-                    break
-                i += 1
-                if stage["adam"] is None:
-                    value = float(opt.step(closure).detach())
-                else:  # the loss before the round's last step, as L-BFGS reports its first
-                    for _step in range(stage["adam"]["steps"]):
-                        value = float(opt.step(closure).detach())
-                if previous is not None and abs(previous - value) <= STALL_RTOL * max(1.0, value):
-                    opt = new_optimizer()  # the line search stalled: drop the history
-                previous = value
-                weights = net.weights()
-                if rounds_dir is not None:
-                    _as_policy(weights, spec, Path(rounds_dir), f"{name}_r{i:02d}")
-                entry: dict[str, Any] = {"round": i, "stage": stage_index + 1, "loss": value,
-                                         **{k: v for k, v in last.items() if k != "total"},
-                                         "wall_s": round(time.perf_counter() - start, 1)}
-                runs = None
-                extra: dict[str, Any] = {}
-                points: tuple[int, float] = (0, 0.0)
-                if evaluate:
-                    points, runs, extra = score(weights)
-                    entry["goal_points"] = points[0]
-                    entry["worst_settling_s"] = {k: v["settling_time_s"]
-                                                 for k, v in runs.items()}
-                    entry.update(extra)
-                log_file.write(json.dumps(entry) + "\n")
-                log_file.flush()
-                say(f"{name} round {i:2d} (stage {stage_index + 1}): loss {value:.5g} "
-                    + " ".join(f"{k} {v:.3g}" for k, v in last.items() if k != "total")
-                    + (f" | goal points {points[0]}, settling {entry['worst_settling_s']}"
-                       if evaluate else "")
-                    + "".join(f" | {k} {v}" for k, v in extra.items()))
-                key = (*points, -value)
-                if best is None or key > best[0]:
-                    best = (key, weights, runs, extra)
-    if best is None:  # every stage has at least one round
-        raise SpecializedError("the recipe ran no training round")
-    _, weights, runs, extra = best
+        weights, runs, extra = _rounds(run, recipe, log_file, start, say, evaluate, rounds_dir,
+                                       stop_after_s)
     export_onnx(weights, out_dir / f"{name}.onnx", name=name)
     metrics: dict[str, Any] = {}
     if evaluate and runs is not None:
         metrics = {**goal_metrics_record(runs), **extra}
-    optimisers = " then ".join(dict.fromkeys("Adam" if st["adam"] else "L-BFGS"
-                                             for st in stages))
-    algorithm = ("warm start by imitation of the teacher (Adam, L-BFGS), then "
-                 f"{optimisers} on a closed-loop loss by back-propagation through time through "
-                 "the plant model in torch (float64)")
-    description = (f"Neural inverse controller with {lead} samples ({lead * dt:g} s) of "
-                   "reference preview, trained in closed loop through the plant model "
-                   "(specialized inverse learning) from a warm start on the preview inverse "
-                   "model.")
-    if robust is not None:
-        start_from = robust.get("warm_start_from")
-        algorithm = ((f"warm start from the weights of {start_from}" if start_from else
-                      "warm start by imitation of the teacher (Adam, L-BFGS)")
-                     + f", then {optimisers} by back-propagation through time on the "
-                     "closed-loop loss "
-                     f"over the nominal plant and plants of the profile {robust['profile']} "
-                     "(drawn and corners), plus a bound on the nominal loop's distance to -1 "
-                     "(docs/robustness.md)")
-        description = (f"Robust neural inverse controller with {lead} samples "
-                       f"({lead * dt:g} s) of reference preview, trained in closed loop over "
-                       f"the nominal plant and the plant profile {robust['profile']}, with a "
-                       "bound on its nominal stability margins.")
+    algorithm, description = _texts(recipe, stages, model.dt)
+    lead, train_ep = recipe.preview, run.episodes
     training = {
         "algorithm": algorithm,
         "model": model.name,
         "preview_samples": lead,
-        "preview_s": lead * dt,
+        "preview_s": lead * model.dt,
         "recipe": recipe.to_dict(),
         "warm_start_mse_v2": warm_mse,
         "episodes": [[float(a), float(b)] for a, b in zip(train_ep.r0, train_ep.r1)],
         "log": log_path.name,
         "wall_s": round(time.perf_counter() - start, 1),
     }
-    sidecar = Sidecar(
-        name=name,
-        kind=CLOSED_LOOP_KIND,
-        onnx_file=f"{name}.onnx",
-        regressor=spec,
-        architecture=mlp_architecture(recipe.hidden),
-        training=training,
-        metrics=metrics,
-        description=description,
-    )
+    sidecar = Sidecar(name=name, kind=CLOSED_LOOP_KIND, onnx_file=f"{name}.onnx",
+                      regressor=spec, architecture=mlp_architecture(recipe.hidden),
+                      training=training, metrics=metrics, description=description)
     return write_sidecar(sidecar, out_dir / f"{name}.json")
 
 
