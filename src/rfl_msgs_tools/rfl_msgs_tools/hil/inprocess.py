@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from rfl_msgs_tools.hil import settings
@@ -99,6 +100,140 @@ def _check_first_command(plan: HilPlan, plant: Any, waited_s: float) -> None:
                        f"{STALL_TIMEOUT_S:g} s (docs/external_controller.md, Timing)")
 
 
+@dataclass
+class _Graph:
+    """The nodes of one in-process run (``live`` with ``--live``, ``ctrl`` unless an outside
+    controller closes the loop).
+    """
+
+    recorder: Any
+    reference: Any
+    plant: Any
+    ctrl: Any = None
+    live: Any = None
+
+    @property
+    def nodes(self) -> list[Any]:
+        """Every node, in the order they join the executor."""
+        return [n for n in (self.recorder, self.live, self.reference, self.ctrl, self.plant)
+                if n is not None]
+
+
+def _build(session: GraphSession, plan: HilPlan) -> _Graph:
+    """Create the run's nodes on ``session`` (configured, and the controller activated, when
+    the run is managed) and add them to its executor.
+    """
+    from rfl_inverse_controller.controller_node import ControllerNode
+    from rfl_msgs_tools.recorder_node import RecorderNode
+    from rfl_plant_sim.plant_node import PlantNode
+    from rfl_reference.reference_node import ReferenceNode
+
+    files = plan.files
+    recorder = session.create_node(RecorderNode, RECORDER, settings.recorder_settings(plan),
+                                   files)
+    session.on_close(recorder.close)
+    live = None
+    if plan.request.live_port is not None:  # rfl hil --live: Foxglove next to the graph
+        from rfl_msgs_tools.live_view_node import LiveViewNode
+
+        live = session.create_node(LiveViewNode, LIVE_VIEW, settings.live_view_settings(plan),
+                                   files)
+        session.on_close(live.close)
+    reference = session.create_node(ReferenceNode, REFERENCE,
+                                    settings.reference_settings(plan), files)
+    ctrl = None
+    if plan.external is None:
+        ctrl = session.create_node(ControllerNode, CONTROLLER,
+                                   settings.controller_settings(plan), files)
+    plant = session.create_node(PlantNode, PLANT, settings.plant_settings(plan), files)
+    if plan.request.managed:  # configure both, activate the controller; the plant's
+        # activation starts the run
+        for node, step in ((ctrl, CONFIGURE), (plant, CONFIGURE), (ctrl, ACTIVATE)):
+            if node is not None:
+                transition(node, step)
+    graph = _Graph(recorder=recorder, reference=reference, plant=plant, ctrl=ctrl, live=live)
+    session.add(*graph.nodes)
+    return graph
+
+
+def _connect(session: GraphSession, plan: HilPlan, graph: _Graph,
+             on_start: Callable[[str], None] | None) -> None:
+    """Wait until every publisher of the run has its subscribers (with an outside controller:
+    start its command, and wait for it within its timeout too).
+    """
+    plant, reference, ctrl, external = graph.plant, graph.reference, graph.ctrl, plan.external
+    expected = [(plant.pub_state, settings.state_subscribers(plan.lockstep)),
+                (reference.pub, settings.REFERENCE_SUBSCRIBERS)]
+    if ctrl is not None:
+        expected.append((ctrl.pub, settings.COMMAND_SUBSCRIBERS))
+    if plant.pub_clock is not None:
+        expected.append((plant.pub_clock, settings.CLOCK_SUBSCRIBERS))
+
+    def ours_connected() -> bool:
+        return all(pub.get_subscription_count() >= n for pub, n in expected)
+
+    if external is None:
+        session.wait_until_connected(ours_connected)
+        return
+    if on_start is not None:
+        on_start(waiting_line(external, plan.namespace))
+    proc = start_external(external) if external.command is not None else None
+    if proc is not None:
+        session.on_close(lambda: stop_external(proc))
+    peers = _external_peers(plan, plant, reference)
+    session.wait_until_connected(
+        lambda: ours_connected() and peers_connected(peers),
+        lambda: check_started(proc), external.wait_s,
+        lambda timeout_s: not_connected(peers, timeout_s),
+    )
+
+
+def _run_over(session: GraphSession, plan: HilPlan, graph: _Graph) -> Any:
+    """A future the run's loop waits on: completed by the plant's end, a stop signal, a second
+    publisher of commands (lock-step) or a transition from outside.
+    """
+    from rclpy.task import Future
+
+    run_over = Future()
+    graph.plant.finished_future.add_done_callback(lambda _f: _complete(run_over))
+    session.on_stop(lambda: _complete(run_over))
+    if plan.lockstep:  # a second publisher ends a lock-step run; real time runs on
+        graph.recorder.on_first_foreign(lambda: _complete(run_over))
+    graph.recorder.on_stop_from_outside(lambda: _complete(run_over))  # deactivate, shutdown
+    return run_over
+
+
+def _step_until_over(session: GraphSession, plan: HilPlan, graph: _Graph, run_over: Any,
+                     t_start: float) -> None:
+    """Spin until the run is over; a lock-step run whose samples stop coming is a fault."""
+    from rfl_plant_sim.common.realtime import drive_plant
+
+    plant, recorder, lockstep = graph.plant, graph.recorder, plan.lockstep
+
+    def over() -> bool:
+        return session.stopped or run_over.done()
+
+    if not lockstep:  # real time: the plant's deadline loop (or its timer) drives the run
+        drive_plant(session.executor, plant, over, busy_wait_s=plant.busy_wait_s)
+    check_one_publisher(recorder, lockstep)
+    last_k, last_change = -1, t_start
+    while not over():
+        session.executor.spin_until_future_complete(run_over, timeout_sec=SPIN_TIMEOUT_S)
+        check_one_publisher(recorder, lockstep)
+        now = time.monotonic()
+        if plant.sim.k != last_k:
+            last_k, last_change = plant.sim.k, now
+        elif lockstep and not math.isfinite(plant.supervisor.watchdog_s) and (
+            now - last_change > STALL_TIMEOUT_S
+        ):
+            raise HilFault(
+                f"lock-step stalled at sample {plant.sim.k}: no command for "
+                f"{STALL_TIMEOUT_S:g} s (is the controller alive?)"
+            )
+        else:
+            _check_first_command(plan, plant, now - last_change)
+
+
 def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None) -> HilSummary:
     """Run ``plan`` with every node in this process; see the module docstring.
 
@@ -116,107 +251,25 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
         The graph (or the outside controller) did not connect, the lock-step stalled, or the
         plant's watchdog ended it.
     """
-    from rclpy.task import Future
-
-    from rfl_inverse_controller.controller_node import ControllerNode
-    from rfl_msgs_tools.recorder_node import RecorderNode
-    from rfl_plant_sim.common.realtime import drive_plant, freeze_gc
+    from rfl_plant_sim.common.realtime import freeze_gc
     from rfl_plant_sim.common.wire import JOINT_STATES_TOPIC, VOLTAGE_TOPIC
-    from rfl_plant_sim.plant_node import PlantNode
-    from rfl_reference.reference_node import ReferenceNode
 
-    lockstep, files, external = plan.lockstep, plan.files, plan.external
+    lockstep = plan.lockstep
     with GraphSession(plan.loop, plan.namespace) as session:
-        recorder = session.create_node(RecorderNode, RECORDER, settings.recorder_settings(plan),
-                                       files)
-        session.on_close(recorder.close)
-        live = None
-        if plan.request.live_port is not None:  # rfl hil --live: Foxglove next to the graph
-            from rfl_msgs_tools.live_view_node import LiveViewNode
-
-            live = session.create_node(LiveViewNode, LIVE_VIEW,
-                                       settings.live_view_settings(plan), files)
-            session.on_close(live.close)
-        reference = session.create_node(ReferenceNode, REFERENCE,
-                                        settings.reference_settings(plan), files)
-        ctrl = None
-        if external is None:
-            ctrl = session.create_node(ControllerNode, CONTROLLER,
-                                       settings.controller_settings(plan), files)
-        plant = session.create_node(PlantNode, PLANT, settings.plant_settings(plan), files)
-        managed = plan.request.managed
-        if managed:  # configure both, activate the controller; the plant's activation starts
-            for node, step in ((ctrl, CONFIGURE), (plant, CONFIGURE), (ctrl, ACTIVATE)):
-                if node is not None:
-                    transition(node, step)
-        session.add(*[n for n in (recorder, live, reference, ctrl, plant) if n is not None])
-
-        expected = [(plant.pub_state, settings.state_subscribers(lockstep)),
-                    (reference.pub, settings.REFERENCE_SUBSCRIBERS)]
-        if ctrl is not None:
-            expected.append((ctrl.pub, settings.COMMAND_SUBSCRIBERS))
-        if plant.pub_clock is not None:
-            expected.append((plant.pub_clock, settings.CLOCK_SUBSCRIBERS))
-
-        def ours_connected() -> bool:
-            return all(pub.get_subscription_count() >= n for pub, n in expected)
-
-        if external is None:
-            session.wait_until_connected(ours_connected)
-        else:
-            if on_start is not None:
-                on_start(waiting_line(external, plan.namespace))
-            proc = start_external(external) if external.command is not None else None
-            if proc is not None:
-                session.on_close(lambda: stop_external(proc))
-            peers = _external_peers(plan, plant, reference)
-            session.wait_until_connected(
-                lambda: ours_connected() and peers_connected(peers),
-                lambda: check_started(proc), external.wait_s,
-                lambda timeout_s: not_connected(peers, timeout_s),
-            )
-
+        graph = _build(session, plan)
+        recorder, live, ctrl, plant = graph.recorder, graph.live, graph.ctrl, graph.plant
+        _connect(session, plan, graph, on_start)
         freeze_gc()  # no full collection of the start-up objects inside the loop
         t_start = time.monotonic()
         if not session.stopped:
             check_sole_commander(recorder)
-            if managed:
+            if plan.request.managed:
                 transition(plant, ACTIVATE)  # starts now: the peers are connected
             else:
                 plant.start()
             if on_start is not None:
                 on_start(plan.describe())
-        last_k, last_change = -1, t_start
-        # The loop below waits on this future: the plant's end completes it, and so does a stop
-        # signal (a lock-step executor is never idle, so it would not return by itself).
-        run_over = Future()
-        plant.finished_future.add_done_callback(lambda _f: _complete(run_over))
-        session.on_stop(lambda: _complete(run_over))
-        if lockstep:  # a second publisher ends a lock-step run (below); real time runs on
-            recorder.on_first_foreign(lambda: _complete(run_over))
-        recorder.on_stop_from_outside(lambda: _complete(run_over))  # deactivate, shutdown
-
-        def over() -> bool:
-            return session.stopped or run_over.done()
-
-        if not lockstep:  # real time: the plant's deadline loop (or its timer) drives the run
-            drive_plant(session.executor, plant, over, busy_wait_s=plant.busy_wait_s)
-        check_one_publisher(recorder, lockstep)
-        while not over():
-            session.executor.spin_until_future_complete(run_over, timeout_sec=SPIN_TIMEOUT_S)
-            check_one_publisher(recorder, lockstep)
-            now = time.monotonic()
-            if plant.sim.k != last_k:
-                last_k, last_change = plant.sim.k, now
-            elif lockstep and not math.isfinite(plant.supervisor.watchdog_s) and (
-                now - last_change > STALL_TIMEOUT_S
-            ):
-                raise HilFault(
-                    f"lock-step stalled at sample {plant.sim.k}: no command for "
-                    f"{STALL_TIMEOUT_S:g} s (is the controller alive?)"
-                )
-            else:
-                _check_first_command(plan, plant, now - last_change)
+        _step_until_over(session, plan, graph, _run_over(session, plan, graph), t_start)
         wall = time.monotonic() - t_start
         plant.halt()  # after a signal: no sample after it; the recorder takes all before it
         node_stops = {n.get_name(): n.stopped_by for n in (plant, ctrl) if n is not None}
