@@ -103,6 +103,233 @@ def _child_parameters(plan: HilPlan, live_counts: Path | None = None) -> dict[st
     return out
 
 
+class _MultiRun:
+    """One multi-layout run: the recorder, the reference and a monitor node in this process,
+    the plant and the controller (and the live view) as node processes; one method a phase.
+    """
+
+    def __init__(self, plan: HilPlan, session: GraphSession, tmp: Path,
+                 on_start: Callable[[str], None] | None) -> None:
+        from rclpy.node import Node
+        from std_msgs.msg import String
+
+        from rfl_msgs_tools.recorder_node import RecorderNode
+        from rfl_plant_sim.common.qos import start_qos, stats_qos
+        from rfl_plant_sim.common.wire import (
+            CONTROLLER_STATS_TOPIC,
+            LOOP_STATS_TOPIC,
+            PLANT_START_TOPIC,
+            relative,
+        )
+        from rfl_reference.reference_node import ReferenceNode
+
+        self.plan, self.session, self.on_start = plan, session, on_start
+        self.procs: list[Any] = []
+        self.latest: dict[str, Any] = {"plant": None, "controller": None, "final": None}
+        ns, files = plan.namespace, plan.files
+        session.on_close(lambda: stop_children(reversed(self.procs)))
+        self.recorder = session.create_node(
+            RecorderNode, RECORDER,
+            {**settings.recorder_settings(plan), "wait_for_commands": True}, files,
+        )
+        session.on_close(self.recorder.close)
+        self.reference = session.create_node(ReferenceNode, REFERENCE,
+                                             settings.reference_settings(plan), files)
+        self.monitor = monitor = session.track(Node(MONITOR_NODE, context=session.context,
+                                                    namespace=ns))
+        monitor.create_subscription(String, relative(LOOP_STATS_TOPIC), self._on_plant,
+                                    stats_qos())
+        monitor.create_subscription(String, relative(CONTROLLER_STATS_TOPIC),
+                                    self._on_controller, stats_qos())
+        self.start_pub = monitor.create_publisher(String, relative(PLANT_START_TOPIC),
+                                                  start_qos())
+        session.add(self.recorder, self.reference, monitor)
+        self.live_counts = tmp / "live_view_counts.json"
+        self.params = tmp / "params.yaml"
+        self.live_proc: Any = None
+
+    def _on_plant(self, msg: Any) -> None:
+        data = json.loads(msg.data)
+        self.latest["plant"] = data
+        if data.get("final"):
+            self.latest["final"] = data
+
+    def _on_controller(self, msg: Any) -> None:
+        self.latest["controller"] = json.loads(msg.data)
+
+    def spawn(self) -> None:
+        """Start the node processes with the run's parameters."""
+        plan, ns = self.plan, self.plan.namespace
+        self.params.write_text(yaml.safe_dump(_child_parameters(plan, self.live_counts)))
+        if plan.external is None:
+            self.procs.append(spawn_node_module("rfl_inverse_controller.controller_node",
+                                                [self.params], ns))
+        self.procs.append(spawn_node_module("rfl_plant_sim.plant_node", [self.params], ns))
+        if plan.request.live_port is not None:  # rfl hil --live: Foxglove in its own process
+            self.live_proc = spawn_node_module("rfl_msgs_tools.live_view_node", [self.params],
+                                               ns)
+            self.procs.append(self.live_proc)
+
+    def peers(self) -> list[Peer]:
+        """What the run waits for before it starts: every topic's publishers and subscribers."""
+        from rfl_plant_sim.common.wire import (
+            CLOCK_TOPIC,
+            JOINT_STATES_TOPIC,
+            PLANT_START_TOPIC,
+            REFERENCE_TOPIC,
+            VOLTAGE_TOPIC,
+            relative,
+        )
+
+        ns, monitor = self.plan.namespace, self.monitor
+        expected = [
+            (JOINT_STATES_TOPIC, CHILD_PUBLISHERS, settings.state_subscribers(self.plan.lockstep)),
+            (VOLTAGE_TOPIC, CHILD_PUBLISHERS, settings.COMMAND_SUBSCRIBERS),
+        ]
+        if self.plan.lockstep:
+            expected.append((CLOCK_TOPIC, CHILD_PUBLISHERS, settings.CLOCK_SUBSCRIBERS))
+        peers = [
+            Peer(f"subscribers of {topic_in(ns, REFERENCE_TOPIC)}",
+                 self.reference.pub.get_subscription_count, settings.REFERENCE_SUBSCRIBERS),
+            Peer(f"subscribers of {topic_in(ns, PLANT_START_TOPIC)}",
+                 self.start_pub.get_subscription_count, START_SUBSCRIBERS),
+        ]
+        for topic, npub, nsub in expected:
+            peers += [
+                Peer(f"publishers of {topic_in(ns, topic)}",
+                     lambda t=topic: monitor.count_publishers(relative(t)), npub),
+                Peer(f"subscribers of {topic_in(ns, topic)}",
+                     lambda t=topic: monitor.count_subscribers(relative(t)), nsub),
+            ]
+        return peers
+
+    def check_children(self, when: str) -> None:
+        """A node process that exited ends the run: with its lifecycle shutdown (the run's
+        stop from outside), or as an error.
+        """
+        recorder = self.recorder
+        for p in self.procs:
+            if p.poll() is not None:
+                # a lifecycle shutdown ends its process: its event may still be on the way
+                self.session.spin_while(lambda: recorder.stop_from_outside is None,
+                                        STOP_EVENT_WAIT_S if p.returncode == 0 else 0.0)
+                if recorder.stop_from_outside is not None:
+                    return  # the run ends on it
+                raise HilError(f"a node process exited {when} with code {p.returncode}")
+
+    def connect(self) -> LifecycleClients | None:
+        """Wait for the node processes, configure them when managed, then wait for every peer
+        (and the outside controller); the lifecycle clients of a managed run.
+        """
+        plan, session, external = self.plan, self.session, self.plan.external
+        at_start = lambda: self.check_children("at start")  # noqa: E731
+        # A loaded host may take many seconds to start a Python process: the connection's
+        # timeout counts from the moment the node processes' nodes are in the graph.
+        children = [PLANT] if external is not None else [CONTROLLER, PLANT]
+        session.wait_until_connected(
+            lambda: nodes_in_graph(self.monitor, plan.namespace, children), at_start,
+            STARTUP_TIMEOUT_S,
+            lambda timeout_s: f"the node processes did not start within {timeout_s:g} s",
+        )
+        lifecycle = None
+        if plan.request.managed:  # configure both, activate the controller; the plant's
+            # activation starts the run
+            lifecycle = LifecycleClients(self.monitor, children)
+            steps = [(PLANT, CONFIGURE)] if external else [
+                (CONTROLLER, CONFIGURE), (PLANT, CONFIGURE), (CONTROLLER, ACTIVATE)]
+            for name, step in steps:
+                lifecycle.change(name, step, session.spin_once, at_start)
+        peers = self.peers()
+        if external is None:
+            session.wait_until_connected(lambda: peers_connected(peers), at_start)
+            return lifecycle
+        if self.on_start is not None:
+            self.on_start(waiting_line(external, plan.namespace))
+        proc = start_external(external) if external.command is not None else None
+        if proc is not None:
+            session.on_close(lambda: stop_external(proc))
+
+        def check_start() -> None:
+            at_start()
+            check_started(proc)
+
+        session.wait_until_connected(
+            lambda: peers_connected(peers), check_start, external.wait_s,
+            lambda timeout_s: not_connected(peers, timeout_s),
+        )
+        return lifecycle
+
+    def step(self, lifecycle: LifecycleClients | None) -> tuple[float, float]:
+        """Start the plant (ask it, or activate it when managed) and spin until its final
+        statistics, a signal or a stop from outside; the run's start and end, monotonic s.
+        """
+        from std_msgs.msg import String
+
+        from rfl_plant_sim.common.wire import JOINT_STATES_TOPIC
+
+        plan, session, recorder, latest = self.plan, self.session, self.recorder, self.latest
+        t_start = time.monotonic()
+        if not session.stopped and self.on_start is not None:
+            own = "plant and controller in their own processes" if plan.external is None else (
+                "plant in its own process")
+            self.on_start(f"{plan.describe()} ({own})")
+        if lifecycle is not None and not session.stopped:
+            lifecycle.change(PLANT, ACTIVATE, session.spin_once,
+                             lambda: self.check_children("at start"))
+        # managed: activated, not requested
+        last_request = math.inf if plan.request.managed else -math.inf
+        last_count, last_change = -1, t_start
+        while (not session.stopped and latest["final"] is None
+               and recorder.stop_from_outside is None):
+            now = time.monotonic()
+            count = recorder.counts.get(JOINT_STATES_TOPIC, 0)
+            if count == 0:  # not started: the plant waits while a second node commands
+                check_sole_commander(self.monitor)
+            if count == 0 and now - last_request >= START_RETRY_S:
+                self.start_pub.publish(String(data="start"))
+                last_request = now
+            session.spin_once()
+            check_one_publisher(recorder, plan.lockstep)
+            if count != last_count:
+                last_count, last_change = count, now
+            elif count > 0 and plan.lockstep and now - last_change > STALL_TIMEOUT_S:
+                raise HilFault(
+                    f"lock-step stalled after {count} samples: no progress for "
+                    f"{STALL_TIMEOUT_S:g} s (is the controller alive?)"
+                )
+            self.check_children("during the run")
+        return t_start, time.monotonic()
+
+    def drain(self) -> tuple[dict[str, Any], dict[str | None, Any]]:
+        """After the run: the plant's final statistics and what stopped its nodes, with every
+        sample (and in lock-step every command) of the run in the bag.
+        """
+        from rfl_plant_sim.common.wire import JOINT_STATES_TOPIC, VOLTAGE_TOPIC
+
+        session, recorder, latest = self.session, self.recorder, self.latest
+        if recorder.stop_from_outside is not None and latest["final"] is None:
+            stop_children(reversed(self.procs))  # stopped from outside: no sample after it
+            session.spin_while(lambda: latest["final"] is None, DRAIN_TIMEOUT_S)
+        final = latest["final"] or latest["plant"] or {}
+        node_stops = {PLANT: final.get("stopped_by")}
+        wait_for_stop_event(session.spin_while, recorder, node_stops)
+        cut_short = recorder.stop_from_outside is not None  # its last samples got no command
+        samples = int(final.get("samples", 0))
+        lockstep = self.plan.lockstep
+        session.spin_while(
+            lambda: recorder.counts.get(JOINT_STATES_TOPIC, 0) < samples
+            or (lockstep and not cut_short and recorder.counts.get(VOLTAGE_TOPIC, 0) < samples),
+            DRAIN_TIMEOUT_S,
+        )
+        if self.plan.external is None:  # an outside controller publishes no statistics
+            session.spin_while(
+                lambda: (latest["controller"] or {}).get("commands_sent", 0) < samples
+                and not session.stopped and not cut_short,
+                CONTROLLER_REPORT_WAIT_S,
+            )
+        return final, node_stops
+
+
 def run_in_processes(
     plan: HilPlan, on_start: Callable[[str], None] | None = None
 ) -> HilSummary:
@@ -122,190 +349,25 @@ def run_in_processes(
         The graph (or the outside controller) did not connect, a node process exited, the
         lock-step stalled, or the plant's watchdog ended the run.
     """
-    from rclpy.node import Node
-    from std_msgs.msg import String
-
-    from rfl_msgs_tools.recorder_node import RecorderNode
-    from rfl_plant_sim.common.qos import start_qos, stats_qos
     from rfl_plant_sim.common.realtime import freeze_gc
-    from rfl_plant_sim.common.wire import (
-        CLOCK_TOPIC,
-        CONTROLLER_STATS_TOPIC,
-        JOINT_STATES_TOPIC,
-        LOOP_STATS_TOPIC,
-        PLANT_START_TOPIC,
-        REFERENCE_TOPIC,
-        VOLTAGE_TOPIC,
-        relative,
-    )
-    from rfl_reference.reference_node import ReferenceNode
 
-    lockstep, files, external, ns = plan.lockstep, plan.files, plan.external, plan.namespace
-    procs: list[Any] = []
-    latest: dict[str, Any] = {"plant": None, "controller": None, "final": None}
     with (scratch_dir("hil") as tmp,
-          GraphSession(plan.loop, ns) as session):
-        session.on_close(lambda: stop_children(reversed(procs)))
-        recorder = session.create_node(
-            RecorderNode, RECORDER,
-            {**settings.recorder_settings(plan), "wait_for_commands": True}, files,
-        )
-        session.on_close(recorder.close)
-        reference = session.create_node(ReferenceNode, REFERENCE,
-                                        settings.reference_settings(plan), files)
-        monitor = session.track(Node(MONITOR_NODE, context=session.context, namespace=ns))
-
-        def on_plant(msg: String) -> None:
-            data = json.loads(msg.data)
-            latest["plant"] = data
-            if data.get("final"):
-                latest["final"] = data
-
-        def on_controller(msg: String) -> None:
-            latest["controller"] = json.loads(msg.data)
-
-        monitor.create_subscription(String, relative(LOOP_STATS_TOPIC), on_plant, stats_qos())
-        monitor.create_subscription(String, relative(CONTROLLER_STATS_TOPIC), on_controller,
-                                    stats_qos())
-        start_pub = monitor.create_publisher(String, relative(PLANT_START_TOPIC), start_qos())
-        session.add(recorder, reference, monitor)
-
-        ours = Path(tmp) / "params.yaml"
-        live_counts = Path(tmp) / "live_view_counts.json"
-        ours.write_text(yaml.safe_dump(_child_parameters(plan, live_counts)))
-        if external is None:
-            procs.append(spawn_node_module("rfl_inverse_controller.controller_node", [ours], ns))
-        procs.append(spawn_node_module("rfl_plant_sim.plant_node", [ours], ns))
-        live_proc = None
-        if plan.request.live_port is not None:  # rfl hil --live: Foxglove in its own process
-            live_proc = spawn_node_module("rfl_msgs_tools.live_view_node", [ours], ns)
-            procs.append(live_proc)
-        expected = [
-            (JOINT_STATES_TOPIC, CHILD_PUBLISHERS, settings.state_subscribers(lockstep)),
-            (VOLTAGE_TOPIC, CHILD_PUBLISHERS, settings.COMMAND_SUBSCRIBERS),
-        ]
-        if lockstep:
-            expected.append((CLOCK_TOPIC, CHILD_PUBLISHERS, settings.CLOCK_SUBSCRIBERS))
-        peers = [
-            Peer(f"subscribers of {topic_in(ns, REFERENCE_TOPIC)}",
-                 reference.pub.get_subscription_count, settings.REFERENCE_SUBSCRIBERS),
-            Peer(f"subscribers of {topic_in(ns, PLANT_START_TOPIC)}",
-                 start_pub.get_subscription_count, START_SUBSCRIBERS),
-        ]
-        for topic, npub, nsub in expected:
-            peers += [
-                Peer(f"publishers of {topic_in(ns, topic)}",
-                     lambda t=topic: monitor.count_publishers(relative(t)), npub),
-                Peer(f"subscribers of {topic_in(ns, topic)}",
-                     lambda t=topic: monitor.count_subscribers(relative(t)), nsub),
-            ]
-
-        def check_children(when: str) -> None:
-            for p in procs:
-                if p.poll() is not None:
-                    # a lifecycle shutdown ends its process: its event may still be on the way
-                    session.spin_while(lambda: recorder.stop_from_outside is None,
-                                       STOP_EVENT_WAIT_S if p.returncode == 0 else 0.0)
-                    if recorder.stop_from_outside is not None:
-                        return  # the run ends on it (below)
-                    raise HilError(f"a node process exited {when} with code {p.returncode}")
-
-        # A loaded host may take many seconds to start a Python process: the connection's
-        # timeout counts from the moment the node processes' nodes are in the graph.
-        children = [PLANT] if external is not None else [CONTROLLER, PLANT]
-        session.wait_until_connected(
-            lambda: nodes_in_graph(monitor, ns, children), lambda: check_children("at start"),
-            STARTUP_TIMEOUT_S,
-            lambda timeout_s: f"the node processes did not start within {timeout_s:g} s",
-        )
-        managed = plan.request.managed
-        lifecycle = None
-        if managed:  # configure both, activate the controller; the plant's activation starts
-            lifecycle = LifecycleClients(monitor, [PLANT] if external else [CONTROLLER, PLANT])
-            steps = [(PLANT, CONFIGURE)] if external else [
-                (CONTROLLER, CONFIGURE), (PLANT, CONFIGURE), (CONTROLLER, ACTIVATE)]
-            for name, step in steps:
-                lifecycle.change(name, step, session.spin_once,
-                                 lambda: check_children("at start"))
-
-        if external is None:
-            session.wait_until_connected(lambda: peers_connected(peers),
-                                         lambda: check_children("at start"))
-        else:
-            if on_start is not None:
-                on_start(waiting_line(external, plan.namespace))
-            proc = start_external(external) if external.command is not None else None
-            if proc is not None:
-                session.on_close(lambda: stop_external(proc))
-
-            def check_start() -> None:
-                check_children("at start")
-                check_started(proc)
-
-            session.wait_until_connected(
-                lambda: peers_connected(peers), check_start, external.wait_s,
-                lambda timeout_s: not_connected(peers, timeout_s),
-            )
+          GraphSession(plan.loop, plan.namespace) as session):
+        run = _MultiRun(plan, session, Path(tmp), on_start)
+        run.spawn()
+        lifecycle = run.connect()
         freeze_gc()
-        t_start = time.monotonic()
-        t_end = t_start
-        if not session.stopped and on_start is not None:
-            own = "plant and controller in their own processes" if external is None else (
-                "plant in its own process")
-            on_start(f"{plan.describe()} ({own})")
-        if lifecycle is not None and not session.stopped:
-            lifecycle.change(PLANT, ACTIVATE, session.spin_once,
-                             lambda: check_children("at start"))
-        last_request = math.inf if managed else -math.inf  # managed: activated, not requested
-        last_count, last_change = -1, t_start
-        while (not session.stopped and latest["final"] is None
-               and recorder.stop_from_outside is None):
-            now = time.monotonic()
-            count = recorder.counts.get(JOINT_STATES_TOPIC, 0)
-            if count == 0:  # not started: the plant waits while a second node commands
-                check_sole_commander(monitor)
-            if count == 0 and now - last_request >= START_RETRY_S:
-                start_pub.publish(String(data="start"))
-                last_request = now
-            session.spin_once()
-            check_one_publisher(recorder, lockstep)
-            if count != last_count:
-                last_count, last_change = count, now
-            elif count > 0 and lockstep and now - last_change > STALL_TIMEOUT_S:
-                raise HilFault(
-                    f"lock-step stalled after {count} samples: no progress for "
-                    f"{STALL_TIMEOUT_S:g} s (is the controller alive?)"
-                )
-            check_children("during the run")
-        t_end = time.monotonic()
-        if recorder.stop_from_outside is not None and latest["final"] is None:
-            stop_children(reversed(procs))  # stopped from outside: no sample after it
-            session.spin_while(lambda: latest["final"] is None, DRAIN_TIMEOUT_S)
-        final = latest["final"] or latest["plant"] or {}
-        node_stops = {PLANT: final.get("stopped_by")}
-        wait_for_stop_event(session.spin_while, recorder, node_stops)
-        cut_short = recorder.stop_from_outside is not None  # its last samples got no command
-        samples = int(final.get("samples", 0))
-        session.spin_while(
-            lambda: recorder.counts.get(JOINT_STATES_TOPIC, 0) < samples
-            or (lockstep and not cut_short and recorder.counts.get(VOLTAGE_TOPIC, 0) < samples),
-            DRAIN_TIMEOUT_S,
-        )
-        if external is None:  # an outside controller publishes no statistics
-            session.spin_while(
-                lambda: (latest["controller"] or {}).get("commands_sent", 0) < samples
-                and not session.stopped and not cut_short,
-                CONTROLLER_REPORT_WAIT_S,
-            )
-        stats = {"plant": final, "controller": latest["controller"], "layout": LAYOUT_MULTI,
-                 "recorder_refused": recorder.foreign_messages}
+        t_start, t_end = run.step(lifecycle)
+        final, node_stops = run.drain()
+        stats = {"plant": final, "controller": run.latest["controller"],
+                 "layout": LAYOUT_MULTI, "recorder_refused": run.recorder.foreign_messages}
         faults = final.get("faults") or {}
         interrupted = session.stopped
-        changes = changes_of_run(recorder, node_stops)
+        changes = changes_of_run(run.recorder, node_stops)
         live_view = None
-        if live_proc is not None:  # the run is over: the view closes (2 s at most), says what
-            stop_children([live_proc])  # its clients did
-            live_view = _read_counts(live_counts)
+        if run.live_proc is not None:  # the run is over: the view closes (2 s at most), says
+            stop_children([run.live_proc])  # what its clients did
+            live_view = _read_counts(run.live_counts)
     if faults.get("fault_kind") in ERROR_FAULTS and not any(c.stops_run for c in changes):
         raise HilFault(str(faults.get("fault")))
     return summarize_run(plan, t_end - t_start, int(final.get("late_commands", 0)), interrupted,
