@@ -142,6 +142,11 @@ def write_report(data: Mapping[str, Any], out_dir: str | Path, plots: bool = Tru
         "<h2>Verdict</h2>", table_html(verdict_table(data)),
         "<h2>What was identified</h2>", table_html(identification_table(data)),
     ]
+    effects = data["identification"].get("effects")
+    if effects:  # the sensors and the actuator, from the same bag
+        parts.append("<p>Sensors and actuator, from the same bag:</p><ul>"
+                     + "".join(f"<li>{html.escape(line)}</li>" for line in effects["lines"])
+                     + "</ul>")
     for v in data["bags"]["validation"]:
         parts.append(f"<p>Validation on <code>{html.escape(v['bag'])}</code>: free-run fit "
                      f"theta {v['fit_free_run_pct']['theta']:.2f} %, alpha "
