@@ -192,6 +192,79 @@ def _runs_as_tasks(
     return [result.hil_summary(write_bag(result, bag)) for result, bag in zip(results, bags)]
 
 
+def _run_entry(out: Path, controller: str, kind: str, scenario: str, summary: HilSummary,
+               dt_s: float, external: bool) -> tuple[dict[str, Any], Any]:
+    """campaign.json's entry of one run, from its bag (metrics; on the step the BIBO fit, its
+    poles' figure and the certificate), and the run's record.
+    """
+    run_dir = out / controller / scenario
+    bag = run_dir / "bag"
+    record = read_run(bag, require_reference=True)
+    metrics = compute_metrics(record.t_s, record.theta_deg, record.alpha_deg,
+                              record.ref_deg, dt_s).to_dict()
+    entry: dict[str, Any] = {
+        "controller": controller, "kind": kind, "scenario": scenario,
+        "bag": str(bag.relative_to(out)), "samples": summary.samples,
+        "wall_s": round(summary.wall_s, 2), "metrics": metrics, "bibo": None,
+    }
+    if scenario != STEP_SCENARIO:
+        return entry, record
+    try:
+        ok = np.isfinite(record.ref_deg)
+        bibo = fit_bibo(record.ref_deg[ok], record.theta_deg[ok], dt_s)
+        entry["bibo"] = bibo.to_dict()
+        plot_poles(bibo.poles, run_dir / "poles.png",
+                   title=f"{controller}: closed-loop G(z) poles")
+    except BiboError as exc:
+        entry["bibo_error"] = str(exc)
+    if external:
+        entry["certificate"] = None
+        entry["certificate_error"] = "an outside controller: no exported model"
+    else:
+        _add_certificate(entry, controller, record.ref_deg)
+    return entry, record
+
+
+def _figures(out: Path, records: Mapping[str, list[tuple[str, Any]]]) -> dict[str, str]:
+    """θ and α of every controller, one figure per scenario: ``{scenario: path in out}``."""
+    figures = {}
+    for scenario, recs in records.items():
+        if recs:
+            path = plot_runs(recs, out / "figures" / f"{scenario}.png",
+                             title=f"θ and α, {SCENARIO_TITLES.get(scenario, scenario)}")
+            figures[scenario] = str(path.relative_to(out))
+    return figures
+
+
+def _kinds(controllers: Sequence[str], externals: Mapping[str, str], workers: int | None,
+           scheduler: str | None) -> dict[str, str]:
+    """Every controller's sidecar kind (``external`` for the outside ones), after the checks
+    that come before any run: the placement of the tasks, the outside controllers' names.
+    """
+    if workers is not None or scheduler is not None:
+        from rfl_msgs_tools.scale.tasks import check_placement
+
+        check_placement(workers, scheduler)
+    _check_externals(controllers, externals)
+    kinds = {c: Sidecar.read(resolve_controller(c)).kind for c in controllers}
+    kinds.update(dict.fromkeys(externals, EXTERNAL_KIND))
+    return kinds
+
+
+def _write_campaign(out: Path, result: dict[str, Any]) -> dict[str, Any]:
+    """``result`` with the paper's values, written as ``out/campaign.json`` and its tables as
+    ``out/tables.md``.
+    """
+    paper = load_paper_results()
+    write_atomic(out / "tables.md", "\n".join(table_markdown(t)
+                                              for t in campaign_tables(result["runs"], paper)))
+    result = {**result, "paper": paper}
+    # a value that is not a number (a run's RMSE without a reference) as null: standard JSON
+    write_atomic(out / "campaign.json",
+                 json.dumps(json_ready(result), indent=2, allow_nan=False) + "\n")
+    return result
+
+
 def run_campaign(
     out: str | Path,
     controllers: Sequence[str],
@@ -237,90 +310,36 @@ def run_campaign(
         Bad input (checked before any run starts when the runs are tasks), or
         :class:`~rfl_msgs_tools.scale.errors.TaskError` for a run that failed twice.
     """
-    as_tasks = workers is not None or scheduler is not None
-    if as_tasks:
-        from rfl_msgs_tools.scale.tasks import check_placement
-
-        check_placement(workers, scheduler)
     externals = dict(externals or {})
-    _check_externals(controllers, externals)
-    out = Path(out)
-    dt_s = load_model_file(paper_model_path()).dt
+    kinds = _kinds(controllers, externals, workers, scheduler)
+    out, dt_s = Path(out), load_model_file(paper_model_path()).dt
     out.mkdir(parents=True, exist_ok=True)
-    kinds = {c: Sidecar.read(resolve_controller(c)).kind for c in controllers}
-    kinds.update(dict.fromkeys(externals, EXTERNAL_KIND))
     runs: list[dict[str, Any]] = []
     records: dict[str, list[tuple[str, Any]]] = {s: [] for s in scenarios}
-    start = time.perf_counter()
-    pairs = [(c, s) for c in kinds for s in scenarios]
-    total, done = len(pairs), 0
-    summaries: Iterator[HilSummary]
-    if as_tasks:
-        summaries = iter(_runs_as_tasks(out, pairs, externals, workers, scheduler,
-                                        progress is not None))
-    else:
-        summaries = _runs_in_process(out, pairs, externals)
-    for (controller, scenario), summary in zip(pairs, summaries):
-        run_dir = out / controller / scenario
-        bag = run_dir / "bag"
-        record = read_run(bag, require_reference=True)
-        metrics = compute_metrics(record.t_s, record.theta_deg, record.alpha_deg,
-                                  record.ref_deg, dt_s).to_dict()
-        entry: dict[str, Any] = {
-            "controller": controller, "kind": kinds[controller], "scenario": scenario,
-            "bag": str(bag.relative_to(out)), "samples": summary.samples,
-            "wall_s": round(summary.wall_s, 2), "metrics": metrics, "bibo": None,
-        }
-        if scenario == STEP_SCENARIO:
-            try:
-                ok = np.isfinite(record.ref_deg)
-                bibo = fit_bibo(record.ref_deg[ok], record.theta_deg[ok], dt_s)
-                entry["bibo"] = bibo.to_dict()
-                plot_poles(bibo.poles, run_dir / "poles.png",
-                           title=f"{controller}: closed-loop G(z) poles")
-            except BiboError as exc:
-                entry["bibo_error"] = str(exc)
-            if controller in externals:
-                entry["certificate"] = None
-                entry["certificate_error"] = "an outside controller: no exported model"
-            else:
-                _add_certificate(entry, controller, record.ref_deg)
+    start, pairs = time.perf_counter(), [(c, s) for c in kinds for s in scenarios]
+    summaries: Iterator[HilSummary] = (
+        iter(_runs_as_tasks(out, pairs, externals, workers, scheduler, progress is not None))
+        if workers is not None or scheduler is not None
+        else _runs_in_process(out, pairs, externals))
+    for done, ((controller, scenario), summary) in enumerate(zip(pairs, summaries), 1):
+        entry, record = _run_entry(out, controller, kinds[controller], scenario, summary, dt_s,
+                                   controller in externals)
         runs.append(entry)
         records[scenario].append((controller, record))
-        done += 1
         if progress:
-            progress(f"[{done}/{total}] {summary.line()}  "
+            progress(f"[{done}/{len(pairs)}] {summary.line()}  "
                      f"({time.perf_counter() - start:.0f} s elapsed)")
-    figures = {}
-    for scenario, recs in records.items():
-        if recs:
-            path = plot_runs(recs, out / "figures" / f"{scenario}.png",
-                             title=f"θ and α, {SCENARIO_TITLES.get(scenario, scenario)}")
-            figures[scenario] = str(path.relative_to(out))
+    figures = _figures(out, records)
     goal = goal_checks(runs)
     best, rule = best_neural(runs, goal)
-    robust: dict[str, Any] = {}
-    if monte_carlo is not None:
-        robust = _robust_evaluation(out, [c for c in kinds if c not in externals], kinds,
-                                    scenarios, monte_carlo, profile, seed, workers, scheduler,
-                                    progress)
-    paper = load_paper_results()
-    tables = campaign_tables(runs, paper)
-    write_atomic(out / "tables.md", "\n".join(table_markdown(t) for t in tables))
-    result = {
-        "controllers": kinds,
-        "scenarios": list(scenarios),
-        "runs": runs,
-        "best_neural": best,
-        "best_neural_rule": rule,
-        **robust,
-        "goal": goal,
+    robust: dict[str, Any] = {} if monte_carlo is None else _robust_evaluation(
+        out, [c for c in kinds if c not in externals], kinds, scenarios, monte_carlo, profile,
+        seed, workers, scheduler, progress)
+    result = _write_campaign(out, {
+        "controllers": kinds, "scenarios": list(scenarios), "runs": runs,
+        "best_neural": best, "best_neural_rule": rule, **robust, "goal": goal,
         "figures": figures,
-        "paper": paper,
-    }
-    # a value that is not a number (a run's RMSE without a reference) as null: standard JSON
-    write_atomic(out / "campaign.json",
-                 json.dumps(json_ready(result), indent=2, allow_nan=False) + "\n")
+    })
     if progress:
         progress(f"campaign: {len(runs)} runs in {time.perf_counter() - start:.0f} s -> "
                  f"{out / 'campaign.json'}")
