@@ -70,6 +70,54 @@ def preview_name(horizon: int) -> str:
     return f"P{int(horizon)}"
 
 
+def _training_record(model: PlantModel, recipe: PreviewRecipe, data: Any, horizon: int,
+                     preview: int, seed: int, result: Any) -> dict[str, Any]:
+    """The sidecar's ``training``: the algorithm, horizon and preview, the data, the model-based
+    weights and what LM reported (``wall_s`` filled in at the end).
+    """
+    exact_w, g_h = predictive_inverse_weights(model, horizon)
+    return {
+        "algorithm": "Levenberg-Marquardt (MATLAB trainlm semantics), float64",
+        "horizon_samples": horizon,
+        "preview_samples": preview,
+        "horizon_s": horizon * model.dt,
+        "preview_s": preview * model.dt,
+        "target": (
+            "u(k) = applied voltage; input 0 = desired theta(k+h) (in training the plant's own "
+            "theta(k+h)); only samples with u constant over [k, k+h), plus saturation copies"
+        ),
+        "closed_loop_input_0": f"theta_ref(k+{preview}) read as the desired theta(k+{horizon})",
+        "model": model.name,
+        "data": {
+            **recipe.to_dict(),
+            **data.summary(),
+            "generator": "rfl_inverse_controller.training.preview_data.preview_dataset",
+        },
+        "seed": seed,
+        "g_h_deg_per_v": g_h,
+        "model_based_weights": exact_w.tolist(),
+        "wall_s": None,
+        **result.to_dict(),
+    }
+
+
+def _offline_metrics(model: PlantModel, out_dir: Path, name: str, spec: Any, preview: int,
+                     settling_bound: bool) -> dict[str, Any]:
+    """The sidecar's ``metrics``: the exported network (``out_dir/name.onnx``, a provisional
+    sidecar beside it) run offline on the default scenarios, with the LP settling bound of the
+    scenarios that miss the goal when ``settling_bound``.
+    """
+    from rfl_inverse_controller.policy.exported import OnnxPolicy
+
+    tmp = Sidecar(name=name, kind=PREVIEW_KIND, onnx_file=f"{name}.onnx", regressor=spec)
+    policy = OnnxPolicy(write_sidecar(tmp, out_dir / f"{name}.json"))
+    runs = closed_loop_metrics(policy, spec, model)
+    metrics = goal_metrics_record(runs)
+    if settling_bound:
+        metrics["settling_lower_bound"] = settling_bounds(model, runs, preview)
+    return metrics
+
+
 def train_preview(
     model: PlantModel,
     out_dir: str | Path,
@@ -132,51 +180,14 @@ def train_preview(
                           progress=report)
     weights: MlpWeights = result.weights
     spec = preview_spec(preview)
-    exact_w, g_h = predictive_inverse_weights(model, horizon)
-    training: dict[str, Any] = {
-        "algorithm": "Levenberg-Marquardt (MATLAB trainlm semantics), float64",
-        "horizon_samples": horizon,
-        "preview_samples": preview,
-        "horizon_s": horizon * model.dt,
-        "preview_s": preview * model.dt,
-        "target": (
-            "u(k) = applied voltage; input 0 = desired theta(k+h) (in training the plant's own "
-            "theta(k+h)); only samples with u constant over [k, k+h), plus saturation copies"
-        ),
-        "closed_loop_input_0": f"theta_ref(k+{preview}) read as the desired theta(k+{horizon})",
-        "model": model.name,
-        "data": {
-            **recipe.to_dict(),
-            **data.summary(),
-            "generator": "rfl_inverse_controller.training.preview_data.preview_dataset",
-        },
-        "seed": seed,
-        "g_h_deg_per_v": g_h,
-        "model_based_weights": exact_w.tolist(),
-        "wall_s": None,
-        **result.to_dict(),
-    }
+    training = _training_record(model, recipe, data, horizon, preview, seed, result)
     export_onnx(weights, out_dir / f"{name}.onnx", name=name)
-    metrics: dict[str, Any] = {}
-    if evaluate:
-        from rfl_inverse_controller.policy.exported import OnnxPolicy
-
-        tmp = Sidecar(name=name, kind=PREVIEW_KIND, onnx_file=f"{name}.onnx", regressor=spec)
-        sidecar_path = write_sidecar(tmp, out_dir / f"{name}.json")
-        policy = OnnxPolicy(sidecar_path)
-        runs = closed_loop_metrics(policy, spec, model)
-        metrics = goal_metrics_record(runs)
-        if settling_bound:
-            metrics["settling_lower_bound"] = settling_bounds(model, runs, preview)
+    metrics = (_offline_metrics(model, out_dir, name, spec, preview, settling_bound)
+               if evaluate else {})
     training["wall_s"] = round(time.perf_counter() - start, 1)
     sidecar = Sidecar(
-        name=name,
-        kind=PREVIEW_KIND,
-        onnx_file=f"{name}.onnx",
-        regressor=spec,
-        architecture=mlp_architecture(hidden),
-        training=training,
-        metrics=metrics,
+        name=name, kind=PREVIEW_KIND, onnx_file=f"{name}.onnx", regressor=spec,
+        architecture=mlp_architecture(hidden), training=training, metrics=metrics,
         description=(
             f"Neural inverse model with reference preview: u(k) = N(theta_des(k+{horizon}), "
             f"theta, alpha, theta_dot, alpha_dot at k, u(k-1)), learned from open-loop plant "
