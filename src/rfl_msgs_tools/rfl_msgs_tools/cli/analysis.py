@@ -47,13 +47,23 @@ _SEED = {"low": 0, "high": MAX_SEED}
 
 
 def add_parser(sub: Any) -> None:
-    """Add ``metrics``, ``bibo``, ``identify``, ``excite``, ``certificate`` and ``robustness``."""
+    """Add ``metrics``, ``bibo``, ``identify``, ``excite``, ``robustness`` and ``certificate``."""
+    for add in (_add_metrics, _add_bibo, _add_identify, _add_excite, _add_robustness,
+                _add_certificate):
+        add(sub)
+
+
+def _add_metrics(sub: Any) -> None:
+    """``rfl metrics``."""
     p = sub.add_parser("metrics", help="tracking metrics of a closed-loop bag (docs/metrics.md)")
     p.add_argument("bag")
     p.add_argument("--json", default=None, help="write the metrics JSON here")
     limited(p, "--dt", type=float, default=NOMINAL_DT_S, help="sample period, s", **_DT)
     p.set_defaults(func=_cmd_metrics)
 
+
+def _add_bibo(sub: Any) -> None:
+    """``rfl bibo``."""
     p = sub.add_parser("bibo", help="fit G(z) theta_ref -> theta of a closed-loop bag")
     p.add_argument("bag")
     p.add_argument("--json", default=None)
@@ -64,6 +74,9 @@ def add_parser(sub: Any) -> None:
     limited(p, "--dt", type=float, default=NOMINAL_DT_S, help="sample period, s", **_DT)
     p.set_defaults(func=_cmd_bibo)
 
+
+def _add_identify(sub: Any) -> None:
+    """``rfl identify``."""
     p = sub.add_parser("identify", help="prediction-error identification of orders 2-6 from a bag")
     p.add_argument("bag")
     p.add_argument("--json", default=None)
@@ -85,6 +98,9 @@ def add_parser(sub: Any) -> None:
                    help="skip the sensor and actuator estimates (docs/identification.md)")
     p.set_defaults(func=_cmd_identify)
 
+
+def _add_excite(sub: Any) -> None:
+    """``rfl excite``."""
     p = sub.add_parser("excite", help="open-loop excitation bag of the plant (identification data)")
     p.add_argument("--signal", choices=("prbs", "random_step"), default="prbs",
                    help="pseudo-random square voltage (paper 2.3) or the 2 s random steps (2.4)")
@@ -104,6 +120,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--out", required=True)
     p.set_defaults(func=_cmd_excite)
 
+
+def _add_robustness(sub: Any) -> None:
+    """``rfl robustness``."""
     p = sub.add_parser("robustness", help="sweeps of plant perturbations for fixed controllers")
     p.add_argument("--controllers", nargs="+", required=True, help="shipped names or paths")
     p.add_argument("--out", required=True, help="folder for robustness.json, .md and PNGs")
@@ -135,6 +154,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--scheduler", default=None, help="or on the Dask cluster at this address")
     p.set_defaults(func=_cmd_robustness)
 
+
+def _add_certificate(sub: Any) -> None:
+    """``rfl certificate``."""
     p = sub.add_parser("certificate", help="local stability certificate of a controller")
     p.add_argument("--controller", required=True, help="shipped name or path")
     limited(p, "--theta-ref", type=float, default=None, low=-MAX_THETA_REF_DEG,
