@@ -78,6 +78,40 @@ def _controllers() -> list[str]:
     return [BENCH_CONTROLLER] + [c for c in controllers if c != BENCH_CONTROLLER]
 
 
+def _lockstep(seconds: float, rounds: int, work: Path) -> dict[str, Any]:
+    """(b): ``rounds`` lock-step runs of ``seconds`` each, and their medians."""
+    lock = [measure_hil(MODE_LOCKSTEP, seconds, LoopOptions(), work, f"ls{i}")
+            for i in range(rounds)]
+    return {
+        "runs": [{k: v for k, v in r.items() if k != "stats"} for r in lock],
+        "samples_per_s": round(median([r["samples_per_s"] for r in lock]),
+                               LOCKSTEP_SAMPLES_DIGITS),
+        "x_real_time": round(median([r["x_real_time"] for r in lock]), LOCKSTEP_FACTOR_DIGITS),
+    }
+
+
+def _compare(variants: Any, seconds: float, rounds: int, work: Path,
+             progress: Callable[[str], None]) -> list[dict[str, Any]]:
+    """(a), side by side: every real-time variant once a round, interleaved; the medians."""
+    rows: dict[str, list[dict[str, Any]]] = {name: [] for name, _ in variants}
+    for round_ in range(rounds):
+        for i, (name, opts) in enumerate(variants):
+            progress(f"(a) compare round {round_ + 1}/{rounds}: {name}")
+            r = measure_hil(MODE_REALTIME, seconds, opts, work, f"cmp{round_}_{i}")
+            rows[name].append(realtime_row(name, r))
+    return [median_row(name, rs) for name, rs in rows.items()]
+
+
+def _write(results: dict[str, Any], out_dir: str | Path, docs: str | Path | None) -> None:
+    """``out_dir/results.json`` and, unless ``docs`` is None, the Markdown page."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "results.json").write_text(json.dumps(results, indent=2, default=str) + "\n")
+    if docs:
+        Path(docs).parent.mkdir(parents=True, exist_ok=True)
+        Path(docs).write_text(render_markdown(results))
+
+
 def run_bench(
     out_dir: str | Path = DEFAULT_OUT_DIR,
     docs: str | Path | None = DEFAULT_DOCS,
@@ -119,14 +153,9 @@ def run_bench(
     """
     # a free domain of this host for the graphs the bench runs, held until the process ends
     claim_process_environment()
-    from rfl_plant_sim.common.realtime import (
-        current_scheduling,
-        restore_scheduling,
-        try_realtime_priority,
-    )
+    from rfl_plant_sim.common.realtime import current_scheduling, restore_scheduling
+    from rfl_plant_sim.common.realtime import try_realtime_priority
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     controllers = _controllers()
     results: dict[str, Any] = {"machine": machine_info(), "goals": GOALS, "settings": {
         "realtime_s": realtime_s, "lockstep_s": lockstep_s, "rounds": rounds,
@@ -145,15 +174,7 @@ def run_bench(
         progress("(c) offline simulation speed")
         results["offline"] = bench_offline(controllers[:OFFLINE_CONTROLLERS], rounds)
         progress(f"(b) lock-step throughput through the graph, {lockstep_s:g} s x {rounds}")
-        lock = [measure_hil(MODE_LOCKSTEP, lockstep_s, LoopOptions(), work, f"ls{i}")
-                for i in range(rounds)]
-        results["lockstep"] = {
-            "runs": [{k: v for k, v in r.items() if k != "stats"} for r in lock],
-            "samples_per_s": round(median([r["samples_per_s"] for r in lock]),
-                                   LOCKSTEP_SAMPLES_DIGITS),
-            "x_real_time": round(median([r["x_real_time"] for r in lock]),
-                                 LOCKSTEP_FACTOR_DIGITS),
-        }
+        results["lockstep"] = _lockstep(lockstep_s, rounds, work)
         progress(f"(a) real time, {realtime_s:g} s at 500 Hz")
         main = LoopOptions(rt_priority=rt_priority)
         rt = measure_hil(MODE_REALTIME, realtime_s, main, work, "rt")
@@ -164,19 +185,10 @@ def run_bench(
         results["realtime_floor"] = bench_echo_floor(realtime_s)
         if compare:
             variants = realtime_variants(rt_priority or DEFAULT_RT_PRIORITY, compare_all_fifo)
-            rows: dict[str, list[dict[str, Any]]] = {name: [] for name, _ in variants}
-            for round_ in range(compare_rounds):
-                for i, (name, opts) in enumerate(variants):
-                    progress(f"(a) compare round {round_ + 1}/{compare_rounds}: {name}")
-                    r = measure_hil(MODE_REALTIME, compare_s, opts, work, f"cmp{round_}_{i}")
-                    rows[name].append(realtime_row(name, r))
-            results["compare"] = [median_row(name, rs) for name, rs in rows.items()]
+            results["compare"] = _compare(variants, compare_s, compare_rounds, work, progress)
     finally:
         shutil.rmtree(work, ignore_errors=True)
         restore_scheduling(saved_scheduling)
     results["machine"]["load_average_end"] = load_average()
-    (out_dir / "results.json").write_text(json.dumps(results, indent=2, default=str) + "\n")
-    if docs:
-        Path(docs).parent.mkdir(parents=True, exist_ok=True)
-        Path(docs).write_text(render_markdown(results))
+    _write(results, out_dir, docs)
     return results
