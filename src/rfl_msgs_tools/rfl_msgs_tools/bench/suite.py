@@ -151,18 +151,19 @@ def run_bench(
     progress
         Called with a line per step.
     """
-    # a free domain of this host for the graphs the bench runs, held until the process ends
-    claim_process_environment()
-    from rfl_plant_sim.common.realtime import current_scheduling, restore_scheduling
-    from rfl_plant_sim.common.realtime import try_realtime_priority
+    claim_process_environment()  # a free domain of this host, held until the process ends
+    from rfl_plant_sim.common.realtime import (
+        current_scheduling,
+        restore_scheduling,
+        try_realtime_priority,
+    )
 
-    controllers = _controllers()
+    controllers, saved_scheduling = _controllers(), current_scheduling()
     results: dict[str, Any] = {"machine": machine_info(), "goals": GOALS, "settings": {
         "realtime_s": realtime_s, "lockstep_s": lockstep_s, "rounds": rounds,
         "compare": compare, "compare_s": compare_s, "rt_priority": rt_priority,
         "compare_all_fifo": compare_all_fifo,
     }}
-    saved_scheduling = current_scheduling()
     if rt_priority:  # the whole bench (and the graphs it runs in-process) under SCHED_FIFO
         results["settings"]["sched_fifo"] = try_realtime_priority(rt_priority, progress)
     work = Path(tempfile.mkdtemp(prefix="rfl_bench_"))
