@@ -181,8 +181,7 @@ def run_bench(
         rt = measure_hil(MODE_REALTIME, realtime_s, main, work, "rt")
         results["realtime"] = {"options": main.__dict__, **realtime_row("rfl hil defaults", rt),
                                "stats": rt["stats"], "bag": rt["bag"]}
-        progress(f"(a) the floor: the graph's shape with callbacks that only answer, "
-                 f"{realtime_s:g} s at 500 Hz")
+        progress(f"(a) the floor: the graph with callbacks that only answer, {realtime_s:g} s")
         results["realtime_floor"] = bench_echo_floor(realtime_s)
         if compare:
             variants = realtime_variants(rt_priority or DEFAULT_RT_PRIORITY, compare_all_fifo)
