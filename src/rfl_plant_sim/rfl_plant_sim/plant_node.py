@@ -297,6 +297,26 @@ class PlantNode(ManagedNode):
 
     def configure(self) -> None:
         """Build the plant from the parameters: model, profile, supervisor, topics, timers."""
+        self._build_plant()
+        self._new_run_state()
+        self._build_topics()
+        self._msg = JointState()
+        self._msg.name = list(JOINT_NAMES)
+        self._timer = None
+        self._watchdog_timer = None
+        self._arm_lockstep_watchdog()
+        self._start_timer = None
+        self.get_logger().info(
+            f"plant '{self.model.name}' in {self.mode} mode, dt={self.dt_ns / NS_PER_S:g} s, "
+            f"integrator={self.sim.integrator}, "
+            f"{self.n_samples or 'unlimited'} samples"
+        )
+        self.get_logger().info(f"plant {self.profile.describe()}; profile_seed {self.profile_seed}")
+
+    def _build_plant(self) -> None:
+        """The model with its profile drawn, the simulator, the supervisor and the schedule,
+        and the run's settings, from the parameters.
+        """
         p = self._parameter
         profile = load_profile(str(p("profile")))
         base = profile.load_model(str(p("model_file")) or None)
@@ -329,6 +349,9 @@ class PlantNode(ManagedNode):
         self.rt_priority = int(p("rt_priority"))
         self.busy_wait_s = max(0.0, float(p("busy_wait_us")) * S_PER_US)
         self.stats_period_s = float(p("stats_period_s"))
+
+    def _new_run_state(self) -> None:
+        """The counters and the state of a run that has not started."""
         # Stamp of sample 0, ns: 0 in lock-step (simulated time); in real time the ROS time at
         # start, down to a whole period (sample k is stamped stamp_origin_ns + k * dt_ns).
         self.stamp_origin_ns = 0
@@ -348,6 +371,11 @@ class PlantNode(ManagedNode):
         self.fault_kind = None
         self.bad = BadMessages(self.get_logger().warning)
 
+    def _build_topics(self) -> None:
+        """The publishers, subscriptions and timers of the run (relative names: the namespace
+        applies), and its loop statistics.
+        """
+        p = self._parameter
         lockstep = self.mode == LOCKSTEP
         self.loop_stats = LoopStats(self.dt_ns / NS_PER_S)
         self._stats_due = math.inf
@@ -382,19 +410,6 @@ class PlantNode(ManagedNode):
         if self.stats_period_s > 0:
             own(self.create_timer(self.stats_period_s, self._on_diagnostics_timer,
                                   clock=RosClock(clock_type=ClockType.STEADY_TIME)))
-
-        self._msg = JointState()
-        self._msg.name = list(JOINT_NAMES)
-        self._timer = None
-        self._watchdog_timer = None
-        self._arm_lockstep_watchdog()
-        self._start_timer = None
-        self.get_logger().info(
-            f"plant '{self.model.name}' in {self.mode} mode, dt={self.dt_ns / NS_PER_S:g} s, "
-            f"integrator={self.sim.integrator}, "
-            f"{self.n_samples or 'unlimited'} samples"
-        )
-        self.get_logger().info(f"plant {self.profile.describe()}; profile_seed {self.profile_seed}")
 
     def activate(self) -> None:
         """Let the run start: unmanaged, as ``autostart`` says (once the peers are connected,
