@@ -138,15 +138,17 @@ def _require_topics(path: Path, reader: Any, needed: dict[str, str]) -> None:
             raise BagError(f"{path}: topic {topic} has type {present[topic]}, expected {msgtype}")
 
 
-def read_run(path: str | Path, require_reference: bool = False) -> RunRecord:
-    """Read a closed-loop (or open-loop) run from a bag into analysis units.
+def _read_messages(path: Path, require_reference: bool) -> tuple[
+        list[tuple[int, tuple[float, ...]]], list[tuple[int, float]], int, list[float]]:
+    """The bag's samples ``(stamp ns, (θ, α, θ', α' rad and rad/s, u_prev V))``, references
+    ``(stamp ns, θ_ref rad)``, the count of references without a position, and the commands
+    (V), in bag order.
 
-    Samples are the ``/rfl/joint_states`` messages ordered by header stamp, with times relative
-    to the first one. The reference is the ``/rfl/reference`` sample applying at each sample
-    time (zero-order hold of the stamped samples). ``command_v`` is the k-th ``/rfl/voltage``
-    message where the bag holds one per sample, else the applied voltage.
+    Raises
+    ------
+    BagError
+        A needed topic is missing, a sample lacks its fields, or the data is damaged.
     """
-    path = Path(path)
     reader = open_reader(path)
     try:
         needed = {JOINT_STATES_TOPIC: RFL_TOPIC_TYPES[JOINT_STATES_TOPIC]}
@@ -173,21 +175,11 @@ def read_run(path: str | Path, require_reference: bool = False) -> RunRecord:
                 continue
             msg = parse_joint_state(raw) if cdr else reader.deserialize(raw, conn.msgtype)
             if conn.topic == JOINT_STATES_TOPIC:
-                stamp = stamp_ns(msg)
                 if len(msg.position) < 2 or len(msg.velocity) < 2 or len(msg.effort) < 1:
                     raise BagError(f"{path}: a {JOINT_STATES_TOPIC} message lacks base/tip fields")
-                states.append(
-                    (
-                        stamp,
-                        (
-                            msg.position[0],
-                            msg.position[1],
-                            msg.velocity[0],
-                            msg.velocity[1],
-                            msg.effort[0],
-                        ),
-                    )
-                )
+                states.append((stamp_ns(msg), (msg.position[0], msg.position[1],
+                                               msg.velocity[0], msg.velocity[1],
+                                               msg.effort[0])))
             elif conn.topic == REFERENCE_TOPIC:
                 if len(msg.position) < 1:
                     skipped_refs += 1
@@ -199,6 +191,19 @@ def read_run(path: str | Path, require_reference: bool = False) -> RunRecord:
         raise damaged_bag(path, exc) from exc
     finally:
         reader.close()
+    return states, refs, skipped_refs, volts
+
+
+def read_run(path: str | Path, require_reference: bool = False) -> RunRecord:
+    """Read a closed-loop (or open-loop) run from a bag into analysis units.
+
+    Samples are the ``/rfl/joint_states`` messages ordered by header stamp, with times relative
+    to the first one. The reference is the ``/rfl/reference`` sample applying at each sample
+    time (zero-order hold of the stamped samples). ``command_v`` is the k-th ``/rfl/voltage``
+    message where the bag holds one per sample, else the applied voltage.
+    """
+    path = Path(path)
+    states, refs, skipped_refs, volts = _read_messages(path, require_reference)
     if len(states) < 2:
         raise BagError(f"{path}: {len(states)} {JOINT_STATES_TOPIC} messages; need at least 2")
     states.sort(key=lambda s: s[0])
