@@ -143,6 +143,11 @@ def build_linear_loop(
 ) -> LinearLoop:
     """The augmented linear loop for the controller gain ``jacobian`` (see the module notes).
 
+    Kept as one function: it is one assembly, the augmented state-space matrices (plant, input and
+    measurement delays, the regressor's window and integrator, the controller's gain) in the order
+    the module notes derive them; split, the parts would pass the same state indices and block
+    offsets between them.
+
     Parameters
     ----------
     model

@@ -65,6 +65,9 @@ def refine_root(fun: Callable[[float], float], lo: float, hi: float) -> float:
 def loop_margins(loop: LinearLoop, points: int = GRID_POINTS) -> dict[str, Any]:
     """Gain, phase, delay and stability margins of ``L(z)`` over ``w`` in (0, pi] rad/sample.
 
+    Kept as one function: one algorithm, a sweep of ``L(e^{jw})`` and the margins read from its
+    crossings of the unit circle and the negative real axis.
+
     Frequencies are reported in rad/sample (``*_w``) and Hz (``*_hz``). ``None`` marks a
     margin that does not exist (no crossing).
     """

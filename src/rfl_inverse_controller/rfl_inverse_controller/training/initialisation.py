@@ -95,6 +95,9 @@ def init_weights(
 ) -> MlpWeights:
     """Initial weights as MATLAB ``feedforwardnet`` + ``initnw`` would draw them.
 
+    Kept as one function: most of its length is the statement of MATLAB's law; the code is the
+    Nguyen-Widrow draw, one layer after the other.
+
     Hidden ``logsig`` layers use Nguyen-Widrow (``calcnw``: magnitude ``0.7 s^(1/r)``, random
     unit-norm row directions, biases spread by ``linspace(-1, 1, s)``, mapped onto the active
     region [-4, 4] of ``logsig``); the first layer sees inputs in [-1, 1] (after ``mapminmax``),

@@ -689,6 +689,11 @@ def train_lm(
 ) -> TrainResult:
     """Train a ``logsig``-hidden, linear-output MLP with ``trainlm`` semantics (module docstring).
 
+    Kept as one function: it is one algorithm, MATLAB's ``trainlm`` loop (the damped Gauss-Newton
+    step, the mu schedule, the validation, gradient, goal and epoch stops) read top to bottom. Every
+    iteration shares the Jacobian, mu and the best weights so far; what stands alone (the Jacobian,
+    the split, the epoch log) is its own function in this module.
+
     Parameters
     ----------
     X : array_like, shape (N, n_in)

@@ -45,6 +45,9 @@ def minimum_settling_time(
 ) -> float:
     """Lower bound on the ±2 % settling time of a step for *any* controller with |u| <= limit.
 
+    Kept as one function: most of its length is the statement of the bound and of its parameters;
+    the code is one bisection over the settling time, each step one LP feasibility problem.
+
     The plant starts at rest at ``r_from_deg``; the voltage may leave its holding value
     ``preview_samples`` samples before the step (what a controller with that much preview can
     do) as long as theta stays within ``band_before_deg`` of ``r_from_deg`` until the step (the

@@ -353,6 +353,10 @@ def fit_bibo(r: ArrayLike, y: ArrayLike, dt: float, na: int = DEFAULT_NA, nb: in
              table_orders: Iterable[int] = DEFAULT_TABLE_ORDERS) -> BiboResult:
     """Identify ``G(z)`` from ``r`` to ``y`` and certify BIBO stability from its poles.
 
+    Kept as one function: most of its length is the statement of its parameters and result; the code
+    is the least-squares fit (with the order and delay search when they are not given) and the check
+    of its poles.
+
     Parameters
     ----------
     r : array_like, shape (N,)

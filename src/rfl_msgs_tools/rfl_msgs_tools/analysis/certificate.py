@@ -154,6 +154,11 @@ def find_operating_point(
 ) -> OperatingPoint:
     """The equilibrium of the closed loop at constant ``theta_ref_deg`` (see module notes).
 
+    Kept as one function: one algorithm, the plant's equilibrium per volt and the root of the
+    controller's map at it, in its two forms (with an integrator state: the integrator's value at
+    the voltage that holds the reference; without: the voltage itself, saturation included); both
+    share the equilibrium and the regressor's values.
+
     Parameters
     ----------
     policy

@@ -369,6 +369,9 @@ def compute_metrics(t_s: ArrayLike, theta_deg: ArrayLike, alpha_deg: ArrayLike,
                     acceptance: Mapping[str, float] | None = None) -> RunMetrics:
     """Compute the tracking metrics of one closed-loop run (docs/metrics.md).
 
+    Kept as one function: most of its length is the statement of its inputs and of what it measures;
+    the code is one pass over the plateaus of docs/metrics.md and the run-wide integrals.
+
     Parameters
     ----------
     t_s : array_like, shape (n,)

@@ -306,6 +306,11 @@ def deadzone_friction(
 ) -> DeadzoneFrictionEstimate:
     """The deadzone and the Coulomb friction of the record (module docstring).
 
+    Kept as one function: one algorithm, a grid search of the deadzone width over fits of the
+    identified model's forced response (with the Coulomb friction term when the rate reverses
+    often enough) and the likelihood-ratio interval from the same fits; the identifiability checks
+    read the same grid and fits.
+
     Parameters
     ----------
     model

@@ -140,6 +140,10 @@ def identify(
 ) -> IdentificationResult:
     """Identify continuous-time state-space models of several orders and select one.
 
+    Kept as one function: most of its length is the statement of its parameters; the code is the
+    loop over the orders (start, refinement, fit) and the choice of one, each step a function of the
+    package.
+
     Parameters
     ----------
     u : ndarray, shape (N,)
