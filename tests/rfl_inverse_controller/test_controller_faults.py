@@ -103,7 +103,8 @@ def test_bad_messages_are_ignored_and_counted(controller) -> None:
     controller._on_reference(reference(20, 0.0))  # a repeat: the first value stays
     # none was answered, none entered the window or the reference queue
     assert controller.sent == sent and controller.core.steps == steps
-    assert max(controller.reference) == 39 and controller.reference[20] == 20.0
+    window = controller.references.samples
+    assert max(window) == 39 and window[20] == 20.0
     assert controller.bad.counts == {"/rfl/joint_states": 3, "/rfl/reference": 3}
     assert controller.compute_stats()["bad_messages"] == controller.bad.counts
     assert controller.non_finite_inputs == 0

@@ -61,7 +61,6 @@ import math
 import time
 from collections import deque
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
@@ -70,6 +69,7 @@ from std_msgs.msg import Float64, String
 from rfl_inverse_controller.policy.controller_core import ControllerCore
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_inverse_controller.policy.numpy_eval import BACKENDS, make_policy
+from rfl_inverse_controller.policy.reference_window import ReferenceWindow
 from rfl_plant_sim.common.bad_messages import BadMessages
 from rfl_plant_sim.common.bounds import check_dt_s
 from rfl_plant_sim.common.cdr import joint_state_callback
@@ -122,8 +122,6 @@ from rfl_plant_sim.plant.supervisor import LOCKSTEP, MODES, REALTIME
 
 __all__ = ["PARAMETERS", "ControllerNode", "main"]
 
-#: Reference samples kept behind the current sample (older ones are dropped).
-REFERENCE_KEEP_BEHIND = 4
 #: Compute-time samples kept for statistics.
 COMPUTE_HISTORY = 100_000
 
@@ -235,8 +233,7 @@ class ControllerNode(ManagedNode):
         self._state_sub = None
         self._handshake = None
         self._was_active = False
-        self.reference: dict[int, float] = {}
-        self.newest_reference = -1
+        self.references = ReferenceWindow(self.lead)
         self.pending: deque[JointState] = deque()
         self.compute_times_s: deque[float] = deque(maxlen=COMPUTE_HISTORY)
         self.commands_sent = 0
@@ -326,8 +323,7 @@ class ControllerNode(ManagedNode):
         if index is None:
             self.bad.add(REFERENCE_TOPIC, self.reference_stamps.refusal)
             return
-        self.reference[index] = rad_to_deg(float(msg.position[0]))  # NaN: held, counted
-        self.newest_reference = max(self.newest_reference, index)
+        self.references.put(index, rad_to_deg(float(msg.position[0])))  # NaN: held, counted
         while self.active and self.pending and self._reference_ready(self.pending[0]):
             self._control(self.pending.popleft())
 
@@ -335,7 +331,7 @@ class ControllerNode(ManagedNode):
         return stamp_to_ns(msg.header.stamp) // self.dt_ns
 
     def _reference_ready(self, msg: JointState) -> bool:
-        return self.newest_reference >= self._sample_index(msg) + self.lead
+        return self.references.ready(self._sample_index(msg))
 
     def _on_state(self, msg: JointState) -> None:
         if not self.active:  # delivered after a deactivate or shutdown: not answered
@@ -353,35 +349,10 @@ class ControllerNode(ManagedNode):
             return
         self._control(msg)
 
-    def _preview(self, k: int) -> np.ndarray | list[float] | None:
-        """theta_ref(k .. k + lead) in deg, holding the newest earlier sample where missing."""
-        reference = self.reference
-        try:  # fast path: every sample is there
-            return [reference[i] for i in range(k, k + self.lead + 1)]
-        except KeyError:
-            pass
-        if not self.reference:
-            return None
-        values = np.empty(self.lead + 1)
-        last = None
-        for j in range(self.lead + 1):
-            value = self.reference.get(k + j)
-            if value is None:
-                if last is None:
-                    earlier = [i for i in self.reference if i <= k + j]
-                    if not earlier:
-                        return None
-                    value = self.reference[max(earlier)]
-                else:
-                    value = last
-            values[j] = value
-            last = value
-        return values
-
     def _control(self, msg: JointState) -> None:
         start = time.perf_counter()
         k = self._sample_index(msg)
-        ref = self._preview(k)
+        ref = self.references.preview(k)
         if ref is None:
             u = self.safe_voltage_v
         else:
@@ -395,7 +366,7 @@ class ControllerNode(ManagedNode):
         self.compute_times_s.append(end - start)
         self.compute_hist.add(end - start)
         self.policy_hist.add(self.core.last_compute_s)
-        self._drop_old_references(k)
+        self.references.drop_before(k)
         if end >= self._stats_due:
             self.publish_stats()
 
@@ -412,7 +383,6 @@ class ControllerNode(ManagedNode):
         self._stats_due = (
             time.perf_counter() + self.stats_period_s if self.stats_period_s > 0 else float("inf")
         )
-        self._oldest_reference = 0
         self.pub_stats = self.own(self.create_publisher(
             String, relative(CONTROLLER_STATS_TOPIC), stats_qos()))
         self.pub_diagnostics = self.own(self.create_publisher(
@@ -422,19 +392,6 @@ class ControllerNode(ManagedNode):
             self.own(self.create_timer(self.stats_period_s, self._on_diagnostics_timer,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME)))
         return loop_qos(str(p("reliability").value), self.lockstep)
-
-    def _drop_old_references(self, k: int) -> None:
-        """Forget reference samples older than ``k - REFERENCE_KEEP_BEHIND`` (amortised O(1))."""
-        keep_from = k - REFERENCE_KEEP_BEHIND
-        reference = self.reference
-        if keep_from - self._oldest_reference > 4 * len(reference) + 64:
-            for old in [i for i in reference if i < keep_from]:
-                del reference[old]
-            self._oldest_reference = keep_from
-            return
-        while self._oldest_reference < keep_from:
-            reference.pop(self._oldest_reference, None)
-            self._oldest_reference += 1
 
     def compute_stats(self) -> dict:
         """Compute times so far: per command (callback) and of the policy step alone, in us."""
