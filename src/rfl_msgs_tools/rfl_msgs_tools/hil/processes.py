@@ -224,8 +224,10 @@ class _MultiRun:
         plan, session, external = self.plan, self.session, self.plan.external
         at_start = lambda: self.check_children("at start")  # noqa: E731
         # A loaded host may take many seconds to start a Python process: the connection's
-        # timeout counts from the moment the node processes' nodes are in the graph.
-        children = [PLANT] if external is not None else [CONTROLLER, PLANT]
+        # timeout counts from the moment the node processes' nodes are in the graph. The live
+        # view is one of them: its server is up before the run starts, as in one process.
+        managed_nodes = [PLANT] if external is not None else [CONTROLLER, PLANT]
+        children = managed_nodes + ([LIVE_VIEW] if self.live_proc is not None else [])
         session.wait_until_connected(
             lambda: nodes_in_graph(self.monitor, plan.namespace, children), at_start,
             STARTUP_TIMEOUT_S,
@@ -234,7 +236,7 @@ class _MultiRun:
         lifecycle = None
         if plan.request.managed:  # configure both, activate the controller; the plant's
             # activation starts the run
-            lifecycle = LifecycleClients(self.monitor, children)
+            lifecycle = LifecycleClients(self.monitor, managed_nodes)
             steps = [(PLANT, CONFIGURE)] if external else [
                 (CONTROLLER, CONFIGURE), (PLANT, CONFIGURE), (CONTROLLER, ACTIVATE)]
             for name, step in steps:
