@@ -85,6 +85,18 @@ def test_profile_is_the_identification(commissioned: Path) -> None:
     tp = true.plant_spec(true.load_model()).model.poles()
     f_true = abs(tp[np.argmax(np.abs(tp.imag))]) / (2 * math.pi)
     assert q["flex_natural_frequency_hz"]["low"] <= f_true <= q["flex_natural_frequency_hz"]["high"]
+    # the profile holds the bag's sensors and actuator, as rfl identify finds them: rig B's
+    # encoder and strain-gauge steps, its noise, no delay, deadzone or friction
+    sensors, actuator = profile.sensors, profile.actuator
+    assert sensors.theta_quantization_deg == pytest.approx(true.sensors.theta_quantization_deg)
+    assert sensors.alpha_quantization_deg == pytest.approx(true.sensors.alpha_quantization_deg)
+    assert sensors.alpha_noise_std_deg == pytest.approx(true.sensors.alpha_noise_std_deg,
+                                                        rel=0.05)
+    assert sensors.theta_noise_std_deg < 0.1 * true.sensors.theta_quantization_deg
+    assert actuator.input_delay_samples == 0 and actuator.deadzone_v == 0.0
+    lines = json.loads((commissioned / "commission.json").read_text())[
+        "identification"]["effects"]["lines"]
+    assert any(line.startswith("theta sensor: quantisation step 0.0878906") for line in lines)
 
 
 def test_verdict_matches_a_recomputation(commissioned: Path) -> None:
