@@ -43,6 +43,7 @@ import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -325,7 +326,7 @@ def _rounds(run: _Training, recipe: SpecializedRecipe, log_file: Any, start: flo
                     f"{i} round(s)")
                 break
             i += 1
-            closure = (lambda o=opt: run.loss(o))  # noqa: E731 - the optimiser calls it
+            closure = partial(run.loss, opt)  # the optimiser calls it, maybe several times
             if stage["adam"] is None:
                 value = float(opt.step(closure).detach())
             else:  # the loss before the round's last step, as L-BFGS reports its first

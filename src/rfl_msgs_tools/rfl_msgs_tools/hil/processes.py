@@ -222,7 +222,9 @@ class _MultiRun:
         (and the outside controller); the lifecycle clients of a managed run.
         """
         plan, session, external = self.plan, self.session, self.plan.external
-        at_start = lambda: self.check_children("at start")  # noqa: E731
+        def at_start() -> None:
+            self.check_children("at start")
+
         # A loaded host may take many seconds to start a Python process: the connection's
         # timeout counts from the moment the node processes' nodes are in the graph. The live
         # view is one of them: its server is up before the run starts, as in one process.
