@@ -29,8 +29,8 @@ from numpy.typing import NDArray
 from rfl_inverse_controller.policy.errors import PolicyError
 from rfl_inverse_controller.policy.onnx_io import INPUT_NAME, OUTPUT_NAME
 from rfl_inverse_controller.policy.regressor import RegressorError, RegressorSpec
-from rfl_plant_sim.common.bounds import MAX_JSON_BYTES, MAX_ONNX_BYTES, check_file_size
-from rfl_plant_sim.common.files import write_atomic
+from rfl_plant_sim.common.bounds import MAX_ONNX_BYTES, check_file_size
+from rfl_plant_sim.common.files import read_json_file, write_atomic
 
 __all__ = [
     "SIDECAR_FORMAT",
@@ -86,17 +86,7 @@ class Sidecar:
     @classmethod
     def read(cls, path: Path) -> Sidecar:
         """Parse and validate a sidecar file; errors name the file and the field."""
-        if not path.is_file():
-            raise PolicyError(f"{path}: sidecar not found")
-        check_file_size(path, MAX_JSON_BYTES, "sidecar", PolicyError)
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise PolicyError(f"{path}: not valid JSON (line {exc.lineno})") from exc
-        except RecursionError as exc:
-            raise PolicyError(f"{path}: JSON nested too deeply") from exc
-        except UnicodeDecodeError as exc:
-            raise PolicyError(f"{path}: not a text file ({exc.reason})") from exc
+        data = read_json_file(path, "sidecar", PolicyError)
         if not isinstance(data, dict) or data.get("format") != SIDECAR_FORMAT:
             raise PolicyError(f"{path}: field 'format' must be {SIDECAR_FORMAT!r}")
         for key in ("name", "onnx", "regressor"):

@@ -22,7 +22,7 @@ from typing import Any
 
 import yaml
 
-from rfl_plant_sim.common.bounds import MAX_YAML_BYTES, check_file_size
+from rfl_plant_sim.common.bounds import MAX_JSON_BYTES, MAX_YAML_BYTES, check_file_size
 from rfl_plant_sim.common.errors import RflError
 from rfl_plant_sim.common.yaml_loader import YamlLimitError, load_bounded
 
@@ -137,16 +137,20 @@ def read_json_file(path: str | Path, what: str, error: type[Exception] = RflErro
     Raises
     ------
     error
-        ``<path>: <what> not found``, ``<path>: not valid JSON (line N)`` or
-        ``<path>: not a text file``.
+        ``<path>: <what> not found``, a file beyond
+        :data:`~rfl_plant_sim.common.bounds.MAX_JSON_BYTES`, ``<path>: not valid JSON (line
+        N)``, ``<path>: JSON nested too deeply`` or ``<path>: not a text file``.
     """
     path = Path(path)
     if not path.is_file():
         raise error(f"{path}: {what} not found")
+    check_file_size(path, MAX_JSON_BYTES, what, error)
     try:
         return json.loads(path.read_text(encoding=TEXT_ENCODING))
     except json.JSONDecodeError as exc:
         raise error(f"{path}: not valid JSON (line {exc.lineno})") from exc
+    except RecursionError as exc:
+        raise error(f"{path}: JSON nested too deeply") from exc
     except UnicodeDecodeError as exc:
         raise error(f"{path}: not a text file ({exc.reason})") from exc
 
