@@ -8,9 +8,19 @@ publishers on :attr:`node` after ``super().__init__``, then calls :meth:`start`.
 from __future__ import annotations
 
 import threading
+import time
+
+from node_processes import START_TIMEOUT_S
 
 #: How long :meth:`SpunNode.close` waits for the spin thread, s.
 JOIN_TIMEOUT_S = 5.0
+#: How long one service request waits for its answer before it is sent again, s.
+ANSWER_TIMEOUT_S = 5.0
+#: How often a service request is sent before the call fails.
+CALL_ATTEMPTS = 4
+#: Where a lifecycle transition leads (what :meth:`SpunNode.transition` checks after a resend).
+TRANSITION_GOALS = {"configure": "inactive", "activate": "active", "deactivate": "inactive",
+                    "cleanup": "unconfigured", "shutdown": "finalized"}
 
 
 class SpunNode:
@@ -30,6 +40,7 @@ class SpunNode:
         self.spin_timeout_s = spin_timeout_s
         self._running = False
         self._thread: threading.Thread | None = None
+        self._clients: dict[str, object] = {}
 
     def start(self) -> None:
         """Spin on a daemon thread from now on."""
@@ -46,6 +57,87 @@ class SpunNode:
     def _spin(self) -> None:
         while self._running:
             self.spin_step()
+
+    def answer(self, send):
+        """The answer to the request that ``send()`` makes (it returns the call's future).
+
+        A request whose answer has not come within :data:`ANSWER_TIMEOUT_S` is sent again, up
+        to :data:`CALL_ATTEMPTS` times: a DDS service drops its answer when it has not yet
+        matched the client's answer reader, and on a loaded host that discovery can lag the
+        client's own ``wait_for_service``. ``(answer, attempts)``; a caller whose request is not
+        idempotent checks what a resent one did.
+        """
+        for attempt in range(1, CALL_ATTEMPTS + 1):
+            future = send()
+            deadline = time.monotonic() + ANSWER_TIMEOUT_S
+            while not future.done() and time.monotonic() < deadline:
+                if self._running:
+                    time.sleep(0.01)  # the spin thread takes the answer
+                else:
+                    self.executor.spin_once(timeout_sec=0.05)
+            if future.done():
+                return future.result(), attempt
+            future.cancel()
+        raise AssertionError(f"no answer in {CALL_ATTEMPTS} attempts of {ANSWER_TIMEOUT_S:g} s")
+
+    def wait_for(self, ready, what: str, timeout_s: float) -> None:
+        """Until ``ready()`` holds (spinning meanwhile when no spin thread runs)."""
+        deadline = time.monotonic() + timeout_s
+        while not ready():
+            assert time.monotonic() < deadline, what
+            if self._running:
+                time.sleep(0.01)
+            else:
+                self.executor.spin_once(timeout_sec=0.05)
+
+    def _client(self, srv_type, service: str, timeout_s: float):
+        """The node's client of ``service`` (made once, kept: its discovery is done once),
+        once the service is there.
+        """
+        client = self._clients.get(service)
+        if client is None:
+            client = self._clients[service] = self.node.create_client(srv_type, service)
+        self.wait_for(client.service_is_ready, f"no {service}", timeout_s)
+        return client
+
+    def transition(self, node: str, label: str,
+                   timeout_s: float = START_TIMEOUT_S) -> bool:
+        """``ros2 lifecycle set NODE LABEL``: whether the node took it. A resent request that a
+        lost answer made necessary is judged by the state the node is in.
+        """
+        from lifecycle_msgs.srv import ChangeState
+
+        client = self._client(ChangeState, f"{node}/change_state", timeout_s)
+        request = ChangeState.Request()
+        request.transition.label = label
+        result, attempts = self.answer(lambda: client.call_async(request))
+        if result.success or attempts == 1:
+            return bool(result.success)
+        return self.state(node, timeout_s) == TRANSITION_GOALS[label]
+
+    def state(self, node: str, timeout_s: float = START_TIMEOUT_S) -> str:
+        """``ros2 lifecycle get NODE``."""
+        from lifecycle_msgs.srv import GetState
+
+        client = self._client(GetState, f"{node}/get_state", timeout_s)
+        result, _ = self.answer(lambda: client.call_async(GetState.Request()))
+        return str(result.current_state.label)
+
+    def set(self, node: str, name: str, value: object,
+            timeout_s: float = START_TIMEOUT_S):
+        """``ros2 param set NODE NAME VALUE``: the SetParametersResult (setting a value is
+        idempotent, so a resent request is the same change).
+        """
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+
+        client = self._clients.get(node)
+        if client is None:
+            client = self._clients[node] = AsyncParameterClient(self.node, node)
+        assert client.wait_for_services(timeout_sec=timeout_s), f"no {node} parameter services"
+        response, _ = self.answer(lambda: client.set_parameters([Parameter(name, value=value)]))
+        (result,) = response.results
+        return result
 
     def close(self) -> None:
         """Stop the thread, destroy the node and shut its context down."""

@@ -16,9 +16,8 @@ from spun_node import SpunNode
 from rfl_plant_sim.common.rclpy_compat import has
 
 pytestmark = pytest.mark.graph
-#: How long the test waits for one service answer (a loaded 2-core machine), s.
-CALL_TIMEOUT_S = 20.0
 VOLTS = 1.0
+PLANT = "/rfl_plant"
 
 
 class User(SpunNode):
@@ -29,8 +28,6 @@ class User(SpunNode):
 
     def __init__(self, commanding: bool = True) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
-        from lifecycle_msgs.srv import ChangeState, GetState
-        from rclpy.parameter_client import AsyncParameterClient
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64
 
@@ -47,10 +44,6 @@ class User(SpunNode):
                                       loop_qos("reliable", False))
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
                                       diagnostics_qos())
-        self.change = self.node.create_client(ChangeState, "/rfl_plant/change_state")
-        self.get = self.node.create_client(GetState, "/rfl_plant/get_state")
-        self.params = AsyncParameterClient(self.node, "/rfl_plant")
-        self._ChangeState, self._GetState = ChangeState, GetState
         self.start()
 
 
@@ -65,33 +58,6 @@ class User(SpunNode):
         for status in msg.status:
             if status.name == "rfl_plant: loop":
                 self.diagnostics.append({kv.key: kv.value for kv in status.values})
-
-    def _result(self, future):
-        deadline = time.monotonic() + CALL_TIMEOUT_S
-        while not future.done():
-            assert time.monotonic() < deadline, "no answer from rfl_plant"
-            time.sleep(0.01)
-        return future.result()
-
-    def transition(self, label: str) -> bool:
-        """``ros2 lifecycle set /rfl_plant LABEL``: whether the plant took it."""
-        assert self.change.wait_for_service(timeout_sec=START_TIMEOUT_S)
-        request = self._ChangeState.Request()
-        request.transition.label = label
-        return bool(self._result(self.change.call_async(request)).success)
-
-    def state(self) -> str:
-        """``ros2 lifecycle get /rfl_plant``."""
-        assert self.get.wait_for_service(timeout_sec=START_TIMEOUT_S)
-        return str(self._result(self.get.call_async(self._GetState.Request())).current_state.label)
-
-    def set(self, name: str, value: object):
-        """``ros2 param set /rfl_plant NAME VALUE``: the SetParametersResult."""
-        from rclpy.parameter import Parameter
-
-        assert self.params.wait_for_services(timeout_sec=START_TIMEOUT_S)
-        (result,) = self._result(self.params.set_parameters([Parameter(name, value=value)])).results
-        return result
 
     def wait_samples(self, n: int) -> None:
         deadline = time.monotonic() + START_TIMEOUT_S
@@ -109,24 +75,24 @@ def test_plant_process_through_its_lifecycle() -> None:
     plant = plant_process("managed:=true")
     user = User()
     try:
-        assert user.state() == "unconfigured"
-        assert user.transition("configure") and user.state() == "inactive"
+        assert user.state(PLANT) == "unconfigured"
+        assert user.transition(PLANT, "configure") and user.state(PLANT) == "inactive"
         time.sleep(0.3)
         assert user.efforts == []  # configured, not active: no sample
-        assert user.transition("activate") and user.state() == "active"
+        assert user.transition(PLANT, "activate") and user.state(PLANT) == "active"
         user.wait_samples(200)
         assert VOLTS in user.efforts[-50:]
-        assert user.transition("deactivate") and user.state() == "inactive"
+        assert user.transition(PLANT, "deactivate") and user.state(PLANT) == "inactive"
         time.sleep(0.3)
         n = len(user.efforts)
         assert user.efforts[-1] == 0.0  # the last sample stepped with the safe voltage
         time.sleep(0.3)
         assert len(user.efforts) == n  # and no sample after it
-        assert not user.transition("activate")  # the run ended: refused, with its reason
+        assert not user.transition(PLANT, "activate")  # the run ended: refused, with its reason
         plant.wait_for("cannot activate: the run ended")
-        assert user.state() == "inactive"
-        assert user.transition("cleanup") and user.state() == "unconfigured"
-        assert user.transition("shutdown")
+        assert user.state(PLANT) == "inactive"
+        assert user.transition(PLANT, "cleanup") and user.state(PLANT) == "unconfigured"
+        assert user.transition(PLANT, "shutdown")
         assert plant.p.wait(STOP_TIMEOUT_S) == 0  # shutdown ends the process
     finally:
         user.close()
@@ -140,14 +106,14 @@ def test_plant_parameters_at_run_time() -> None:
         user.wait_samples(100)
         # the run is active: the watchdog may be retuned (as the README does) but stays on and
         # at most 1 s
-        refused = user.set("watchdog_s", 5.0)
+        refused = user.set(PLANT, "watchdog_s", 5.0)
         assert not refused.successful and "stays on, at most 1 s" in refused.reason
-        refused = user.set("watchdog_s", -1.0)
+        refused = user.set(PLANT, "watchdog_s", -1.0)
         assert not refused.successful and "asked off" in refused.reason
-        assert user.set("watchdog_s", 0.2).successful
-        refused = user.set("mode", "lockstep")
+        assert user.set(PLANT, "watchdog_s", 0.2).successful
+        refused = user.set(PLANT, "mode", "lockstep")
         assert not refused.successful and "read-only" in refused.reason
-        refused = user.set("safe_voltage_v", 2.0)
+        refused = user.set(PLANT, "safe_voltage_v", 2.0)
         assert not refused.successful and "may only move toward 0 V" in refused.reason
         deadline = time.monotonic() + START_TIMEOUT_S
         while not any(d.get("watchdog_s") == "0.2" for d in user.diagnostics):
@@ -176,9 +142,9 @@ def test_a_plant_configured_again_is_followed_by_the_running_controller() -> Non
     try:
         for run in (1, 2):
             if run == 2:
-                assert user.transition("deactivate") and user.transition("cleanup")
+                assert user.transition(PLANT, "deactivate") and user.transition(PLANT, "cleanup")
             start = len(user.efforts)
-            assert user.transition("configure") and user.transition("activate")
+            assert user.transition(PLANT, "configure") and user.transition(PLANT, "activate")
             plant.wait_for("finished after", START_TIMEOUT_S, nth=run)
             efforts = user.efforts[start:]
             # the step (20 deg from t = 1 s) commanded by the LQR, not a plant at rest
@@ -202,10 +168,11 @@ def test_a_plant_deactivated_before_its_run_started_activates_again() -> None:
     plant = plant_process("managed:=true", "min_subscribers:=2")  # waits for a 2nd subscriber
     user = User()
     try:
-        assert user.transition("configure") and user.transition("activate")
+        assert user.transition(PLANT, "configure") and user.transition(PLANT, "activate")
         plant.wait_for("activated")  # active, waiting for its second subscriber: no run yet
-        assert user.transition("deactivate") and user.state() == "inactive"
-        assert user.transition("activate") and user.state() == "active"  # no run had started
+        assert user.transition(PLANT, "deactivate") and user.state(PLANT) == "inactive"
+        # no run had started: it may be activated again
+        assert user.transition(PLANT, "activate") and user.state(PLANT) == "active"
         assert user.efforts == []
         user.node.create_subscription(JointState, "/rfl/joint_states", lambda _msg: None,
                                       QoSProfile(depth=10,

@@ -23,8 +23,6 @@ from rfl_plant_sim.common.exit_codes import EXIT_STOPPED_FROM_OUTSIDE
 
 pytestmark = pytest.mark.graph
 
-#: How long the test waits for one service answer (a loaded 2-core machine), s.
-CALL_TIMEOUT_S = 20.0
 #: How long a stopped run may take to end, with its bag closed and its summary written, s.
 END_TIMEOUT_S = 30.0
 
@@ -79,36 +77,6 @@ class Outsider(SpunNode):
                 self.executor.spin_once(timeout_sec=0.05)
         finally:
             self.node.destroy_subscription(sub)
-
-    def _result(self, future):
-        deadline = time.monotonic() + CALL_TIMEOUT_S
-        while not future.done():
-            assert time.monotonic() < deadline, "no answer"
-            self.executor.spin_once(timeout_sec=0.05)
-        return future.result()
-
-    def transition(self, node: str, label: str) -> bool:
-        """``ros2 lifecycle set NODE LABEL``: whether the node took it."""
-        from lifecycle_msgs.srv import ChangeState
-
-        client = self.node.create_client(ChangeState, f"{node}/change_state")
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while not client.service_is_ready():
-            assert time.monotonic() < deadline, f"no {node}/change_state"
-            self.executor.spin_once(timeout_sec=0.05)
-        request = ChangeState.Request()
-        request.transition.label = label
-        return bool(self._result(client.call_async(request)).success)
-
-    def set(self, node: str, name: str, value: object):
-        """``ros2 param set NODE NAME VALUE``: the SetParametersResult."""
-        from rclpy.parameter import Parameter
-        from rclpy.parameter_client import AsyncParameterClient
-
-        client = AsyncParameterClient(self.node, node)
-        assert client.wait_for_services(timeout_sec=START_TIMEOUT_S)
-        (result,) = self._result(client.set_parameters([Parameter(name, value=value)])).results
-        return result
 
 
 @pytest.fixture

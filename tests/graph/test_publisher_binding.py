@@ -166,8 +166,10 @@ def test_a_second_controller_is_refused_in_real_time(tmp_path, localhost):
     intruder = Intruder("/rfl/voltage")
     try:
         # the plant refuses the intruder while the run goes on (however late, on a loaded
-        # host, the intruder starts); then the run is stopped
-        hil.wait_for("[rfl_plant]: /rfl/voltage: refusing the messages of a second publisher")
+        # host, the intruder starts), and so does the recorder, whichever discovers it first;
+        # then the run is stopped
+        for node in ("rfl_plant", "rfl_recorder"):
+            hil.wait_for(f"[{node}]: /rfl/voltage: refusing the messages of a second publisher")
         hil.p.send_signal(signal.SIGINT)
         hil.p.wait(timeout=60)
     finally:

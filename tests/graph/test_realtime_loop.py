@@ -28,7 +28,9 @@ def check_realtime_bag(bag, n: int = N) -> None:
     info = bag_info(bag)
     assert info.topics["/rfl/joint_states"]["count"] == n
     volts = info.topics["/rfl/voltage"]["count"]
-    assert 0.9 * n <= volts <= n  # one command per sample (the last ones may be in flight)
+    # at most one command per sample; how many a loaded host lets through in time (and, best
+    # effort, at all) is a rate, so only the bound is asserted
+    assert 0 < volts <= n
     run = read_run(bag)
     assert run.n_samples == n
     assert np.allclose(np.diff(run.t_s), 0.002, rtol=0, atol=1e-12)  # stamps: sample times
@@ -53,6 +55,7 @@ def check_stats(stats: dict, n: int = N) -> None:
     assert 0 <= plant["late_commands"] <= n
     ctrl = stats["controller"]
     assert ctrl["compute_us"]["n"] > 0 and ctrl["commands_sent"] > 0
+    assert plant["commands"] <= ctrl["commands_sent"] <= n  # nothing received that was not sent
 
 
 def check_diagnostics(bag) -> None:

@@ -90,12 +90,17 @@ from rfl_plant_sim.common.publisher_binding import (
     owner_lookup,
     refused_summary,
 )
-from rfl_plant_sim.common.qos import RELIABILITIES, command_qos, loop_qos
+from rfl_plant_sim.common.qos import (
+    RECORD_QOS_DEPTH,
+    RELIABILITIES,
+    command_qos,
+    loop_qos,
+    record_qos,
+)
 from rfl_plant_sim.common.sim_time import fix_use_sim_time
 from rfl_plant_sim.common.wire import (
     CLOCK_TOPIC,
     JOINT_STATES_TOPIC,
-    QOS_DEPTH,
     REFERENCE_TOPIC,
     VOLTAGE_TOPIC,
     relative,
@@ -254,8 +259,8 @@ class RecorderNode(Node):
         # best_effort subscriptions match best-effort and reliable publishers alike; the
         # commands' volatile one matches any controller's publisher (rclpy's default too).
         reliability, lockstep = str(p("reliability").value), bool(p("lockstep").value)
-        self._qos = loop_qos(reliability, lockstep)
-        self._command_qos = command_qos(reliability, lockstep)
+        self._qos = record_qos(loop_qos(reliability, lockstep))
+        self._command_qos = record_qos(command_qos(reliability, lockstep))
         # wait_for_commands: joint_states last, once /rfl/voltage has a publisher (below).
         self._deferred = [JOINT_STATES_TOPIC] if (
             bool(p("wait_for_commands").value)
@@ -328,7 +333,7 @@ class RecorderNode(Node):
             adapted = adapt_request_to_offers(
                 [profile_from_endpoint(info.qos_profile) for info in offers])
             qos = QoSProfile(
-                depth=QOS_DEPTH,
+                depth=RECORD_QOS_DEPTH,
                 reliability=ReliabilityPolicy[adapted["reliability"].upper()],
                 durability=DurabilityPolicy[adapted["durability"].upper()],
             )
@@ -432,6 +437,10 @@ class RecorderNode(Node):
         """Messages written so far, per topic."""
         return self.writer.counts
 
+    def messages_taken(self) -> int:
+        """Messages written so far, all topics together (it only grows)."""
+        return sum(self.writer.counts.values())
+
     def _on_message(self, topic: str, data: bytes) -> None:
         writer = self.writer
         if writer.is_open:
@@ -472,11 +481,11 @@ class RecorderNode(Node):
         :data:`DRAIN_LIMIT_S`.
         """
         start = last_change = time.monotonic()
-        total = sum(self.writer.counts.values())
+        total = self.messages_taken()
         while self.writer.is_open:
             spin(DRAIN_QUIET_S / 4)
             now = time.monotonic()
-            count = sum(self.writer.counts.values())
+            count = self.messages_taken()
             if count != total:
                 total, last_change = count, now
             elif now - last_change >= DRAIN_QUIET_S or now - start >= DRAIN_LIMIT_S:

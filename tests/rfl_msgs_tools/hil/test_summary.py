@@ -94,7 +94,7 @@ def test_a_run_changed_from_outside_says_so(tmp_path) -> None:
     assert summarize_run(plan_one, 0.1, 0, False, {}, {}, changes=[stop]).samples == 1
 
 
-def test_a_run_that_ends_early_for_no_cause_is_a_fault(tmp_path) -> None:
+def test_a_run_that_ends_early_or_loses_samples_is_a_fault(tmp_path) -> None:
     from rfl_msgs_tools.hil.errors import HilFault
     from rfl_msgs_tools.hil.runner import check_complete
 
@@ -111,3 +111,11 @@ def test_a_run_that_ends_early_for_no_cause_is_a_fault(tmp_path) -> None:
     check_complete(plan, summarize_run(plan, 0.5, 0, False, {"fault": "alpha limit"},
                                        {"plant": {"samples": N}}))
     check_complete(plan, summarize_run(plan, 0.5, 0, False, {}, {"plant": {"samples": 2 * N}}))
+    # a bag short of what the plant published is a fault whatever ended the run
+    for interrupted in (False, True):
+        lossy = summarize_run(plan, 0.5, 0, interrupted, {},
+                              {"plant": {"samples": N + 1, "final": True}})
+        with pytest.raises(HilFault, match=f"holds {N} of the {N + 1} samples the plant"):
+            check_complete(plan, lossy)
+    check_complete(plan, summarize_run(plan, 0.5, 0, True, {},
+                                       {"plant": {"samples": N, "final": True}}))

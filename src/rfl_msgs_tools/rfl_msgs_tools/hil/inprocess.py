@@ -280,10 +280,10 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
             raise HilFault(plant.fault)  # the bag is closed on the way out, readable up to it
         # lock-step: every command the plant took or refused is in the bag before it closes
         want_volts = plant.commands_received + plant.excess_commands if lockstep else 0
-        session.spin_while(
+        session.spin_while_progressing(
             lambda: recorder.counts.get(JOINT_STATES_TOPIC, 0) < _published(plant)
             or recorder.counts.get(VOLTAGE_TOPIC, 0) < want_volts,
-            DRAIN_TIMEOUT_S,
+            recorder.messages_taken, DRAIN_TIMEOUT_S,
         )
         late = plant.late_commands
         interrupted = session.stopped

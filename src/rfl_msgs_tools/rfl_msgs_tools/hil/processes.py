@@ -320,10 +320,10 @@ class _MultiRun:
         cut_short = recorder.stop_from_outside is not None  # its last samples got no command
         samples = int(final.get("samples", 0))
         lockstep = self.plan.lockstep
-        session.spin_while(
+        session.spin_while_progressing(
             lambda: recorder.counts.get(JOINT_STATES_TOPIC, 0) < samples
             or (lockstep and not cut_short and recorder.counts.get(VOLTAGE_TOPIC, 0) < samples),
-            DRAIN_TIMEOUT_S,
+            recorder.messages_taken, DRAIN_TIMEOUT_S,
         )
         if self.plan.external is None:  # an outside controller publishes no statistics
             session.spin_while(

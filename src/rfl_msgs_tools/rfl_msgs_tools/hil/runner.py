@@ -41,13 +41,20 @@ LAYOUT_RUNNERS: dict[str, Callable[[HilPlan, Callable[[str], None] | None], HilS
 
 
 def check_complete(plan: HilPlan, summary: HilSummary) -> None:
-    """Raise :class:`HilFault` for a run that ended before its last sample with no cause: no
-    signal, no stop from outside and no plant fault. Such a run is not the run asked for, and
-    must not look like it (the bag is closed and kept).
+    """Raise :class:`HilFault` for a run whose bag lacks samples the plant published (its final
+    statistics say how many), or that ended before its last sample with no cause: no signal,
+    no stop from outside and no plant fault. Such a run is not the run asked for, and must not
+    look like it (the bag is closed and kept).
     """
+    plant = (summary.stats or {}).get("plant") or {}
+    stepped = plant.get("samples")
+    if plant.get("final") and stepped is not None and summary.samples < int(stepped):
+        raise HilFault(
+            f"the bag {plan.out} holds {summary.samples} of the {int(stepped)} samples the plant "
+            "published: the recorder fell behind by more than its queue or stopped taking "
+            "messages (an overloaded host); the bag is closed and kept")
     if summary.interrupted or summary.stopped_by is not None or summary.fault is not None:
         return
-    stepped = ((summary.stats or {}).get("plant") or {}).get("samples")
     if stepped is not None and int(stepped) < plan.n_samples:
         raise HilFault(f"the run ended after {int(stepped)} of {plan.n_samples} samples with no "
                        f"signal, stop or fault; its bag {plan.out} holds the samples up to it")

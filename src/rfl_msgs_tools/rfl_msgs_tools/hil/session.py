@@ -37,7 +37,8 @@ DISCOVERY_TIMEOUT_S = 20.0
 #: whose watchdog is disabled (``watchdog_s < 0``): the plant's lock-step watchdog (1 s by
 #: default) ends a stalled run first, with its own message.
 STALL_TIMEOUT_S = 10.0
-#: After the plant finished, wait at most this long for the recorder to drain, s.
+#: After the plant finished, the recorder drains for as long as it keeps taking messages; it
+#: is given up on once it took none for this long, s.
 DRAIN_TIMEOUT_S = 5.0
 
 
@@ -158,6 +159,22 @@ class GraphSession:
         """Spin while ``condition()`` holds, for at most ``timeout_s`` s."""
         until = time.monotonic() + timeout_s
         while time.monotonic() < until and condition():
+            self.spin_once()
+
+    def spin_while_progressing(
+        self, condition: Callable[[], bool], progress: Callable[[], int], stall_s: float
+    ) -> None:
+        """Spin while ``condition()`` holds and ``progress()`` (a count that only grows) grew
+        within the last ``stall_s`` s: a recorder behind on a loaded host drains to its end,
+        one that stopped taking messages is given up on.
+        """
+        last, until = progress(), time.monotonic() + stall_s
+        while condition():
+            now, count = time.monotonic(), progress()
+            if count != last:
+                last, until = count, now + stall_s
+            elif now >= until:
+                return
             self.spin_once()
 
     def wait_until_connected(

@@ -26,12 +26,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rfl_plant_sim.common.wire import QOS_DEPTH
 
 __all__ = [
+    "RECORD_QOS_DEPTH",
     "RELIABILITIES",
     "START_QOS_DEPTH",
     "STATS_QOS_DEPTH",
     "command_qos",
     "diagnostics_qos",
     "loop_qos",
+    "record_qos",
     "rfl_qos",
     "start_qos",
     "stats_qos",
@@ -45,6 +47,11 @@ STATS_QOS_DEPTH = 5
 START_QOS_DEPTH = 10
 #: History depth of ``/diagnostics`` (rclpy's default depth).
 DIAGNOSTICS_QOS_DEPTH = 10
+#: History depth of the recorder's loop subscriptions: 60 s of samples at 500 Hz. The DDS
+#: reader's history, filled by the middleware's own threads, is what holds the messages of a
+#: recorder whose process a loaded host starves; it grows as it fills (a few hundred bytes a
+#: message), so the depth costs nothing until it is used.
+RECORD_QOS_DEPTH = 30_000
 
 
 def _reliable(depth: int, durability: DurabilityPolicy) -> QoSProfile:
@@ -103,6 +110,24 @@ def loop_qos(reliability: str, lockstep: bool) -> QoSProfile:
     if not lockstep and reliability == "best_effort":
         qos.reliability = ReliabilityPolicy.BEST_EFFORT
     return qos
+
+
+def record_qos(qos: QoSProfile) -> QoSProfile:
+    """``qos`` for a recording subscription: the same profile, :data:`RECORD_QOS_DEPTH` deep
+    (the depth of a subscription is its own: matching is unchanged).
+
+    Parameters
+    ----------
+    qos
+        A loop topic's profile (:func:`loop_qos`, :func:`command_qos`); left unchanged.
+
+    Returns
+    -------
+    QoSProfile
+        A new profile.
+    """
+    return QoSProfile(history=qos.history, depth=RECORD_QOS_DEPTH, reliability=qos.reliability,
+                      durability=qos.durability)
 
 
 def command_qos(reliability: str, lockstep: bool) -> QoSProfile:
