@@ -26,7 +26,6 @@ from typing import Any
 import numpy as np
 import yaml
 from numpy.typing import NDArray
-from scipy.linalg import expm
 
 from rfl_plant_sim.common.bounds import MAX_MODEL_ORDER, check_dt_s
 from rfl_plant_sim.common.errors import RflError
@@ -188,6 +187,8 @@ def discretize(
         block = np.zeros((n + m, n + m))
         block[:n, :n] = A
         block[:n, n:] = B
+        from scipy.linalg import expm  # here: scipy.linalg costs every plant process 0.3 s
+
         phi = expm(block * dt)
         return phi[:n, :n], phi[:n, n:]
     raise ModelFileError(f"unknown discretization {method!r}; use one of {DISCRETIZATIONS}")

@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import expm
 
 from rfl_plant_sim.plant.model import DISCRETIZATIONS, PlantModel
 from rfl_plant_sim.plant.profile_fields import ProfileError
@@ -112,6 +111,8 @@ def modal_model(
         block = np.zeros((2 * n, 2 * n))
         block[:n, :n] = A
         block[:n, n:] = np.eye(n)
+        from scipy.linalg import expm  # here: scipy.linalg costs every plant process 0.3 s
+
         psi = expm(block * dt)[:n, n:]  # int_0^dt expm(A t) dt
         B = np.linalg.solve(psi, bd)
     else:
