@@ -27,10 +27,14 @@ $(STAMP): requirements-common.txt requirements-ros-$(ROS_DISTRO).txt $(addsuffix
 	$(BIN)/python -m pip install --quiet --no-deps $(addprefix -e ,$(PACKAGES))
 	touch $(STAMP)
 
+# Both byte-compile the sources first, once for every process they start (the environment may
+# set PYTHONDONTWRITEBYTECODE, and then each process would compile the packages again).
 demo: $(STAMP)
+	$(BIN)/python -m compileall -q -j 0 src
 	$(BIN)/rfl demo --out results/demo
 
 test: $(STAMP)
+	$(BIN)/python -m compileall -q -j 0 src
 	$(BIN)/ruff check src tests bench
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 

@@ -85,7 +85,7 @@ def test_realtime_watchdog_applies_safe_voltage_and_resumes(context, clock) -> N
         plant.on_deadline()
         assert plant.published[-1][2] == 2.0 and not plant.supervisor.watchdog_active
         assert plant.supervisor.watchdog_trips == 1 and not plant.finished
-        assert plant.fault is None
+        assert plant.run.fault is None
         assert plant.fault_counts()["watchdog_trips"] == 1
     finally:
         plant.destroy_node()
@@ -134,10 +134,10 @@ def test_lockstep_watchdog_ends_the_run(context, clock) -> None:
         assert not plant.finished
         clock.t += 0.2
         plant._check_lockstep_watchdog()
-        assert plant.finished and plant.fault_kind == "watchdog"
-        assert "no command for sample 1 within 1 s" in plant.fault
+        assert plant.finished and plant.run.fault_kind == "watchdog"
+        assert "no command for sample 1 within 1 s" in plant.run.fault
         command(plant, 0.5)  # too late: ignored
-        assert plant.sim.k == 1 and plant.ignored_commands == 1
+        assert plant.sim.k == 1 and plant.run.ignored_commands == 1
     finally:
         plant.destroy_node()
 
@@ -163,8 +163,8 @@ def test_alpha_limit_applies_safe_voltage_and_stops(context, clock, mode: str) -
                 plant.on_deadline()
             if plant.finished:
                 break
-        assert plant.finished and plant.fault_kind == "alpha_limit"
-        assert "alpha limit" in plant.fault and "0.002 rad" in plant.fault
+        assert plant.finished and plant.run.fault_kind == "alpha_limit"
+        assert "alpha limit" in plant.run.fault and "0.002 rad" in plant.run.fault
         (k_trip, alpha_trip, _), (k_last, _, effort_last) = plant.published[-2:]
         assert abs(alpha_trip) > 0.002 and k_last == k_trip + 1
         assert effort_last == 0.25  # the step after the trip applied the safe voltage
@@ -251,9 +251,9 @@ def test_realtime_takes_one_command_per_sample_and_counts_the_rest(context, cloc
                 command(plant, value)
             clock.t += 0.002
             plant.on_deadline()
-        assert plant.excess_commands == 40  # two of every three
+        assert plant.run.excess_commands == 40  # two of every three
         assert plant.published[-1][2] == pytest.approx(0.3 + 19 * 0.01)  # the newest applied
         assert plant.fault_counts()["excess_commands"] == 40
-        assert plant.late_commands == 0
+        assert plant.run.late_commands == 0
     finally:
         plant.destroy_node()

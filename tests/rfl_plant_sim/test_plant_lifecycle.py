@@ -45,7 +45,7 @@ def test_transitions_of_a_managed_plant(context) -> None:
         assert plant.trigger_configure() == SUCCESS and state(plant) == "inactive"
         efforts = capture(plant)
         plant._on_voltage(Float64(data=1.0))  # inactive: ignored
-        assert efforts == [] and plant.ignored_commands == 1
+        assert efforts == [] and plant.run.ignored_commands == 1
         # inactive, no run: any safe voltage within the amplifier limit
         assert plant.set_parameters([Parameter("safe_voltage_v", value=-1.0)])[0].successful
         assert plant.trigger_activate() == SUCCESS and state(plant) == "active"
@@ -68,12 +68,12 @@ def test_transitions_of_a_managed_plant(context) -> None:
         assert plant.changes == ["parameter safe_voltage_v = -0.5", "parameter watchdog_s = 0.5"]
         # deactivate: one more step with the safe voltage, then none
         assert plant.trigger_deactivate() == SUCCESS and state(plant) == "inactive"
-        assert efforts[-1] == -0.5 and plant.finished and plant.fault is None
+        assert efforts[-1] == -0.5 and plant.finished and plant.run.fault is None
         assert plant.stopped_by == "deactivate" and plant.changes[-1] == "deactivate"
         assert plant.final_stats["stopped_by"] == "deactivate"
         assert plant.finished_future.done() and plant.sim.k == 4
         plant._on_voltage(Float64(data=1.0))
-        assert len(efforts) == 5 and plant.ignored_commands == 2
+        assert len(efforts) == 5 and plant.run.ignored_commands == 2
         # the run does not resume; cleanup and configure make a new one
         assert plant.trigger_activate() != SUCCESS and state(plant) == "inactive"
         assert plant.trigger_cleanup() == SUCCESS and state(plant) == "unconfigured"

@@ -2,9 +2,11 @@
 
 Publishes ``/rfl/joint_states`` (and ``/clock`` in lock-step), subscribes ``/rfl/voltage``
 (relative names: the node's namespace applies, rfl_plant_sim.common.wire).
-The stepping rule is :class:`~rfl_plant_sim.plant.simulator.PlantSimulator`'s and every fault
+The stepping rule is :class:`~rfl_plant_sim.plant.simulator.PlantSimulator`'s, every fault
 decision (watchdog, non-finite commands, the alpha limit) and the real-time deadlines are
-:mod:`rfl_plant_sim.plant.supervisor`'s; this node converts messages and calls them.
+:mod:`rfl_plant_sim.plant.supervisor`'s, and the run's state and counts, with what a command or
+a tick does to it, are :class:`~rfl_plant_sim.plant.run.PlantRun`'s; this node converts
+messages and calls them.
 
 Modes
 -----
@@ -126,6 +128,7 @@ from rfl_plant_sim.common.wire import (
 from rfl_plant_sim.plant.limits import ALPHA_LIMIT_RAD
 from rfl_plant_sim.plant.model import DISCRETIZATIONS
 from rfl_plant_sim.plant.profile import load_profile, run_seed
+from rfl_plant_sim.plant.run import PlantRun
 from rfl_plant_sim.plant.simulator import PlantSample, PlantSimulator
 from rfl_plant_sim.plant.supervisor import (
     CATCH_UP_PERIOD_FRACTION,
@@ -282,11 +285,8 @@ class PlantNode(ManagedNode):
 
     @destroyed_on_error
     def __init__(self, **kwargs: object) -> None:
-        # Before configure (a managed plant waits unconfigured): not running, nothing to tick.
-        self.started = False
-        self.finished = False
-        self.fault: str | None = None
-        self.fault_kind: str | None = None
+        # Before configure (a managed plant waits unconfigured): no run, nothing to tick.
+        self.run: PlantRun | None = None
         self.supervisor: PlantSupervisor | None = None
         #: The final loop statistics of the last run (kept after cleanup and shutdown).
         self.final_stats: dict | None = None
@@ -351,25 +351,39 @@ class PlantNode(ManagedNode):
         self.stats_period_s = float(p("stats_period_s"))
 
     def _new_run_state(self) -> None:
-        """The counters and the state of a run that has not started."""
+        """The run that has not started, and the node's side of it."""
+        self.run = PlantRun(self.sim, self.supervisor, self.n_samples)
         # Stamp of sample 0, ns: 0 in lock-step (simulated time); in real time the ROS time at
         # start, down to a whole period (sample k is stamped stamp_origin_ns + k * dt_ns).
         self.stamp_origin_ns = 0
-        self.started = False
-        self.finished = False
-        self.latest_command_v = 0.0
-        self.command_fresh = False
-        self.commands_received = 0
-        self.late_commands = 0
-        self.ignored_commands = 0
-        self.excess_commands = 0
         self.sample_sent_ns = 0  # system clock, ns, when the current sample went out
         self._said_commanders = False
         self.command_source = PublisherBinding(
             VOLTAGE_TOPIC, self._on_foreign_command, owner_lookup(self, relative(VOLTAGE_TOPIC)))
-        self.fault = None
-        self.fault_kind = None
         self.bad = BadMessages(self.get_logger().warning)
+
+    # -- the run's state (rfl_plant_sim.plant.run; nothing before configure) ----------------
+    @property
+    def started(self) -> bool:
+        """The run published its sample 0."""
+        return self.run is not None and self.run.started
+
+    @property
+    def finished(self) -> bool:
+        """The run ended (its last sample, a fault, a deactivate or a halt)."""
+        return self.run is not None and self.run.finished
+
+    @property
+    def fault(self) -> str | None:
+        """What ended the run early, one line (the node's main exits 1 on it); else None."""
+        return None if self.run is None else self.run.fault
+
+    @property
+    def command_fresh(self) -> bool:
+        """Real time: the current sample's command came (what the deadline loop waits for,
+        rfl_plant_sim.common.realtime).
+        """
+        return self.run is not None and self.run.command_fresh
 
     def _build_topics(self) -> None:
         """The publishers, subscriptions and timers of the run (relative names: the namespace
@@ -449,8 +463,8 @@ class PlantNode(ManagedNode):
     def cleanup(self) -> None:
         """Forget the run (final statistics first if it still ran)."""
         self.halt()
-        self.started = False
-        self.finished = False
+        if self.run is not None:
+            self.run.forget()
         self._timer = self._watchdog_timer = self._start_timer = None
 
     def apply_live_parameters(self, values: dict[str, object]) -> None:
@@ -559,7 +573,7 @@ class PlantNode(ManagedNode):
         """Publish sample 0 and, in real time, start the wall-clock timer."""
         if self.started:
             return
-        self.started = True
+        sample = self.run.start()
         if self._start_timer is not None:
             self._start_timer.cancel()
         # One controller: bound now to the sole publisher (else to the first command's).
@@ -567,12 +581,12 @@ class PlantNode(ManagedNode):
         self.schedule.start(time.perf_counter())
         if self.mode == REALTIME:
             self.stamp_origin_ns = self.get_clock().now().nanoseconds // self.dt_ns * self.dt_ns
-        self._publish(self.sim.measure())
+        self._publish(sample)
         if self.mode == REALTIME and self.tick_source == "timer":
             self._timer = self.own(self.create_timer(self.dt_ns / NS_PER_S, self._on_tick))
 
     def _finish(self) -> None:
-        self.finished = True
+        self.run.end()
         self.done = self.shutdown_when_done
         if self._timer is not None:
             self._timer.cancel()
@@ -581,7 +595,7 @@ class PlantNode(ManagedNode):
             self.finished_future.set_result(True)
         sup = self.supervisor
         self.get_logger().info(
-            f"finished after {self.sim.k} samples; late commands {self.late_commands}, "
+            f"finished after {self.sim.k} samples; late commands {self.run.late_commands}, "
             f"non-finite commands {sup.non_finite_commands}, watchdog trips "
             f"{sup.watchdog_trips} ({sup.watchdog_samples} samples at the safe voltage)"
         )
@@ -590,7 +604,7 @@ class PlantNode(ManagedNode):
         """End the run now with ``fault = reason`` (logged as an error); idempotent."""
         if self.finished:
             return
-        self.fault, self.fault_kind = reason, kind
+        self.run.end(reason, kind)
         self.get_logger().error(reason)
         self._finish()
         if self._watchdog_timer is not None:
@@ -638,11 +652,11 @@ class PlantNode(ManagedNode):
             self.publish_loop_stats()
 
     def _advance(self, command_v: float) -> None:
-        self.sim.step(self.supervisor.step_voltage(command_v))
-        if self.n_samples and self.sim.k >= self.n_samples:
+        sample = self.run.advance(command_v)
+        if sample is None:  # the run's last sample was stepped
             self._finish()
             return
-        self._publish(self.sim.measure())
+        self._publish(sample)
         fault = self.supervisor.published(self._msg.position[1], self.sim.k)
         if fault is not None:
             self.stop_run(fault.reason, kind=fault.kind)
@@ -661,36 +675,31 @@ class PlantNode(ManagedNode):
                 kind=FAULT_FOREIGN_PUBLISHER)
 
     def _on_voltage(self, msg: Float64, info: dict | None = None) -> None:
-        if not self.started or self.finished:
-            self.ignored_commands += 1
+        run = self.run
+        if run is None or not run.running:
+            if run is not None:
+                run.ignore()
             return
-        if self.mode == LOCKSTEP and sent_before(info, self.sample_sent_ns):
+        if run.lockstep and sent_before(info, self.sample_sent_ns):
             # sent before the current sample was published: a second command for an earlier
             # sample, refused and counted; it neither steps the plant nor feeds its watchdog
             self._refuse_excess()
             return
         self.loop_stats.command(time.perf_counter())
-        self.commands_received += 1
-        decision = self.supervisor.command(float(msg.data), time.monotonic(), self.sim.k)
+        decision = run.command(float(msg.data), time.monotonic())
         self._log(decision.log)
         if decision.voltage_v is None:  # non-finite, real time: the last good one stays held
             return
-        if self.mode == LOCKSTEP:
+        if run.lockstep:
             self._advance(decision.voltage_v)
-        else:
-            if self.command_fresh:  # one command per sample: the newest replaces this one
-                self.excess_commands += 1
-            self.latest_command_v = decision.voltage_v
-            self.command_fresh = True
+        elif time.perf_counter() >= self._stats_due:
             # The periodic statistics (0.3-0.6 ms of work) go out here, where the period has the
             # most slack left: the sample's command is in and the next tick is ~1.7 ms away.
-            if time.perf_counter() >= self._stats_due:
-                self.publish_loop_stats()
+            self.publish_loop_stats()
 
     def _refuse_excess(self) -> None:
         """Count a lock-step command beyond one per sample; log the first."""
-        self.excess_commands += 1
-        if self.excess_commands == 1:
+        if self.run.refuse_excess():
             self.get_logger().warning(
                 f"lock-step: a second command for sample {self.sim.k - 1} or before (sent "
                 f"before sample {self.sim.k} was published) refused; such commands are counted "
@@ -700,10 +709,7 @@ class PlantNode(ManagedNode):
         if self.finished or not self.started:  # ended, or cleaned up since the tick was due
             return
         self.loop_stats.tick(self.sim.k)
-        if not self.command_fresh:
-            self.late_commands += 1
-        self.command_fresh = False
-        decision = self.supervisor.tick(self.latest_command_v, time.monotonic(), self.sim.k)
+        decision = self.run.tick(time.monotonic())
         self._log(decision.log)
         self._advance(decision.voltage_v)
 
@@ -748,22 +754,18 @@ class PlantNode(ManagedNode):
     @property
     def samples_published(self) -> int:
         """``/rfl/joint_states`` messages published so far (samples 0 .. k, or 0 .. N-1)."""
-        if not self.started:
-            return 0
-        if self.n_samples and self.sim.k >= self.n_samples:
-            return self.n_samples
-        return self.sim.k + 1
+        return 0 if self.run is None else self.run.samples_published
 
     def fault_counts(self) -> dict:
         """The fault, the supervisor's counters and settings, the saturated commands and the
         bad messages (JSON-ready).
         """
-        source = self.command_source
-        return {"fault": self.fault, "fault_kind": self.fault_kind, **self.supervisor.counts(),
+        source, run = self.command_source, self.run
+        return {**run.supervision(),
                 "foreign_commands": source.foreign_messages,
                 "foreign_command_publishers": source.foreign_publishers,
                 "command_publisher": source.to_dict()["bound_publisher"],
-                "excess_commands": self.excess_commands,
+                "excess_commands": run.excess_commands,
                 "saturated_commands": self.sim.saturated_commands,
                 "bad_messages": self.bad.to_dict()}
 
@@ -795,7 +797,7 @@ class PlantNode(ManagedNode):
     def _state_text(self) -> str:
         if self.finished:
             return f"finished after {self.sim.k} samples" + (
-                f" ({self.fault_kind})" if self.fault else "")
+                f" ({self.run.fault_kind})" if self.run.fault else "")
         if self.started:
             return f"running, sample {self.sim.k}"
         return "waiting for peers" if self.active else "inactive"

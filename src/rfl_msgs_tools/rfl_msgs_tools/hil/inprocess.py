@@ -276,16 +276,16 @@ def run_in_process(plan: HilPlan, on_start: Callable[[str], None] | None = None)
         wait_for_stop_event(session.spin_while, recorder, node_stops)
         changes = changes_of_run(recorder, node_stops)
         stopped = any(c.stops_run for c in changes)
-        if plant.fault_kind in ERROR_FAULTS and not stopped:
-            raise HilFault(plant.fault)  # the bag is closed on the way out, readable up to it
+        if plant.run.fault_kind in ERROR_FAULTS and not stopped:
+            raise HilFault(plant.run.fault)  # the bag is closed on the way out, readable up to it
         # lock-step: every command the plant took or refused is in the bag before it closes
-        want_volts = plant.commands_received + plant.excess_commands if lockstep else 0
+        want_volts = plant.run.commands_received + plant.run.excess_commands if lockstep else 0
         session.spin_while_progressing(
             lambda: recorder.counts.get(JOINT_STATES_TOPIC, 0) < _published(plant)
             or recorder.counts.get(VOLTAGE_TOPIC, 0) < want_volts,
             recorder.messages_taken, DRAIN_TIMEOUT_S,
         )
-        late = plant.late_commands
+        late = plant.run.late_commands
         interrupted = session.stopped
         live_counts = None
         if live is not None:  # the run is over: the view takes the plant's final statistics,
