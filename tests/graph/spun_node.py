@@ -16,8 +16,6 @@ from node_processes import START_TIMEOUT_S
 JOIN_TIMEOUT_S = 5.0
 #: How long one service request waits for its answer before it is sent again, s.
 ANSWER_TIMEOUT_S = 5.0
-#: How often a service request is sent before the call fails.
-CALL_ATTEMPTS = 4
 #: Where a lifecycle transition leads (what :meth:`SpunNode.transition` checks after a resend).
 TRANSITION_GOALS = {"configure": "inactive", "activate": "active", "deactivate": "inactive",
                     "cleanup": "unconfigured", "shutdown": "finalized"}
@@ -58,18 +56,20 @@ class SpunNode:
         while self._running:
             self.spin_step()
 
-    def answer(self, send):
+    def answer(self, send, timeout_s: float = START_TIMEOUT_S):
         """The answer to the request that ``send()`` makes (it returns the call's future).
 
-        A request whose answer has not come within :data:`ANSWER_TIMEOUT_S` is sent again, up
-        to :data:`CALL_ATTEMPTS` times: a DDS service drops its answer when it has not yet
-        matched the client's answer reader, and on a loaded host that discovery can lag the
-        client's own ``wait_for_service``. ``(answer, attempts)``; a caller whose request is not
-        idempotent checks what a resent one did.
+        A request whose answer has not come within :data:`ANSWER_TIMEOUT_S` is sent again, for
+        up to ``timeout_s``: a DDS service drops its answer while it has not yet matched the
+        client's answer reader, and on a loaded host that discovery can lag the client's own
+        ``wait_for_service`` by many seconds. ``(answer, attempts)``; a caller whose request is
+        not idempotent checks what a resent one did.
         """
-        for attempt in range(1, CALL_ATTEMPTS + 1):
+        end, attempt = time.monotonic() + timeout_s, 0
+        while time.monotonic() < end:
+            attempt += 1
             future = send()
-            deadline = time.monotonic() + ANSWER_TIMEOUT_S
+            deadline = min(end, time.monotonic() + ANSWER_TIMEOUT_S)
             while not future.done() and time.monotonic() < deadline:
                 if self._running:
                     time.sleep(0.01)  # the spin thread takes the answer
@@ -78,7 +78,7 @@ class SpunNode:
             if future.done():
                 return future.result(), attempt
             future.cancel()
-        raise AssertionError(f"no answer in {CALL_ATTEMPTS} attempts of {ANSWER_TIMEOUT_S:g} s")
+        raise AssertionError(f"no answer to {attempt} requests in {timeout_s:g} s")
 
     def wait_for(self, ready, what: str, timeout_s: float) -> None:
         """Until ``ready()`` holds (spinning meanwhile when no spin thread runs)."""
@@ -110,7 +110,7 @@ class SpunNode:
         client = self._client(ChangeState, f"{node}/change_state", timeout_s)
         request = ChangeState.Request()
         request.transition.label = label
-        result, attempts = self.answer(lambda: client.call_async(request))
+        result, attempts = self.answer(lambda: client.call_async(request), timeout_s)
         if result.success or attempts == 1:
             return bool(result.success)
         return self.state(node, timeout_s) == TRANSITION_GOALS[label]
@@ -120,7 +120,7 @@ class SpunNode:
         from lifecycle_msgs.srv import GetState
 
         client = self._client(GetState, f"{node}/get_state", timeout_s)
-        result, _ = self.answer(lambda: client.call_async(GetState.Request()))
+        result, _ = self.answer(lambda: client.call_async(GetState.Request()), timeout_s)
         return str(result.current_state.label)
 
     def set(self, node: str, name: str, value: object,
@@ -135,7 +135,8 @@ class SpunNode:
         if client is None:
             client = self._clients[node] = AsyncParameterClient(self.node, node)
         assert client.wait_for_services(timeout_sec=timeout_s), f"no {node} parameter services"
-        response, _ = self.answer(lambda: client.set_parameters([Parameter(name, value=value)]))
+        response, _ = self.answer(
+            lambda: client.set_parameters([Parameter(name, value=value)]), timeout_s)
         (result,) = response.results
         return result
 

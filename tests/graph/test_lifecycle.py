@@ -83,11 +83,14 @@ def test_plant_process_through_its_lifecycle() -> None:
         user.wait_samples(200)
         assert VOLTS in user.efforts[-50:]
         assert user.transition(PLANT, "deactivate") and user.state(PLANT) == "inactive"
-        time.sleep(0.3)
-        n = len(user.efforts)
+        # deactivated at sample k: one more sample, k + 1, stepped with the safe voltage; the
+        # user, subscribed before the start, gets every sample, however late on a loaded host
+        k = int(re.search(r"deactivated at sample (\d+)",
+                          plant.wait_for("deactivated at sample")).group(1))
+        user.wait_samples(k + 2)
         assert user.efforts[-1] == 0.0  # the last sample stepped with the safe voltage
         time.sleep(0.3)
-        assert len(user.efforts) == n  # and no sample after it
+        assert len(user.efforts) == k + 2  # and no sample after it
         assert not user.transition(PLANT, "activate")  # the run ended: refused, with its reason
         plant.wait_for("cannot activate: the run ended")
         assert user.state(PLANT) == "inactive"

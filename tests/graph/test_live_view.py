@@ -90,7 +90,7 @@ def test_live_view_streams_a_lockstep_run(tmp_path, layout: str) -> None:
     client = None
     try:
         client = FoxgloveClient("127.0.0.1", port, timeout_s=60.0)
-        until = time.monotonic() + 10.0
+        until = time.monotonic() + START_TIMEOUT_S
         while len(client.channels) < len(LIVE_CHANNELS) and time.monotonic() < until:
             client.poll(0.1)
         client.subscribe_all()
@@ -258,11 +258,11 @@ def test_subscribers_that_never_read_cannot_hold_the_run(tmp_path) -> None:
             client = FoxgloveClient("127.0.0.1", run.port, timeout_s=START_TIMEOUT_S,
                                     recv_buffer=SLOW_WINDOW_BYTES,
                                     max_segment=SLOW_SEGMENT_BYTES)
-            client.poll_until_advertised(len(LIVE_CHANNELS), 10.0)
+            client.poll_until_advertised(len(LIVE_CHANNELS), START_TIMEOUT_S)
             client.subscribe_all()
             slow.append(client)
         reader = FoxgloveClient("127.0.0.1", run.port, timeout_s=START_TIMEOUT_S)
-        reader.poll_until_advertised(len(LIVE_CHANNELS), 10.0)
+        reader.poll_until_advertised(len(LIVE_CHANNELS), START_TIMEOUT_S)
         reader.subscribe_all()
         run.wait_started()
         # SIGINT once each slow one was sent more than any socket buffers and the view's queue
@@ -323,7 +323,7 @@ def test_clients_cannot_hold_a_run_past_its_end(tmp_path) -> None:
         idle = run.connect_raw()
         slow = FoxgloveClient("127.0.0.1", run.port, timeout_s=START_TIMEOUT_S,
                               recv_buffer=SLOW_WINDOW_BYTES, max_segment=SLOW_SEGMENT_BYTES)
-        slow.poll_until_advertised(len(LIVE_CHANNELS), 10.0)
+        slow.poll_until_advertised(len(LIVE_CHANNELS), START_TIMEOUT_S)
         slow.subscribe_all()
         try:
             run.proc.wait(ENDING_RUN_S + START_TIMEOUT_S + HANG_BOUND_S)

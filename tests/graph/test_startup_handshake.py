@@ -8,6 +8,7 @@ from __future__ import annotations
 import time
 
 import pytest
+from node_processes import START_TIMEOUT_S
 
 pytestmark = pytest.mark.graph
 
@@ -49,9 +50,9 @@ def test_recorder_waits_for_the_commands_publisher(context, tmp_path, lockstep) 
         assert not spin_until(executor, states_taken, 0.3)
         assert other.count_subscribers("/rfl/joint_states") == 0
         other.create_publisher(Float64, "/rfl/voltage", rfl_qos(lockstep))
-        assert spin_until(executor, states_taken, 5.0)
+        assert spin_until(executor, states_taken, START_TIMEOUT_S)
         assert spin_until(executor, lambda: other.count_subscribers("/rfl/joint_states") == 1,
-                          5.0)
+                          START_TIMEOUT_S)
     finally:
         executor.shutdown()
         other.destroy_node()
@@ -103,7 +104,7 @@ def test_controller_waits_for_its_command_subscribers(context) -> None:
         assert not spin_until(executor, states_taken, 0.3)
         assert listener.count_subscribers("/rfl/joint_states") == 0
         listener.create_subscription(Float64, "/rfl/voltage", lambda _m: None, rfl_qos(False))
-        assert spin_until(executor, states_taken, 5.0)
+        assert spin_until(executor, states_taken, START_TIMEOUT_S)
     finally:
         executor.shutdown()
         listener.destroy_node()
