@@ -71,10 +71,7 @@ class SpunNode:
             future = send()
             deadline = min(end, time.monotonic() + ANSWER_TIMEOUT_S)
             while not future.done() and time.monotonic() < deadline:
-                if self._running:
-                    time.sleep(0.01)  # the spin thread takes the answer
-                else:
-                    self.executor.spin_once(timeout_sec=0.05)
+                self._wait_a_turn()
             if future.done():
                 return future.result(), attempt
             future.cancel()
@@ -85,10 +82,14 @@ class SpunNode:
         deadline = time.monotonic() + timeout_s
         while not ready():
             assert time.monotonic() < deadline, what
-            if self._running:
-                time.sleep(0.01)
-            else:
-                self.executor.spin_once(timeout_sec=0.05)
+            self._wait_a_turn()
+
+    def _wait_a_turn(self) -> None:
+        """Let what came in be taken: by the spin thread if it runs, else by spinning here."""
+        if self._running:
+            time.sleep(0.01)
+        else:
+            self.executor.spin_once(timeout_sec=0.05)
 
     def _client(self, srv_type, service: str, timeout_s: float):
         """The node's client of ``service`` (made once, kept: its discovery is done once),

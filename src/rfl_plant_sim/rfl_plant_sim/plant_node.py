@@ -675,10 +675,9 @@ class PlantNode(ManagedNode):
                 kind=FAULT_FOREIGN_PUBLISHER)
 
     def _on_voltage(self, msg: Float64, info: dict | None = None) -> None:
-        run = self.run
-        if run is None or not run.running:
-            if run is not None:
-                run.ignore()
+        run = self.run  # made at configure, before this subscription
+        if not run.running:
+            run.ignore()
             return
         if run.lockstep and sent_before(info, self.sample_sent_ns):
             # sent before the current sample was published: a second command for an earlier
