@@ -52,7 +52,8 @@ DT_S = 0.002
 #: Where a profiled function's own time goes, by the first matching part of its file path
 #: (the rest is "other Python").
 PARTS = (
-    ("plant (stepping, supervision, publishing)", ("rfl_plant_sim/plant", "plant_node.py")),
+    # plant/ and plant_node/
+    ("plant (stepping, supervision, publishing)", ("rfl_plant_sim/plant",)),
     ("controller (regressor, policy, publishing)", ("rfl_inverse_controller/",)),
     ("reference node", ("rfl_reference/",)),
     ("recorder and its MCAP writer", ("recorder_node.py", "rfl_msgs_tools/bag/", "mcap/")),

@@ -28,7 +28,7 @@ class FakeClock:
 
 @pytest.fixture
 def clock(monkeypatch):
-    from rfl_plant_sim import plant_node
+    from rfl_plant_sim.plant_node import node as plant_node
 
     fake = FakeClock()
     monkeypatch.setattr(plant_node.time, "monotonic", fake)
@@ -204,7 +204,7 @@ def test_realtime_catch_up_after_a_stall_is_slewed(context, monkeypatch, fractio
     """After a 30 ms stall the loop ticks at least ``fraction`` of a period apart until it is
     back on its schedule (0: back to back); 500 periods behind it re-anchors instead.
     """
-    from rfl_plant_sim import plant_node
+    from rfl_plant_sim.plant_node import node as plant_node
 
     fake = FakeClock()
     monkeypatch.setattr(plant_node.time, "perf_counter", fake)

@@ -66,3 +66,17 @@ def test_an_ended_run_keeps_its_fault_and_counts_after_it_is_forgotten() -> None
     counts = run.supervision()
     assert counts["fault"] == "alpha limit" and counts["fault_kind"] == "alpha_limit"
     assert np.isfinite(counts["safe_voltage_v"])
+
+
+def test_the_state_line_and_the_end_line_follow_the_run() -> None:
+    run = make_run("lockstep", n_samples=0)
+    assert run.state_text(active=False) == "inactive"
+    assert run.state_text(active=True) == "waiting for peers"
+    run.start()
+    run.advance(run.command(1.0, T0).voltage_v)
+    assert run.state_text(active=True) == "running, sample 1"
+    run.end("watchdog: silent", "watchdog")
+    assert run.state_text(active=True) == "finished after 1 samples (watchdog)"
+    assert run.summary_line().startswith("finished after 1 samples; late commands 0, ")
+    counts = run.supervision()
+    assert counts["excess_commands"] == 0 and counts["saturated_commands"] == 0

@@ -23,6 +23,7 @@ from rfl_plant_sim.plant.supervisor import (
     DeadlineSchedule,
     PlantSupervisor,
     SupervisorError,
+    limit_in_force,
 )
 
 DT = 0.002
@@ -293,3 +294,21 @@ def test_commands_beyond_the_sanity_bound_are_counted_apart() -> None:
     assert sup.out_of_range_commands == 3 and sup.counts()["out_of_range_commands"] == 3
     assert "beyond the sanity bound ±1000 V" in decisions[0].log[0].text
     assert not decisions[1].log and not decisions[2].log
+
+
+def test_live_settings_apply_together_or_not_at_all() -> None:
+    sup = PlantSupervisor("realtime", DT_NS, SATURATION_V)
+    sup.apply_live({"watchdog_s": 0.1, "alpha_limit_rad": 0.1, "mode": "ignored"})
+    assert sup.watchdog_s == 0.1 and sup.alpha_limit_rad == 0.1
+    with pytest.raises(SupervisorError, match="safe_voltage_v"):
+        sup.apply_live({"watchdog_s": 0.2, "safe_voltage_v": 2 * SATURATION_V})
+    assert sup.watchdog_s == 0.1 and sup.safe_voltage_v == 0.0  # nothing of it applied
+
+
+def test_a_limit_in_force_reads_off_and_default_values() -> None:
+    assert limit_in_force("realtime", "watchdog_s", 0.0) == 0.05  # the mode's default
+    assert limit_in_force("lockstep", "watchdog_s", 0.0) == 1.0
+    assert limit_in_force("lockstep", "watchdog_s", -1.0) == math.inf
+    assert limit_in_force("realtime", "alpha_limit_rad", 0.0) == math.inf
+    assert limit_in_force("realtime", "alpha_limit_rad", 0.1) == 0.1
+    assert limit_in_force("realtime", "safe_voltage_v", -2.0) == -2.0

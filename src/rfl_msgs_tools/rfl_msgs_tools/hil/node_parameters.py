@@ -54,7 +54,7 @@ def graph_parameter_names() -> dict[str, set[str]]:
 
     from rfl_inverse_controller.controller_node import PARAMETERS as CONTROLLER_PARAMETERS
     from rfl_msgs_tools.recorder_node import PARAMETERS as RECORDER_PARAMETERS
-    from rfl_plant_sim.plant_node import PARAMETERS as PLANT_PARAMETERS
+    from rfl_plant_sim.plant_node.parameters import PARAMETERS as PLANT_PARAMETERS
     from rfl_reference.reference_node import PARAMETERS as REFERENCE_PARAMETERS
 
     built_in = {USE_SIM_TIME_NAME, START_TYPE_DESCRIPTION_SERVICE_PARAM}

@@ -128,5 +128,25 @@ class PlantRun:
         self.started = self.finished = False
 
     def supervision(self) -> dict:
-        """The fault and the supervisor's counters and settings (JSON-ready)."""
-        return {"fault": self.fault, "fault_kind": self.fault_kind, **self.supervisor.counts()}
+        """The fault, the supervisor's counters and settings, the excess and the saturated
+        commands (JSON-ready).
+        """
+        return {"fault": self.fault, "fault_kind": self.fault_kind, **self.supervisor.counts(),
+                "excess_commands": self.excess_commands,
+                "saturated_commands": self.sim.saturated_commands}
+
+    def summary_line(self) -> str:
+        """The run's end in one line: samples, late and non-finite commands, watchdog."""
+        sup = self.supervisor
+        return (f"finished after {self.sim.k} samples; late commands {self.late_commands}, "
+                f"non-finite commands {sup.non_finite_commands}, watchdog trips "
+                f"{sup.watchdog_trips} ({sup.watchdog_samples} samples at the safe voltage)")
+
+    def state_text(self, active: bool) -> str:
+        """Where the run stands, for a status line (``active``: the node is active)."""
+        if self.finished:
+            return f"finished after {self.sim.k} samples" + (
+                f" ({self.fault_kind})" if self.fault else "")
+        if self.started:
+            return f"running, sample {self.sim.k}"
+        return "waiting for peers" if active else "inactive"

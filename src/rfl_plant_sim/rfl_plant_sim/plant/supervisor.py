@@ -37,6 +37,7 @@ alpha limit
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,6 +50,7 @@ __all__ = [
     "FAULT_ALPHA_LIMIT",
     "FAULT_FOREIGN_PUBLISHER",
     "FAULT_WATCHDOG",
+    "LIVE_SETTINGS",
     "LOCKSTEP",
     "MAX_CATCH_UP_PERIODS",
     "MAX_LOGGED_TRIPS",
@@ -64,6 +66,7 @@ __all__ = [
     "LogLine",
     "PlantSupervisor",
     "SupervisorError",
+    "limit_in_force",
     "watchdog_in_force_s",
 ]
 
@@ -82,6 +85,22 @@ def watchdog_in_force_s(mode: str, watchdog_s: float) -> float:
     if watchdog_s == 0.0:
         return WATCHDOG_DEFAULT_S[mode]
     return watchdog_s if watchdog_s > 0 else math.inf
+
+
+#: The supervisor's settings that apply at run time (the plant's live parameters).
+LIVE_SETTINGS = ("watchdog_s", "safe_voltage_v", "alpha_limit_rad")
+
+
+def limit_in_force(mode: str, name: str, value: float) -> float:
+    """The limit a value of ``watchdog_s`` or ``alpha_limit_rad`` means in ``mode`` (s, rad;
+    ``math.inf`` when it switches the limit off; a 0 s watchdog is the mode's default), else
+    the value itself.
+    """
+    if name == "watchdog_s":
+        return watchdog_in_force_s(mode, value)
+    if name == "alpha_limit_rad":
+        return value if value > 0 else math.inf
+    return value
 
 
 #: Watchdog trips logged individually; later ones are only counted.
@@ -267,6 +286,22 @@ class PlantSupervisor:
                 f"parameter alpha_limit_rad must be >= 0 (0 disables), got {value}"
             )
         self.alpha_limit_rad = value
+
+    def apply_live(self, values: Mapping[str, object]) -> None:
+        """Apply the settings of :data:`LIVE_SETTINGS` in ``values`` (others are not the
+        supervisor's) from the next sample; a safe voltage beyond the saturation refuses the
+        whole change before any of it applies.
+
+        Raises
+        ------
+        SupervisorError
+            A value its setter refuses.
+        """
+        if "safe_voltage_v" in values:
+            self.check_safe_voltage_v(float(values["safe_voltage_v"]))  # type: ignore[arg-type]
+        for name in LIVE_SETTINGS:
+            if name in values:
+                getattr(self, f"set_{name}")(float(values[name]))  # type: ignore[arg-type]
 
     @property
     def armed(self) -> bool:

@@ -81,19 +81,8 @@ from rfl_plant_sim.common.diagnostics import (
     to_message,
 )
 from rfl_plant_sim.common.loop_stats import LoopStats
-from rfl_plant_sim.common.managed_node import MANAGED_PARAMETER, ManagedNode, TransitionRefused
-from rfl_plant_sim.common.node_main import (
-    EXECUTOR_PARAMETER,
-    RT_PRIORITY_PARAMETER,
-    destroyed_on_error,
-    run_node,
-)
-from rfl_plant_sim.common.parameters import (
-    RUNNING_KEPT_ON,
-    RUNNING_TIGHTER,
-    RUNNING_TOWARD_ZERO,
-    ParameterSpec,
-)
+from rfl_plant_sim.common.managed_node import ManagedNode, TransitionRefused
+from rfl_plant_sim.common.node_main import destroyed_on_error, run_node
 from rfl_plant_sim.common.publisher_binding import (
     PublisherBinding,
     bound_callback,
@@ -102,14 +91,12 @@ from rfl_plant_sim.common.publisher_binding import (
     refused_summary,
 )
 from rfl_plant_sim.common.qos import (
-    RELIABILITIES,
     command_qos,
     diagnostics_qos,
     loop_qos,
     start_qos,
     stats_qos,
 )
-from rfl_plant_sim.common.realtime import DEFAULT_BUSY_WAIT_S, TICK_SOURCES
 from rfl_plant_sim.common.send_order import sent_before
 from rfl_plant_sim.common.sim_time import fix_use_sim_time
 from rfl_plant_sim.common.wire import (
@@ -125,159 +112,27 @@ from rfl_plant_sim.common.wire import (
     deg_to_rad,
     relative,
 )
-from rfl_plant_sim.plant.limits import ALPHA_LIMIT_RAD
-from rfl_plant_sim.plant.model import DISCRETIZATIONS
 from rfl_plant_sim.plant.profile import load_profile, run_seed
 from rfl_plant_sim.plant.run import PlantRun
 from rfl_plant_sim.plant.simulator import PlantSample, PlantSimulator
 from rfl_plant_sim.plant.supervisor import (
-    CATCH_UP_PERIOD_FRACTION,
     FAULT_FOREIGN_PUBLISHER,
     LOCKSTEP,
-    MODES,
     REALTIME,
     WARNING,
     DeadlineSchedule,
     LogLine,
     PlantSupervisor,
-    watchdog_in_force_s,
+    limit_in_force,
 )
+from rfl_plant_sim.plant_node.parameters import PARAMETERS, S_PER_US
 
-__all__ = ["PARAMETERS", "PlantNode", "main"]
+__all__ = ["PlantNode", "main"]
 
-#: The longest watchdog a change during a run may set, s: the lock-step default; the watchdog
-#: can be retuned while a run is active, never switched off (docs/security.md).
-WATCHDOG_RUNNING_MAX_S = 1.0
 #: The longest controller statistics message the plant parses, characters.
 CONTROLLER_STATS_MAX_CHARS = 65536
-
 #: How often (s) a lock-step plant checks whether its peers are connected before it starts.
 START_POLL_S = 0.01
-S_PER_US = 1e-6
-#: The parameters that apply at run time, and the supervisor's setter of each.
-LIVE_SETTERS = {"watchdog_s": "set_watchdog_s", "safe_voltage_v": "set_safe_voltage_v",
-                "alpha_limit_rad": "set_alpha_limit_rad"}
-
-#: The plant's ROS parameters (docs/conventions.md, Parameters).
-PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec(
-        "model_file", "",
-        "Plant model YAML (A, B, C, D, dt, discretization; path). \"\" = the shipped paper "
-        "model, share/rfl_plant_sim/config/paper_model.yaml (dt = 0.002 s)",
-    ),
-    ParameterSpec(
-        "mode", REALTIME,
-        "realtime: the plant steps on wall-clock time and holds the latest command (late "
-        "commands are counted, never waited for). lockstep: one sample per command (the first "
-        "sent after the sample; more are refused and counted as excess_commands), "
-        "/clock published before each sample (deterministic; the recorder then needs "
-        "use_sim_time and lockstep: true)",
-        choices=MODES,
-    ),
-    ParameterSpec(
-        "rate_hz", 0.0, "Step rate. 0.0 = 1 / model dt (500 Hz for the paper model)",
-        unit="Hz", minimum=0.0,
-    ),
-    ParameterSpec(
-        "initial_state", [0.0],
-        "x(0), the model's state vector (the model basis, not physical units; C maps it to "
-        "deg). Used only when its length equals the model order (4); the default [0.0] means "
-        "x(0) = 0",
-    ),
-    ParameterSpec(
-        "profile", "nominal",
-        "Plant profile (docs/profiles.md): a shipped name (nominal, realistic, uncertain) or a "
-        "profile YAML path. It sets the amplifier limit, deadzone, friction, delays, "
-        "quantisation and noise, and factors on the model (nominal = the model file's plant "
-        "exactly)",
-    ),
-    ParameterSpec(
-        "profile_seed", -1,
-        "Seed of the run's plant (integer): seeds the measurement noise and, for a random "
-        "profile, draws the plant from it (an independent stream of the same seed); negative "
-        "= a fresh seed each run, logged at start",
-    ),
-    ParameterSpec(
-        "integrator", "",
-        "Discretisation of the continuous model. \"\" = the model file's discretization",
-        choices=("", *DISCRETIZATIONS),
-    ),
-    ParameterSpec(
-        "duration_s", 0.0,
-        "Run length; the plant stops stepping after round(duration_s * rate_hz) samples. "
-        "0.0 = unlimited (until the node is stopped)",
-        unit="s", minimum=0.0,
-    ),
-    ParameterSpec(
-        "autostart", True,
-        "Start by itself as soon as min_subscribers subscribe to /rfl/joint_states and a "
-        "controller publishes /rfl/voltage (both modes). false = wait for a message on "
-        "/rfl/plant_start. A managed plant (managed: true) starts when activated instead",
-    ),
-    ParameterSpec(
-        "min_subscribers", 1,
-        "autostart: subscribers of /rfl/joint_states to wait for (count). hil.launch.py sets 2 "
-        "in lockstep (controller, recorder), 3 in realtime (+ reference)",
-        minimum=0,
-    ),
-    ParameterSpec(
-        "shutdown_when_done", False,
-        "End the node after duration_s (a launch file's shutdown-on-exit then ends the run)",
-    ),
-    ParameterSpec(
-        "watchdog_s", 0.0,
-        "Controller-silence watchdog. 0.0 = the mode's default: 0.05 s in realtime (then the "
-        "plant applies safe_voltage_v until commands return), 1 s in lockstep (then the plant "
-        "ends the run with an error: it cannot step without commands). Negative = off",
-        unit="s", read_only=False, while_running=RUNNING_KEPT_ON,
-        running_max=WATCHDOG_RUNNING_MAX_S,
-    ),
-    ParameterSpec(
-        "safe_voltage_v", 0.0,
-        "Voltage applied by the watchdog, before the first command, after the alpha limit and "
-        "on deactivate; within +-saturation_v of the profile",
-        unit="V", read_only=False, while_running=RUNNING_TOWARD_ZERO,
-    ),
-    ParameterSpec(
-        "alpha_limit_rad", ALPHA_LIMIT_RAD,
-        "Stop the run safely when |alpha| exceeds this (0.15 rad = 8.6 deg, paper eq. 17). "
-        "0.0 = off",
-        unit="rad", minimum=0.0, read_only=False, while_running=RUNNING_TIGHTER,
-    ),
-    ParameterSpec(
-        "tick_source", TICK_SOURCES[0],
-        "Real-time tick: loop (absolute time.perf_counter deadlines, driven by the node's main "
-        "or rfl hil) | timer (an rclpy wall timer, drifts and jitters more: measured; "
-        "docs/realtime.md)",
-        choices=TICK_SOURCES,
-    ),
-    EXECUTOR_PARAMETER,
-    ParameterSpec(
-        "reliability", RELIABILITIES[0],
-        "Reliability of /rfl/joint_states and /rfl/voltage in real time (every subscriber must "
-        "then be best_effort or reliable-compatible). Lock-step: reliable",
-        choices=RELIABILITIES,
-    ),
-    RT_PRIORITY_PARAMETER,
-    ParameterSpec(
-        "busy_wait_us", round(DEFAULT_BUSY_WAIT_S / S_PER_US, 3),
-        "Busy wait before each deadline (covers the executor's wake-up latency)",
-        unit="us", minimum=0.0,
-    ),
-    ParameterSpec(
-        "catch_up_period_fraction", CATCH_UP_PERIOD_FRACTION,
-        "Catching up after a stall, ticks come at least this fraction of a period apart "
-        "(0 = back to back; 0.9 spreads a 30 ms stall over 140 periods 10 % short)",
-        minimum=0.0, maximum=1.0,
-    ),
-    ParameterSpec(
-        "stats_period_s", 1.0,
-        "Period of the JSON loop statistics on /rfl/loop_stats and of /diagnostics (0 = only "
-        "the final ones)",
-        unit="s", minimum=0.0,
-    ),
-    MANAGED_PARAMETER,
-)
 
 
 class PlantNode(ManagedNode):
@@ -469,17 +324,13 @@ class PlantNode(ManagedNode):
 
     def apply_live_parameters(self, values: dict[str, object]) -> None:
         """``watchdog_s``, ``safe_voltage_v`` and ``alpha_limit_rad`` apply from the next
-        sample (a safe voltage beyond the profile's ``saturation_v`` is refused); before
-        configure they are only stored, and configure reads them.
+        sample (:meth:`PlantSupervisor.apply_live`); before configure they are only stored,
+        and configure reads them.
         """
-        sup = self.supervisor
-        if sup is None:
+        if self.supervisor is None:
             return
-        if "safe_voltage_v" in values:
-            sup.check_safe_voltage_v(float(values["safe_voltage_v"]))  # refuse before any change
+        self.supervisor.apply_live(values)
         for name, value in values.items():
-            if name in LIVE_SETTERS:
-                getattr(sup, LIVE_SETTERS[name])(float(value))  # type: ignore[arg-type]
             self.get_logger().info(f"parameter {name} = {value} applies from now")
         if "watchdog_s" in values:
             self._arm_lockstep_watchdog()
@@ -489,15 +340,8 @@ class PlantNode(ManagedNode):
         return self.active and not self.finished
 
     def in_force(self, name: str, value: object) -> float:
-        """The limit a value of ``watchdog_s`` or ``alpha_limit_rad`` means (s, rad; inf when
-        it switches the limit off; a 0 s watchdog is the mode's default), else the value.
-        """
-        number = float(value)  # type: ignore[arg-type]
-        if name == "watchdog_s":
-            return watchdog_in_force_s(self.mode, number)
-        if name == "alpha_limit_rad":
-            return number if number > 0 else math.inf
-        return number
+        """The limit a parameter value means (:func:`limit_in_force`)."""
+        return limit_in_force(self.mode, name, float(value))  # type: ignore[arg-type]
 
     def _arm_lockstep_watchdog(self) -> None:
         """(Re)create the lock-step silence check at the supervisor's period (none when off)."""
@@ -593,12 +437,7 @@ class PlantNode(ManagedNode):
         self.publish_loop_stats(final=True)
         if not self.finished_future.done():
             self.finished_future.set_result(True)
-        sup = self.supervisor
-        self.get_logger().info(
-            f"finished after {self.sim.k} samples; late commands {self.run.late_commands}, "
-            f"non-finite commands {sup.non_finite_commands}, watchdog trips "
-            f"{sup.watchdog_trips} ({sup.watchdog_samples} samples at the safe voltage)"
-        )
+        self.get_logger().info(self.run.summary_line())
 
     def stop_run(self, reason: str, kind: str = "stopped") -> None:
         """End the run now with ``fault = reason`` (logged as an error); idempotent."""
@@ -759,13 +598,11 @@ class PlantNode(ManagedNode):
         """The fault, the supervisor's counters and settings, the saturated commands and the
         bad messages (JSON-ready).
         """
-        source, run = self.command_source, self.run
-        return {**run.supervision(),
+        source = self.command_source
+        return {**self.run.supervision(),
                 "foreign_commands": source.foreign_messages,
                 "foreign_command_publishers": source.foreign_publishers,
                 "command_publisher": source.to_dict()["bound_publisher"],
-                "excess_commands": run.excess_commands,
-                "saturated_commands": self.sim.saturated_commands,
                 "bad_messages": self.bad.to_dict()}
 
     def loop_summary(self, final: bool = False) -> dict:
@@ -793,14 +630,6 @@ class PlantNode(ManagedNode):
         self.publish_diagnostics(data)
 
     # -- /diagnostics (docs/diagnostics.md) ------------------------------------------------
-    def _state_text(self) -> str:
-        if self.finished:
-            return f"finished after {self.sim.k} samples" + (
-                f" ({self.run.fault_kind})" if self.run.fault else "")
-        if self.started:
-            return f"running, sample {self.sim.k}"
-        return "waiting for peers" if self.active else "inactive"
-
     def publish_diagnostics(self, stats: dict | None = None) -> None:
         """Publish the plant's statuses on ``/diagnostics``, from ``stats`` (a loop statistics
         message) or from the cumulative statistics.
@@ -816,7 +645,7 @@ class PlantNode(ManagedNode):
                    "alpha_limit_rad": sup.alpha_limit_rad, "profile": self.profile.name,
                    **self.change_context()}
         statuses = evaluate(self.get_name(), PLANT_CHECKS, values, self.mode == REALTIME,
-                            context, self._state_text())
+                            context, self.run.state_text(self.active))
         self.pub_diagnostics.publish(
             to_message(statuses, self.get_clock().now().nanoseconds, self.model.name))
         self.diagnostics.published()
