@@ -135,6 +135,36 @@ class Proc:
         return code
 
 
+#: Exit codes of a node process ended by SIGINT (or done before it came).
+SIGINT_EXITS = (0, -signal.SIGINT, 130)
+
+
+def launch_file_lockstep(bag: Path, plant_params: Path, *ros_args: str) -> list[Proc]:
+    """The lock-step graph as hil.launch.py starts it, start-up handshake included: the
+    recorder into ``bag``, the reference node (step), the LQR controller and, last, the plant
+    with its parameters file ``plant_params``; ``ros_args`` go to every node.
+    """
+    return [
+        Proc([*node("recorder_node", f"output:={bag}", "lockstep:=true", "use_sim_time:=true",
+                    "wait_for_commands:=true"), *ros_args]),
+        Proc([*node("reference_node", "scenario:=step", "mode:=lockstep"), *ros_args]),
+        Proc([*node("controller_node", "controller:=lqr", "mode:=lockstep",
+                    "min_command_subscribers:=2"), *ros_args]),
+        Proc([*node("plant_node"), *ros_args, "--params-file", str(plant_params)]),
+    ]
+
+
+def until_the_plant_finishes(procs: list[Proc], timeout_s: float) -> list[int]:
+    """Wait for the plant (the last of ``procs``) to log its last sample, then end every
+    process, last started first; their exit codes (in that order).
+    """
+    try:
+        procs[-1].wait_for("finished after", timeout_s)
+    finally:
+        codes = [p.stop() for p in reversed(procs)]
+    return codes
+
+
 #: ``python -m rfl_msgs_tools.cli``: the ``rfl`` command of this interpreter.
 RFL = [sys.executable, "-m", "rfl_msgs_tools.cli"]
 

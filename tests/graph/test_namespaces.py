@@ -10,12 +10,18 @@ without a namespace too.
 
 from __future__ import annotations
 
-import signal
 import time
 
 import numpy as np
 import pytest
-from node_processes import Proc, finish_rfl, node, run_rfl, start_rfl
+from node_processes import (
+    SIGINT_EXITS,
+    finish_rfl,
+    launch_file_lockstep,
+    run_rfl,
+    start_rfl,
+    until_the_plant_finishes,
+)
 
 from rfl_msgs_tools.bag import bag_info, iter_messages, read_run
 from rfl_plant_sim.common.records import SIGNAL_FIELDS
@@ -86,20 +92,9 @@ def test_node_executables_in_a_namespace_as_the_launch_file_starts_them(tmp_path
     params = tmp_path / "plant.yaml"
     params.write_text("/**/rfl_plant:\n  ros__parameters:\n    mode: lockstep\n"
                       "    duration_s: 0.6\n    min_subscribers: 2\n")
-    procs = [
-        Proc([*node("recorder_node", f"output:={bag}", "lockstep:=true", "use_sim_time:=true",
-                    "wait_for_commands:=true"), *LAUNCH_REMAPS]),
-        Proc([*node("reference_node", "scenario:=step", "mode:=lockstep"), *LAUNCH_REMAPS]),
-        Proc([*node("controller_node", "controller:=lqr", "mode:=lockstep",
-                    "min_command_subscribers:=2"), *LAUNCH_REMAPS]),
-    ]
-    plant = Proc([*node("plant_node"), *LAUNCH_REMAPS, "--params-file", str(params)])
-    procs.append(plant)
-    try:
-        plant.wait_for("finished after", RUN_TIMEOUT_S)
-    finally:
-        codes = [p.stop() for p in reversed(procs)]
-    assert all(code in (0, -signal.SIGINT, 130) for code in codes), codes
+    codes = until_the_plant_finishes(launch_file_lockstep(bag, params, *LAUNCH_REMAPS),
+                                     RUN_TIMEOUT_S)
+    assert all(code in SIGINT_EXITS for code in codes), codes
     info = bag_info(bag).topics
     assert info["/rfl/joint_states"]["count"] == info["/rfl/voltage"]["count"] == 300
     # use_sim_time followed /rig3/clock (the remapping): log times are simulated, 0 .. 0.6 s.

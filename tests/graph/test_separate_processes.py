@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import shutil
-import signal
 import tempfile
 import time
 from pathlib import Path
@@ -11,7 +10,16 @@ from pathlib import Path
 import numpy as np
 import psutil
 import pytest
-from node_processes import BIN, STOP_TIMEOUT_S, Proc, node, process_ended
+from node_processes import (
+    BIN,
+    SIGINT_EXITS,
+    STOP_TIMEOUT_S,
+    Proc,
+    launch_file_lockstep,
+    node,
+    process_ended,
+    until_the_plant_finishes,
+)
 from numpy.testing import assert_allclose
 
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
@@ -35,23 +43,8 @@ def test_lockstep_graph_of_separate_processes(tmp_path) -> None:
         "rfl_plant:\n  ros__parameters:\n    mode: lockstep\n    duration_s: 0.6\n"
         "    min_subscribers: 2\n"
     )
-    procs = [
-        # as the launch file starts them, start-up handshake included
-        Proc(node("recorder_node", f"output:={bag}", "lockstep:=true", "use_sim_time:=true",
-                   "wait_for_commands:=true")),
-        Proc(node("reference_node", "scenario:=step", "mode:=lockstep")),
-        Proc(node("controller_node", "controller:=lqr", "mode:=lockstep",
-                   "min_command_subscribers:=2")),
-    ]
-    plant = Proc(
-        [*node("plant_node"), "--params-file", str(params)]
-    )
-    procs.append(plant)
-    try:
-        plant.wait_for("finished after", RUN_TIMEOUT_S)
-    finally:
-        codes = [p.stop() for p in reversed(procs)]
-    assert all(code in (0, -signal.SIGINT, 130) for code in codes), codes
+    codes = until_the_plant_finishes(launch_file_lockstep(bag, params), RUN_TIMEOUT_S)
+    assert all(code in SIGINT_EXITS for code in codes), codes
     info = bag_info(bag)  # the recorder closed its bag on SIGINT: standard readers open it
     assert info.topics["/rfl/joint_states"]["count"] == 300
     run = read_run(bag)

@@ -123,8 +123,42 @@ def _in_window(times: list[float], start: float, end: float) -> int:
     return sum(1 for t in times if start <= t < end)
 
 
-def _clean_exit(proc: Proc, code: int | None) -> bool:
-    return code == 0 or proc.ended_by_teardown_deadline()
+class _Graph:
+    """The reference node (step), the LQR controller and a plant that ends itself after
+    ``duration_s``, all in ``mode``, as processes.
+    """
+
+    def __init__(self, mode: str, duration_s: float, min_subscribers: int,
+                 *controller_params: str) -> None:
+        self.reference = Proc(node("reference_node", "scenario:=step", f"mode:={mode}"))
+        self.controller = Proc(node("controller_node", "controller:=lqr", f"mode:={mode}",
+                                    *controller_params))
+        self.plant = Proc(node("plant_node", f"mode:={mode}", f"duration_s:={duration_s}",
+                               f"min_subscribers:={min_subscribers}", "shutdown_when_done:=true"))
+        self.codes: dict[str, int | None] = {}
+
+    def plant_finished(self, timeout_s: float) -> str:
+        """The plant's "finished after" line, once it logged it and exited."""
+        final = self.plant.wait_for("finished after", timeout=timeout_s)
+        self.codes["plant"] = self.plant.p.wait(STOP_TIMEOUT_S)
+        return final
+
+    def end_peers(self) -> None:
+        """SIGINT to the reference node and the controller, which honour it at once."""
+        for name, proc in (("reference", self.reference), ("controller", self.controller)):
+            proc.p.send_signal(signal.SIGINT)
+            self.codes[name] = proc.p.wait(STOP_TIMEOUT_S)
+
+    def stop(self) -> None:
+        for proc in (self.plant, self.controller, self.reference):
+            proc.stop()
+
+    def assert_clean_exits(self) -> None:
+        """Each ended with 0, or at the teardown deadline (the node's own hang guard)."""
+        for name, proc in (("plant", self.plant), ("reference", self.reference),
+                           ("controller", self.controller)):
+            code = self.codes[name]
+            assert code == 0 or proc.ended_by_teardown_deadline(), proc.log
 
 
 @needs_publisher_gid
@@ -133,13 +167,9 @@ def test_spoofed_messages_into_a_realtime_graph() -> None:
     ROS time), one with a single joint, a reference without a position and one 1e6 s ahead: the
     reference node and the controller refuse and count each, and the graph goes on.
     """
-    reference = Proc(node("reference_node", "scenario:=step", "mode:=realtime"))
-    controller = Proc(node("controller_node", "controller:=lqr", "mode:=realtime",
-                           "stats_period_s:=0.2"))
-    plant = Proc(node("plant_node", "mode:=realtime", "duration_s:=5.0", "min_subscribers:=3",
-                      "shutdown_when_done:=true"))
+    graph = _Graph("realtime", 5.0, 3, "stats_period_s:=0.2")
+    reference, controller, plant = graph.reference, graph.controller, graph.plant
     wire = None
-    codes: dict[str, int | None] = {}
     try:
         wire = Wire(lockstep=False)
         wire.wait_states(500)  # 1 s into the run
@@ -153,25 +183,19 @@ def test_spoofed_messages_into_a_realtime_graph() -> None:
         wire.pub_state.publish(wire.joint_state(newest + 2 * DT_NS + 1, joints=1))  # one joint
         wire.pub_reference.publish(wire.reference(newest + 3 * DT_NS + 1, with_position=False))
         wire.pub_reference.publish(wire.reference(newest + FAR_NS))
-        plant.wait_for("finished after", timeout=START_TIMEOUT_S)
-        codes["plant"] = plant.p.wait(STOP_TIMEOUT_S)
+        graph.plant_finished(START_TIMEOUT_S)
         time.sleep(0.3)  # the controller's last statistics
         with wire.lock:
             states = list(wire.states)
             references = list(wire.references)
             voltages = list(wire.voltages)
             stats = dict(wire.controller_stats)
-        for name, proc in (("reference", reference), ("controller", controller)):
-            proc.p.send_signal(signal.SIGINT)
-            codes[name] = proc.p.wait(STOP_TIMEOUT_S)  # SIGINT is honoured at once
+        graph.end_peers()
     finally:
         if wire is not None:
             wire.close()
-        for proc in (plant, controller, reference):
-            proc.stop()
-    assert _clean_exit(plant, codes["plant"]), plant.log
-    assert _clean_exit(reference, codes["reference"]), reference.log
-    assert _clean_exit(controller, codes["controller"]), controller.log
+        graph.stop()
+    graph.assert_clean_exits()
     # the graph goes on after the spoofs: plant samples, references and commands keep coming
     # (at what rate depends on the host's load; bench/ measures the rates)
     after = {name: _in_window([t for t, *_ in series], t_spoof, float("inf"))
@@ -205,12 +229,9 @@ def test_spoofed_stamps_into_a_lockstep_graph() -> None:
     completes every sample (the controller's queue does not wait for sample 5e8, the reference
     node does not publish up to it), and both nodes report the message they refused.
     """
-    reference = Proc(node("reference_node", "scenario:=step", "mode:=lockstep"))
-    controller = Proc(node("controller_node", "controller:=lqr", "mode:=lockstep"))
-    plant = Proc(node("plant_node", "mode:=lockstep", "duration_s:=3.0", "min_subscribers:=2",
-                      "shutdown_when_done:=true"))
+    graph = _Graph("lockstep", 3.0, 2)
+    reference, controller, plant = graph.reference, graph.controller, graph.plant
     wire = None
-    codes: dict[str, int | None] = {}
     try:
         wire = Wire(lockstep=True)
         wire.wait_states(300)
@@ -220,21 +241,15 @@ def test_spoofed_stamps_into_a_lockstep_graph() -> None:
             newest = wire.states[-1][1]
         wire.pub_state.publish(wire.joint_state(newest + FAR_NS))
         wire.pub_clock.publish(wire.clock(newest + FAR_NS))
-        final = plant.wait_for("finished after", timeout=60)
-        codes["plant"] = plant.p.wait(STOP_TIMEOUT_S)
-        for name, proc in (("reference", reference), ("controller", controller)):
-            proc.p.send_signal(signal.SIGINT)
-            codes[name] = proc.p.wait(STOP_TIMEOUT_S)
+        final = graph.plant_finished(60)
+        graph.end_peers()
     finally:
         if wire is not None:
             wire.close()
-        for proc in (plant, controller, reference):
-            proc.stop()
-    assert _clean_exit(plant, codes["plant"]), plant.log
+        graph.stop()
+    graph.assert_clean_exits()
     assert int(re.search(r"finished after (\d+) samples", final).group(1)) == 1500
     assert not plant.grep("lock-step watchdog")
-    assert _clean_exit(reference, codes["reference"]), reference.log
-    assert _clean_exit(controller, codes["controller"]), controller.log
     assert reference.grep("refused 1 message of other publishers: /clock 1"), reference.log
     assert controller.grep("refused 1 message of other publishers: /rfl/joint_states 1"), \
         controller.log

@@ -22,8 +22,8 @@ pytestmark = pytest.mark.graph  # builds rclpy nodes (no DDS traffic is needed)
 DT_NS = 2_000_000
 
 
-@pytest.fixture
-def controller(context):
+def lqr_node(context, mode: str):
+    """The LQR controller node in ``mode``, its commands kept in ``node.sent`` (V)."""
     from rclpy.parameter import Parameter
 
     from rfl_inverse_controller.controller_node import ControllerNode
@@ -31,12 +31,18 @@ def controller(context):
     node = ControllerNode(
         context=context,
         parameter_overrides=[Parameter("controller", value="lqr"),
-                             Parameter("mode", value="realtime"),
+                             Parameter("mode", value=mode),
                              Parameter("stats_period_s", value=0.0)],
     )
     sent: list[float] = []
     node.pub.publish = lambda msg: sent.append(msg.data)  # type: ignore[method-assign]
     node.sent = sent  # type: ignore[attr-defined]
+    return node
+
+
+@pytest.fixture
+def controller(context):
+    node = lqr_node(context, "realtime")
     yield node
     node.destroy_node()
 
@@ -113,18 +119,8 @@ def test_bad_messages_are_ignored_and_counted(controller) -> None:
 
 
 def test_a_spoofed_sample_cannot_stall_the_lockstep_queue(context) -> None:
-    from rclpy.parameter import Parameter
-
-    from rfl_inverse_controller.controller_node import ControllerNode
-
-    node = ControllerNode(
-        context=context,
-        parameter_overrides=[Parameter("controller", value="lqr"),
-                             Parameter("mode", value="lockstep"),
-                             Parameter("stats_period_s", value=0.0)],
-    )
-    sent: list[float] = []
-    node.pub.publish = lambda msg: sent.append(msg.data)  # type: ignore[method-assign]
+    node = lqr_node(context, "lockstep")
+    sent = node.sent
     try:
         far = state(0)
         far.header.stamp.sec = 1_000_000

@@ -168,14 +168,23 @@ TINY_EPISODES = {"pre_s": 0.2, "post_s": 2.0, "step_sizes_deg": [20], "start_lev
                  "level_limit_deg": 22.0, "extra_pairs_deg": []}
 
 
-def test_short_training_run_lowers_the_loss_and_exports_what_it_trained(tmp_path: Path) -> None:
-    recipe = dataclasses.replace(
-        SpecializedRecipe(), name="Stiny", preview_offsets=(0, 25, 50), hidden=(6,),
-        warm_start={"teacher": "P50", "episodes": 4, "adam_steps": 50, "adam_lr": 3e-3,
-                    "lbfgs_samples": 2000, "lbfgs_rounds": 1},
+def tiny_recipe(name: str, hidden: int, preview_offsets: tuple[int, ...], adam_steps: int,
+                lbfgs_samples: int, stages: list[dict]) -> SpecializedRecipe:
+    """A short training run's recipe: a P50-taught warm start of ``adam_steps`` Adam steps
+    and ``lbfgs_samples`` L-BFGS samples, then ``stages`` of 4-iteration L-BFGS rounds on
+    :data:`TINY_EPISODES`.
+    """
+    return dataclasses.replace(
+        SpecializedRecipe(), name=name, preview_offsets=preview_offsets, hidden=(hidden,),
+        warm_start={"teacher": "P50", "episodes": 4, "adam_steps": adam_steps,
+                    "adam_lr": 3e-3, "lbfgs_samples": lbfgs_samples, "lbfgs_rounds": 1},
         episodes=dict(TINY_EPISODES),
-        lbfgs={"max_iter": 4, "history": 10,
-               "stages": [{"rounds": 1, "saturation_leak": 0.05}, {"rounds": 2}]})
+        lbfgs={"max_iter": 4, "history": 10, "stages": stages})
+
+
+def test_short_training_run_lowers_the_loss_and_exports_what_it_trained(tmp_path: Path) -> None:
+    recipe = tiny_recipe("Stiny", 6, (0, 25, 50), adam_steps=50, lbfgs_samples=2000,
+                         stages=[{"rounds": 1, "saturation_leak": 0.05}, {"rounds": 2}])
     path = train_specialized(MODEL, tmp_path, recipe, evaluate=False)
     side = json.loads(path.read_text())
     assert side["kind"] == CLOSED_LOOP_KIND
@@ -230,13 +239,8 @@ def test_shipped_s200_sidecar_matches_its_onnx(shipped_runs: dict) -> None:
 
 
 def test_adam_stages_take_their_steps_per_round_and_lower_the_loss(tmp_path: Path) -> None:
-    recipe = dataclasses.replace(
-        SpecializedRecipe(), name="Sadam", preview_offsets=(0, 25), hidden=(4,),
-        warm_start={"teacher": "P50", "episodes": 4, "adam_steps": 30, "adam_lr": 3e-3,
-                    "lbfgs_samples": 1000, "lbfgs_rounds": 1},
-        episodes=dict(TINY_EPISODES),
-        lbfgs={"max_iter": 4, "history": 10,
-               "stages": [{"rounds": 3, "adam": {"steps": 4, "lr": 1e-3}}]})
+    recipe = tiny_recipe("Sadam", 4, (0, 25), adam_steps=30, lbfgs_samples=1000,
+                         stages=[{"rounds": 3, "adam": {"steps": 4, "lr": 1e-3}}])
     assert recipe.stages()[0]["adam"] == {"steps": 4, "lr": 1e-3}
     path = train_specialized(MODEL, tmp_path, recipe, evaluate=False,
                              rounds_dir=tmp_path / "rounds")
@@ -256,14 +260,9 @@ def test_time_budget_stops_before_a_new_round(tmp_path: Path) -> None:
     """With stop_after_s spent, no round after the first starts, whatever the recipe's rounds;
     the first round always runs (something to export).
     """
-    recipe = dataclasses.replace(
-        SpecializedRecipe(), name="Sbudget", preview_offsets=(0, 25), hidden=(4,),
-        warm_start={"teacher": "P50", "episodes": 4, "adam_steps": 5, "adam_lr": 3e-3,
-                    "lbfgs_samples": 500, "lbfgs_rounds": 1},
-        episodes=dict(TINY_EPISODES),
-        lbfgs={"max_iter": 4, "history": 10,
-               "stages": [{"rounds": 2, "adam": {"steps": 1, "lr": 1e-3}},
-                          {"rounds": 2, "adam": {"steps": 1, "lr": 1e-3}}]})
+    recipe = tiny_recipe("Sbudget", 4, (0, 25), adam_steps=5, lbfgs_samples=500,
+                         stages=[{"rounds": 2, "adam": {"steps": 1, "lr": 1e-3}},
+                                 {"rounds": 2, "adam": {"steps": 1, "lr": 1e-3}}])
     train_specialized(MODEL, tmp_path, recipe, evaluate=False, stop_after_s=0.0)
     log = [json.loads(line) for line in (tmp_path / "Sbudget.log.jsonl").read_text().splitlines()]
     assert [e["round"] for e in log] == [1]
