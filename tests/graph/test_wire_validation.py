@@ -149,7 +149,10 @@ class _Graph:
             proc.p.send_signal(signal.SIGINT)
             self.codes[name] = proc.p.wait(STOP_TIMEOUT_S)
 
-    def stop(self) -> None:
+    def stop(self, wire: Wire | None) -> None:
+        """Close the test's own node (if it was made), then end every process."""
+        if wire is not None:
+            wire.close()
         for proc in (self.plant, self.controller, self.reference):
             proc.stop()
 
@@ -192,9 +195,7 @@ def test_spoofed_messages_into_a_realtime_graph() -> None:
             stats = dict(wire.controller_stats)
         graph.end_peers()
     finally:
-        if wire is not None:
-            wire.close()
-        graph.stop()
+        graph.stop(wire)
     graph.assert_clean_exits()
     # the graph goes on after the spoofs: plant samples, references and commands keep coming
     # (at what rate depends on the host's load; bench/ measures the rates)
@@ -244,9 +245,7 @@ def test_spoofed_stamps_into_a_lockstep_graph() -> None:
         final = graph.plant_finished(60)
         graph.end_peers()
     finally:
-        if wire is not None:
-            wire.close()
-        graph.stop()
+        graph.stop(wire)
     graph.assert_clean_exits()
     assert int(re.search(r"finished after (\d+) samples", final).group(1)) == 1500
     assert not plant.grep("lock-step watchdog")
