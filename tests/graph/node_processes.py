@@ -20,7 +20,7 @@ import psutil
 import pytest
 
 from rfl_msgs_tools.hil.children import stop_child
-from rfl_plant_sim.common.exit_codes import EXIT_FAULT
+from rfl_plant_sim.common.exit_codes import EXIT_FAULT, EXIT_INTERRUPTED
 from rfl_plant_sim.common.node_main import TEARDOWN_DEADLINE_S
 from rfl_plant_sim.common.rclpy_compat import has, rclpy_distro
 
@@ -136,7 +136,7 @@ class Proc:
 
 
 #: Exit codes of a node process ended by SIGINT (or done before it came).
-SIGINT_EXITS = (0, -signal.SIGINT, 130)
+SIGINT_EXITS = (0, -signal.SIGINT, EXIT_INTERRUPTED)
 
 
 def launch_file_lockstep(bag: Path, plant_params: Path, *ros_args: str) -> list[Proc]:

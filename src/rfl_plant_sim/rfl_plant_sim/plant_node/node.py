@@ -660,6 +660,3 @@ def main(args: list[str] | None = None) -> None:
     """``ros2 run rfl_plant_sim plant_node``."""
     run_node(PlantNode, args)
 
-
-if __name__ == "__main__":
-    main()
