@@ -55,3 +55,22 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
                      for defs in info.name2fixturedefs.values() for d in defs)
         if shared and not item.get_closest_marker("xdist_group"):
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """Remove the Fast DDS shared-memory segments and ports that no live process holds.
+
+    The fault tests SIGKILL node processes on purpose, and a killed participant leaves its
+    segments in /dev/shm (several MB each). Fast DDS' own ``fastdds shm clean`` removes only
+    those whose lock no process holds, so other ROS 2 work on the host keeps its own. Run once,
+    by the controlling process, after every worker has ended.
+    """
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tool = Path(sys.prefix) / "tools" / "fastdds" / "fastdds.py"
+    if hasattr(session.config, "workerinput") or not tool.is_file():
+        return
+    subprocess.run([sys.executable, str(tool), "shm", "clean"], capture_output=True,
+                   timeout=60, check=False)

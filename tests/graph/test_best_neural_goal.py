@@ -1,10 +1,12 @@
-"""The campaign's ``best_neural`` meets the nominal goal on the three scenarios, measured from
-its own bags by an independent computation (the bags read with ``mcap`` + ``mcap_ros2``, the
-metrics of docs/metrics.md written from scratch here, no project metric code).
+"""The campaign's ``best_neural`` meets the nominal goal on the step and the variable periodic
+step, measured from its own bags by an independent computation (the bags read with ``mcap`` +
+``mcap_ros2``, the metrics of docs/metrics.md written from scratch here, no project metric code).
 
 The LQR it is compared with runs offline, as ``rfl sim`` runs it: a lock-step run through the
 graph equals the offline loop (tests/graph/test_lockstep_neural.py), and three runs fewer keep
-this test short.
+this test short. For the same reason the 61 s constant periodic step, the longest scenario,
+is left to the offline check of the shipped S200 on every scenario
+(tests/rfl_inverse_controller/training/test_specialized.py).
 """
 
 from __future__ import annotations
@@ -24,13 +26,13 @@ from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.simulator import PlantSimulator
-from rfl_reference.scenarios import PAPER_SCENARIOS as SCENARIOS
 from rfl_reference.scenarios import load_scenario
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
 DT = 0.002
+SCENARIOS = ("step", "variable_periodic_step")
 
 
 def _read(bag: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -82,12 +84,12 @@ def _offline_lqr(scenario: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rec.theta_deg, rec.alpha_deg, rec.ref_deg
 
 
-@pytest.mark.timeout(1800)  # six lock-step runs and their analyses: minutes on a loaded host
+@pytest.mark.timeout(1800)  # four lock-step runs and their analyses: minutes on a loaded host
 def test_campaign_best_neural_meets_the_goal_from_its_bags(tmp_path: Path) -> None:
     out = tmp_path / "campaign"
     subprocess.run([sys.executable, "-m", "rfl_msgs_tools.cli.main", "campaign", "--out", str(out),
-                    "--controllers", "P50", "S200"], check=True, timeout=1700,
-                   capture_output=True)
+                    "--controllers", "P50", "S200", "--scenarios", *SCENARIOS],
+                   check=True, timeout=1700, capture_output=True)
     campaign = json.loads((out / "campaign.json").read_text())
     best = campaign["best_neural"]
     assert best == "S200", campaign["goal"]["checks"]

@@ -7,14 +7,15 @@ on disk (no footer, no metadata.yaml). The real-process version is in tests/grap
 from __future__ import annotations
 
 import shutil
-import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
 from rfl_msgs_tools.bag import BagError, BagWriter, read_run, repair_bag, write_messages
+from rfl_msgs_tools.bag import writer as writer_module
 
 STORE = get_typestore(Stores.ROS2_KILTED)
 JointState = STORE.types["sensor_msgs/msg/JointState"]
@@ -75,24 +76,31 @@ def test_flush_makes_written_messages_survive_a_kill(tmp_path) -> None:
     assert read_run(tmp_path / "bag").n_samples == 1600
 
 
-def test_chunk_interval_bounds_the_loss_in_time(tmp_path) -> None:
+def test_chunk_interval_bounds_the_loss_in_time(tmp_path, monkeypatch) -> None:
+    """A kill loses only what was written in the last ``chunk_interval_s`` of wall-clock time.
+
+    The writer's clock is a fake one here, so the bound is checked exactly whatever the host's
+    load: writes 1 ms apart with stalls of up to 120 ms between some of them, as a busy host
+    gives.
+    """
     interval = 0.05
+    now = [0.0]
+    monkeypatch.setattr(writer_module, "time", SimpleNamespace(monotonic=lambda: now[0]))
+    gaps = np.random.default_rng(3).choice([0.001, 0.001, 0.001, 0.02, 0.12], size=600)
+    times = []
     with BagWriter(tmp_path / "bag", TOPICS, chunk_interval_s=interval) as writer:
-        start = time.monotonic()
-        k = 0
-        while time.monotonic() - start < 0.4:
+        for k, gap in enumerate(gaps):
+            now[0] += gap
+            times.append(now[0])
             writer.write("/rfl/joint_states", k * 2_000_000, _state_cdr(k))
-            k += 1
-            time.sleep(0.001)
-        t_last_write = time.monotonic()
         killed = _killed_copy(tmp_path / "bag", tmp_path / "killed")
-        elapsed = t_last_write - start
+        flushed = writer.chunks_flushed
     _, counts = repair_bag(killed, tmp_path / "repaired")
     recovered = counts["/rfl/joint_states"]
-    rate = k / elapsed
-    assert writer.chunks_flushed >= 4
-    # lost: the messages of at most one interval (plus one write of slack)
-    assert k - recovered <= rate * interval + 2, (k, recovered, rate)
+    assert flushed >= int((times[-1] - times[0]) / (interval + max(gaps)))
+    assert 0 < recovered < len(times)
+    # what is lost was all written less than one interval after the last recovered message
+    assert times[-1] - times[recovered - 1] < interval, (recovered, times[recovered - 1:])
 
 
 def test_bad_chunk_interval(tmp_path) -> None:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import pytest
 import yaml
 
@@ -21,12 +19,11 @@ def billion_laughs(levels: int = 10, width: int = 10) -> str:
 
 
 def test_billion_laughs_is_refused_at_once(tmp_path) -> None:
+    """10**30 nodes once expanded: a loader that expanded before refusing would never return."""
     path = tmp_path / "laughs.yaml"
-    path.write_text(billion_laughs())
-    start = time.perf_counter()
+    path.write_text(billion_laughs(levels=30))
     with pytest.raises(RflError, match=r"laughs.yaml: model file refused: expands to more"):
         read_yaml_mapping(path, "model file")
-    assert time.perf_counter() - start < 2.0
 
 
 def test_too_many_aliases_are_refused() -> None:
