@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rfl_inverse_controller.loop.batched import scenario_metrics, simulate_batch
+from rfl_inverse_controller.loop.batched import scenario_metrics, scenarios_metrics, simulate_batch
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.batch import BatchPolicy
 from rfl_inverse_controller.policy.exported import load_policy
@@ -93,3 +93,28 @@ def test_scenario_metrics_are_the_metrics_of_the_recorded_loops() -> None:
         want = compute_metrics(record.t_s, record.theta_deg[i], record.alpha_deg[i],
                                record.ref_deg[i], model.dt)
         assert m.to_dict() == want.to_dict(), i  # the same loops, so the same numbers
+
+
+def test_scenarios_in_one_batch_give_the_numbers_of_one_batch_each() -> None:
+    """Two scenarios of different lengths in one batch: each plant's metrics on each are those
+    of the batch of that scenario alone (to round-off: the policy's products round differently
+    for another number of rows).
+    """
+    model = load_model_file(paper_model_path())
+    policy = load_policy("S200")
+    spec = policy.sidecar.regressor
+    specs = [PlantSpec(model), PlantSpec(model, noise_seed=3, theta_noise_std_deg=0.02,
+                                         alpha_noise_std_deg=0.02, input_delay_samples=1)]
+    batch = BatchPolicy(policy.onnx_path)
+    names = ("variable_periodic_step", "step")  # 15500 and 10000 samples
+    together = scenarios_metrics(batch, spec, specs, names, model.dt)
+    assert list(together) == list(names)
+    for name in names:
+        alone = scenario_metrics(batch, spec, specs, name, model.dt)
+        for got, want in zip(together[name], alone, strict=True):
+            for key in ("rmse_deg", "iae", "itae", "overshoot_pct", "ess_deg", "alpha_peak_deg",
+                        "settling_time_s"):
+                assert getattr(got, key) == pytest.approx(getattr(want, key), abs=TOLERANCE)
+            assert got.meets_criteria == want.meets_criteria
+    with pytest.raises(ValueError, match="scenarios must be distinct"):
+        scenarios_metrics(batch, spec, specs, ("step", "step"), model.dt)

@@ -119,6 +119,32 @@ def test_results_keep_the_plant_order_whatever_the_chunks() -> None:
     assert len({m["iae"] for m in whole.metrics["step"]}) == 3  # three different plants
 
 
+def test_a_few_plants_run_every_scenario_in_one_batch(monkeypatch) -> None:
+    """Three plants on two scenarios: one packed task, the numbers of one task per scenario."""
+    import rfl_msgs_tools.analysis.robustness.monte_carlo as mc
+
+    plants = sample_plants(UNCERTAIN, 3, seed=4, corners=False)
+    scenarios = ["variable_periodic_step", "step"]
+    names: list[str] = []
+    real = mc.run_tasks
+
+    def recorded(tasks, fn, **kwargs):
+        names.extend(t.name for t in tasks)
+        return real(tasks, fn, **kwargs)
+
+    monkeypatch.setattr(mc, "run_tasks", recorded)
+    packed = run_monte_carlo("lqr", plants, scenarios, MODEL, workers=1)
+    apart = run_monte_carlo("lqr", plants, scenarios, MODEL, chunk=3, workers=1)
+    assert names == ["variable_periodic_step, step plants 0-2",
+                     "variable_periodic_step plants 0-2", "step plants 0-2"]
+    assert list(packed.metrics) == list(apart.metrics) == scenarios
+    for name in scenarios:  # to round-off: the policy's products round by the number of rows
+        assert [m["iae"] for m in packed.metrics[name]] == \
+            pytest.approx([m["iae"] for m in apart.metrics[name]], abs=1e-9)
+        assert [m["meets_criteria"] for m in packed.metrics[name]] == \
+            [m["meets_criteria"] for m in apart.metrics[name]]
+
+
 def test_the_local_default_is_one_worker_per_core(monkeypatch) -> None:
     """Without ``workers`` the chunks go to one worker process per core (at most one per
     task); ``workers=1`` runs them here, without a cluster.
@@ -129,7 +155,8 @@ def test_the_local_default_is_one_worker_per_core(monkeypatch) -> None:
 
     def fake_run_tasks(tasks, fn, workers=None, scheduler=None, **_):
         placed.append(workers)
-        return [[{"task": t.name}] * len(t.profiles) for t in tasks]
+        return [{name: [{"task": t.name}] * len(t.profiles) for name in t.scenarios}
+                for t in tasks]
 
     monkeypatch.setattr(mc, "run_tasks", fake_run_tasks)
     monkeypatch.setattr(mc.os, "sched_getaffinity", lambda pid: {0, 1, 2})

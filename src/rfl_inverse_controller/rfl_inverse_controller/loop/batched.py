@@ -24,12 +24,12 @@ from rfl_plant_sim.plant.batch import BatchPlant, PlantSpec
 from rfl_reference.scenarios import load_scenario, seconds_to_ns
 from rfl_reference.tracking.metrics import RunMetrics, compute_metrics
 
-__all__ = ["scenario_metrics", "simulate_batch"]
+__all__ = ["scenario_metrics", "scenarios_metrics", "simulate_batch"]
 
 FloatArray = NDArray[np.float64]
 
 
-#: Loops whose records :func:`scenario_metrics` turns loop-major at a time (bounds the copy).
+#: Loops whose records :func:`scenarios_metrics` turns loop-major at a time (bounds the copy).
 METRICS_BLOCK = 64
 #: The signals a closed loop records, per sample, in :class:`RunRecord`'s order.
 _SIGNALS = ("theta", "alpha", "theta_rate", "alpha_rate", "u_prev", "command")
@@ -150,9 +150,30 @@ def _run(
 
 def scenario_metrics(policy: BatchPolicy, spec: RegressorSpec, plants: Sequence[PlantSpec],
                      scenario: str, dt_s: float) -> list[RunMetrics]:
-    """Every plant of ``plants`` through the shipped ``scenario`` under one exported controller
-    (``policy`` on the regressor ``spec``), in one batch; the tracking metrics of each run, in
-    order. The robust evaluation and the robust training score controllers with it.
+    """Every plant of ``plants`` through the shipped ``scenario`` under one exported controller,
+    in one batch; the tracking metrics of each run, in order
+    (:func:`scenarios_metrics` of one scenario).
+    """
+    return scenarios_metrics(policy, spec, plants, (scenario,), dt_s)[scenario]
+
+
+def scenarios_metrics(policy: BatchPolicy, spec: RegressorSpec, plants: Sequence[PlantSpec],
+                      scenarios: Sequence[str], dt_s: float) -> dict[str, list[RunMetrics]]:
+    """Every plant of ``plants`` through every shipped scenario of ``scenarios`` under one
+    exported controller (``policy`` on the regressor ``spec``), all in one batch of
+    ``len(plants) x len(scenarios)`` loops; per scenario, the tracking metrics of each plant's
+    run, in order. The Monte-Carlo, the robust evaluation and the robust training score
+    controllers with it.
+
+    One batch for all the scenarios: each sample costs numpy and torch about the same number of
+    calls whatever the batch, so a few plants on three scenarios take the samples of the
+    longest scenario instead of the sum of all three. A scenario shorter than the longest keeps
+    its last reference value past its end; its metrics read its own samples only, which the
+    steps after them cannot change (each loop of the batch is stepped on its own). The numbers
+    equal those of a batch per scenario to round-off (about 1e-13: the policy's products round
+    by the number of rows, :class:`~rfl_inverse_controller.policy.batch.BatchPolicy`). Several
+    scenarios hold one reference row per loop: ``8 (samples + lead)`` bytes each, half what the
+    two recorded signals take.
 
     Parameters
     ----------
@@ -162,23 +183,35 @@ def scenario_metrics(policy: BatchPolicy, spec: RegressorSpec, plants: Sequence[
         Its regressor.
     plants
         The plants (:meth:`~rfl_plant_sim.plant.profile.PlantProfile.plant_spec`).
-    scenario
-        A scenario name of the shipped scenario file.
+    scenarios
+        Scenario names of the shipped scenario file, each once.
     dt_s
         The sample period, s.
     """
-    reference = load_scenario(scenario)
-    samples = reference.sample_count(dt_s)
-    ref = reference.sample(samples, dt_s, spec.max_lead)
-    plant = BatchPlant(list(plants))
+    if len(set(scenarios)) != len(scenarios):
+        raise ValueError(f"scenarios must be distinct, got {list(scenarios)}")
+    lead = spec.max_lead
+    references = {name: load_scenario(name) for name in scenarios}
+    counts = {name: ref.sample_count(dt_s) for name, ref in references.items()}
+    longest = max(counts.values())
+    sampled = {name: references[name].sample(counts[name], dt_s, lead) for name in scenarios}
+    # loop j * P + i: plant i on scenario j; one scenario is one reference broadcast (no copy)
+    padded = [np.pad(sampled[name], (0, longest - counts[name]), mode="edge")
+              for name in scenarios]
+    ref = np.broadcast_to(padded[0], (len(plants), longest + lead)) if len(padded) == 1 else \
+        np.repeat(np.stack(padded), len(plants), axis=0)
+    plant = BatchPlant([p for _ in scenarios for p in plants])
     # only what the metrics read: a third of simulate_batch's memory
-    out = _run(plant, policy, spec, _reference(ref, plant.size, samples, spec.max_lead),
-               samples, 0, None, ("theta", "alpha"))
-    t_s = _sample_times(samples, dt_s)
-    metrics: list[RunMetrics] = []
-    for start in range(0, plant.size, METRICS_BLOCK):  # loop-major rows, a block at a time
-        theta = np.ascontiguousarray(out["theta"][:, start : start + METRICS_BLOCK].T)
-        alpha = np.ascontiguousarray(out["alpha"][:, start : start + METRICS_BLOCK].T)
-        metrics.extend(compute_metrics(t_s, th, al, ref[:samples], dt_s)
-                       for th, al in zip(theta, alpha))
+    out = _run(plant, policy, spec, ref, longest, 0, None, ("theta", "alpha"))
+    t_s = _sample_times(longest, dt_s)
+    metrics: dict[str, list[RunMetrics]] = {}
+    for j, name in enumerate(scenarios):
+        n, first = counts[name], j * len(plants)
+        rows = metrics[name] = []
+        for start in range(first, first + len(plants), METRICS_BLOCK):  # a block at a time
+            stop = min(start + METRICS_BLOCK, first + len(plants))
+            theta = np.ascontiguousarray(out["theta"][:n, start:stop].T)
+            alpha = np.ascontiguousarray(out["alpha"][:n, start:stop].T)
+            rows.extend(compute_metrics(t_s[:n], th, al, sampled[name][:n], dt_s)
+                        for th, al in zip(theta, alpha))
     return metrics

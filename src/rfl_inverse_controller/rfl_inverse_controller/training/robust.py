@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rfl_inverse_controller.loop.batched import scenario_metrics
+from rfl_inverse_controller.loop.batched import scenarios_metrics
 from rfl_inverse_controller.loop.linearise import build_linear_loop
 from rfl_inverse_controller.loop.margins import loop_margins
 from rfl_inverse_controller.policy.batch import BatchPolicy
@@ -161,7 +161,7 @@ def margin_check(policy: Any, spec: RegressorSpec, model: PlantModel,
 def robust_score(policy: Any, spec: RegressorSpec, model: PlantModel,
                  corners: Sequence[PlantProfile],
                  scenarios: Sequence[str] = PAPER_SCENARIOS) -> dict[str, Any]:
-    """The exported controller on every corner plant, all ``scenarios`` (batched loop).
+    """The exported controller on every corner plant, all ``scenarios`` (one batched loop).
 
     Returns ``criteria_met`` (corner x scenario runs meeting the acceptance criteria),
     ``plateaus_in_goal`` (plateaus within :data:`ROBUST_GOAL`'s settling and overshoot),
@@ -171,8 +171,8 @@ def robust_score(policy: Any, spec: RegressorSpec, model: PlantModel,
     specs = [c.plant_spec(model) for c in corners]
     met = in_goal = plateaus = 0
     worst = 0.0
-    for name in scenarios:
-        for m in scenario_metrics(batch, spec, specs, name, model.dt):
+    for runs in scenarios_metrics(batch, spec, specs, scenarios, model.dt).values():
+        for m in runs:
             met += bool(m.meets_criteria["all"])
             for step in m.steps:
                 plateaus += 1

@@ -7,8 +7,9 @@ and the same noise seed), so any plant of it, the worst one say, replays through
 The corners of the profile (every combination of the ends of its ranges) follow as plants
 ``N .. N+C-1`` with noise seeds ``S+N ..``. :func:`run_monte_carlo` runs the controller against
 every plant on every scenario with the batched closed loop
-(:func:`rfl_inverse_controller.loop.batched.simulate_batch`), a chunk of plants at a time, and
-scores each run with the tracking metrics (docs/metrics.md). The chunks are independent tasks:
+(:func:`rfl_inverse_controller.loop.batched.scenarios_metrics`), a chunk of plants at a time
+(a few plants: on all the scenarios in one batch), and scores each run with the tracking
+metrics (docs/metrics.md). The chunks are independent tasks:
 by default they run on a local Dask cluster of one worker per core of this machine
 (:func:`local_workers`), with ``workers=1`` here one after the other, or on a running Dask
 cluster (``scheduler``); the results are the same (:func:`rfl_msgs_tools.scale.run_tasks`).
@@ -21,7 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from rfl_inverse_controller.loop.batched import scenario_metrics
+from rfl_inverse_controller.loop.batched import scenarios_metrics
 from rfl_inverse_controller.policy.batch import BatchPolicy
 from rfl_inverse_controller.policy.exported import load_policy
 from rfl_msgs_tools.analysis.robustness.errors import RobustnessError
@@ -35,6 +36,7 @@ __all__ = [
     "MonteCarloChunk",
     "MonteCarloPlants",
     "MonteCarloResult",
+    "PACKED_LOOPS",
     "even_chunk",
     "local_workers",
     "run_chunk",
@@ -47,6 +49,10 @@ __all__ = [
 #: took 1409 ns per plant-step in batches of 256 and 836 ns in batches of 1024 (measured
 #: side by side). A 61 s scenario's two recorded signals then take 500 MB.
 DEFAULT_CHUNK = 1024
+#: A chunk of at most this many loops runs every scenario in one batch: the per-sample cost of
+#: a narrow batch is then paid for the longest scenario only. Wider ones run a scenario each
+#: (their reference is then one row broadcast, not one per loop).
+PACKED_LOOPS = 256
 
 
 @dataclass(frozen=True)
@@ -116,10 +122,10 @@ class MonteCarloResult:
 
 @dataclass(frozen=True)
 class MonteCarloChunk:
-    """One task: a controller against a run of consecutive plants on one scenario."""
+    """One task: a controller against a run of consecutive plants on one or more scenarios."""
 
     controller: str
-    scenario: str
+    scenarios: tuple[str, ...]
     model: PlantModel
     profiles: tuple[PlantProfile, ...]
     noise_seeds: tuple[int, ...]
@@ -127,20 +133,23 @@ class MonteCarloChunk:
 
     @property
     def name(self) -> str:
-        """``scenario plants a-b`` (for progress and errors)."""
+        """``scenario[, scenario ...] plants a-b`` (for progress and errors)."""
         last = self.first_index + len(self.profiles) - 1
-        return f"{self.scenario} plants {self.first_index}-{last}"
+        return f"{', '.join(self.scenarios)} plants {self.first_index}-{last}"
 
 
-def run_chunk(chunk: MonteCarloChunk) -> list[dict[str, Any]]:
-    """The metrics of every plant of ``chunk`` (:meth:`RunMetrics.to_dict`), in order."""
+def run_chunk(chunk: MonteCarloChunk) -> dict[str, list[dict[str, Any]]]:
+    """Per scenario, the metrics of every plant of ``chunk`` (:meth:`RunMetrics.to_dict`), in
+    order.
+    """
     policy = load_policy(chunk.controller)
     spec = policy.sidecar.regressor
     model = chunk.model
     specs = [p.plant_spec(model, noise_seed=seed)
              for p, seed in zip(chunk.profiles, chunk.noise_seeds)]
-    return [m.to_dict() for m in scenario_metrics(BatchPolicy(policy.onnx_path), spec, specs,
-                                                  chunk.scenario, model.dt)]
+    metrics = scenarios_metrics(BatchPolicy(policy.onnx_path), spec, specs, chunk.scenarios,
+                                model.dt)
+    return {name: [m.to_dict() for m in runs] for name, runs in metrics.items()}
 
 
 def run_monte_carlo(
@@ -180,15 +189,20 @@ def run_monte_carlo(
     # every scenario loads (a bad name fails here, before any task), and its length orders them
     samples = {name: load_scenario(name).sample_count(model.dt) for name in scenarios}
     size = even_chunk(len(plants), chunk)
+    together = size * len(scenarios) <= min(chunk, PACKED_LOOPS)
+    groups = [tuple(scenarios)] if together else [(name,) for name in scenarios]
     tasks = [
-        MonteCarloChunk(controller, name, model, plants.profiles[start : start + size],
+        MonteCarloChunk(controller, group, model, plants.profiles[start : start + size],
                         plants.noise_seeds[start : start + size], start)
-        for name in scenarios
+        for group in groups
         for start in range(0, len(plants), size)
     ]
+
+    def cost(task: MonteCarloChunk) -> int:  # the longest scenario's samples x loops
+        return max(samples[s] for s in task.scenarios) * len(task.profiles) * len(task.scenarios)
+
     # the longest first: the workers then finish together (longest-processing-time order)
-    order = sorted(range(len(tasks)),
-                   key=lambda i: -samples[tasks[i].scenario] * len(tasks[i].profiles))
+    order = sorted(range(len(tasks)), key=lambda i: -cost(tasks[i]))
     if scheduler is None:
         workers = local_workers(len(tasks), workers)
     results = run_tasks([tasks[i] for i in order], run_chunk, workers=workers,
@@ -196,8 +210,10 @@ def run_monte_carlo(
                         names=[tasks[i].name for i in order], desc=f"monte-carlo {sidecar.name}")
     by_task = dict(zip(order, results))
     result = MonteCarloResult(sidecar.name, plants)
-    for i, task in enumerate(tasks):
-        result.metrics.setdefault(task.scenario, []).extend(by_task[i])
+    for name in scenarios:  # per scenario in the order asked, plants in order
+        for i, task in enumerate(tasks):
+            if name in task.scenarios:
+                result.metrics.setdefault(name, []).extend(by_task[i][name])
     return result
 
 
