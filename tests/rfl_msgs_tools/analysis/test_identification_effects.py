@@ -14,6 +14,7 @@ from rfl_inverse_controller.training.data import (
 from rfl_msgs_tools.analysis.identification import identify
 from rfl_msgs_tools.analysis.identification.effects import record_effects
 from rfl_msgs_tools.analysis.identification.sensors import quantisation_step
+from rfl_msgs_tools.analysis.identification.uncertainty import z_value
 from rfl_msgs_tools.bag import read_run, record_to_bag
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.profile import ActuatorSection, PlantProfile, SensorSection
@@ -44,7 +45,7 @@ def test_quantisation_and_noise_recovered(tmp_path) -> None:
     u = pseudo_random_square_voltage(10.0, MODEL.dt, seed=1)
     record = bag_of(tmp_path, u, theta_quantization_deg=q_theta,
                     alpha_quantization_deg=q_alpha, alpha_noise_std_deg=sigma_alpha)
-    fx = effects_of(record, max_iterations=0)
+    fx = effects_of(record, max_passes=0)
     for ch, q in (("theta", q_theta), ("alpha", q_alpha)):
         est = fx.quantisation[ch]
         assert est.detected, est.reason
@@ -71,7 +72,7 @@ def test_noise_and_delay_recovered(tmp_path) -> None:
     record = bag_of(tmp_path, u, theta_noise_std_deg=0.02, alpha_noise_std_deg=0.005,
                     input_delay_samples=3)
     fx = effects_of(record)
-    assert fx.iterations == 0 and fx.converged  # no deadzone, no friction: nothing to alternate
+    assert fx.passes == 0 and fx.converged  # no deadzone, no friction: no pass
     assert fx.actuator.deadzone_high_v <= 0.005 and abs(fx.actuator.friction_v) < 0.005
     for ch, sigma in (("theta", 0.02), ("alpha", 0.005)):
         n = fx.noise[ch]
@@ -96,8 +97,31 @@ def test_friction_and_deadzone_recovered(tmp_path, field, true) -> None:
     assert a.deadzone_low_v - 0.005 <= dz_true <= a.deadzone_high_v + 0.005  # grid 0.005 V
     assert abs(a.friction_v - fc_true) <= Z * a.friction_std_v
     _, actuator = fx.profile_sections()
-    written = actuator[field]
-    assert written.low - 0.005 <= true <= written.high + 0.005
+    written = actuator[field]  # a uniform over the interval, or its one value
+    low, high = (written, written) if isinstance(written, float) else (written.low, written.high)
+    assert low - 0.005 <= true <= high + 0.005
+
+
+def test_a_coarse_encoder_does_not_invent_a_friction(tmp_path) -> None:
+    """A friction-free plant with a 0.15 V deadzone, read by a 2048-count encoder: the linear
+    model trades with the friction there, and the 95 % intervals (the friction's from its
+    profile, the model identified again at each value) hold the truth. The first estimate, on
+    the model identified with the deadzone in it, is a 0.105 V deadzone and a 0.13 V friction.
+    """
+    u = pseudo_random_square_voltage(20.0, MODEL.dt, seed=3)
+    record = bag_of(tmp_path, u, deadzone_v=0.15, theta_quantization_deg=360 / 2048,
+                    alpha_noise_std_deg=0.03)
+    fx = effects_of(record)
+    assert fx.history[0][0] < 0.11 and fx.history[0][1] > 0.1
+    a = fx.actuator
+    assert a.deadzone_identifiable and a.friction_identifiable
+    assert a.deadzone_low_v - 0.005 <= 0.15 <= a.deadzone_high_v + 0.005  # grid 0.005 V
+    assert abs(a.friction_v) <= z_value(fx.confidence) * a.friction_std_v, a
+    profile = fx.friction_profile
+    assert profile is not None and profile.low_v <= 0.0 <= profile.high_v
+    # the profile is a minimum: every value tried has a statistic of 0 or more
+    assert min(s for _, s in profile.evaluations) == 0.0
+    assert fx.to_dict()["friction_profile"]["friction_statistic"]
 
 
 def test_no_reversals_and_one_amplitude_say_not_identifiable(tmp_path) -> None:
@@ -159,3 +183,30 @@ def test_the_shared_grid_fits_equal_the_fits_one_by_one(tmp_path, friction) -> N
     np.testing.assert_allclose(shared[0], one_by_one[0], rtol=1e-9)
     np.testing.assert_allclose(shared[1], one_by_one[1], rtol=1e-6, atol=1e-9)
     assert np.argmin(shared[0]) == np.argmin(one_by_one[0])
+
+
+def test_friction_profile_finds_a_minimum_far_from_its_start(tmp_path) -> None:
+    """Started 0.1 V above a 0.1 V friction with a 5 mV step, the search widens down to the
+    minimum, and its interval holds the truth, with both ends found.
+    """
+    from rfl_msgs_tools.analysis.identification.friction_profile import friction_profile
+
+    u = pseudo_random_square_voltage(10.0, MODEL.dt, seed=3)
+    record = bag_of(tmp_path, u, theta_noise_std_deg=0.01, alpha_noise_std_deg=0.01,
+                    coulomb_friction_v=0.1)
+    y = np.column_stack([record.theta_deg, record.alpha_deg])[:-1]
+    v, rate = record.applied_v[:-1], record.theta_rate_deg_s[:-1]
+    tried = []
+
+    def identify_at(u_eff):
+        tried.append(u_eff)
+        return identify(u_eff, y, MODEL.dt, orders=[4], horizon=20, confidence=None).selected.model
+
+    profile = friction_profile(identify_at, v, y, rate, 0.0, start=0.2, step=0.005)
+    assert profile.bounded and profile.low_v <= 0.1 <= profile.high_v
+    assert profile.high_v - profile.low_v < 0.05
+    assert len(tried) == len(profile.evaluations) <= 14
+    points = [fc for fc, _ in profile.evaluations]
+    assert min(points) < profile.low_v and max(points) > profile.high_v
+    with pytest.raises(ValueError, match="step must be positive"):
+        friction_profile(identify_at, v, y, rate, 0.0, start=0.0, step=0.0)

@@ -55,7 +55,9 @@ __all__ = [
     "DEFAULT_MAX_DEADZONE_V",
     "DeadzoneFrictionEstimate",
     "DelayEstimate",
+    "deadzone_fit_at",
     "deadzone_friction",
+    "deadzone_grid",
     "input_delay",
 ]
 
@@ -251,6 +253,7 @@ class DeadzoneFrictionEstimate:
 def _grid_fits(
     resp: ModelResponse, v: FloatArray, y: FloatArray, others: FloatArray, grid: FloatArray,
     w: FloatArray, columns: Any, max_levels: int = MAX_SHARED_LEVELS,
+    added: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """The criterion and the coefficients of :class:`_Fit` at every deadzone of ``grid``.
 
@@ -263,6 +266,8 @@ def _grid_fits(
     for a few responses and one factorisation instead of a response and a long least squares
     per candidate. An input with more than ``max_levels`` amplitudes up to ``D`` (or none
     non-zero) is fitted candidate by candidate (``columns(dz)``: its (N, 2, p) columns).
+    ``added`` (N,), V, adds to every candidate's input (a friction of a fixed value); then
+    ``columns`` must add it too.
     """
     high = np.abs(v) > grid[-1]
     low = np.unique(np.abs(v[(v != 0) & ~high]))
@@ -272,6 +277,8 @@ def _grid_fits(
     N, q = y.shape[0], others.shape[2]
     sign = np.sign(v)
     parts = [v * high, sign * high, *(np.where(np.abs(v) == a, sign, 0.0) for a in low)]
+    if added is not None:
+        parts.append(added)
     basis = np.concatenate([np.stack([resp.forced(p) for p in parts], axis=2), others], axis=2)
     Z = (basis * w[None, :, None]).transpose(1, 0, 2).reshape(2 * N, -1)  # output-major
     b = (y * w[None, :]).T.reshape(2 * N)
@@ -284,11 +291,43 @@ def _grid_fits(
     crit, coefs = np.empty(grid.size), np.empty((grid.size, 1 + q))
     for i, dz in enumerate(grid):
         T[1, 0] = -dz
-        T[2:K, 0] = np.maximum(low - dz, 0.0)
+        T[2 : 2 + low.size, 0] = np.maximum(low - dz, 0.0)
+        if added is not None:
+            T[K - 1, 0] = 1.0
         coef, *_ = np.linalg.lstsq(R @ T, qb, rcond=None)
         sse = np.sum((b - Z @ (T @ coef)).reshape(2, N) ** 2, axis=1)
         crit[i], coefs[i] = float(N * np.sum(np.log(sse / N))), coef
     return crit, coefs
+
+
+def deadzone_grid(v: FloatArray, max_deadzone_v: float = DEFAULT_MAX_DEADZONE_V) -> FloatArray:
+    """The deadzone values tried, V: 101 from 0 to ``max_deadzone_v`` or to 0.9 of the largest
+    |v| if that is less; only 0 when no input is non-zero.
+    """
+    moving = np.abs(v) > 0
+    top = float(min(max_deadzone_v, 0.9 * np.max(np.abs(v[moving])))) if moving.any() else 0.0
+    return np.linspace(0.0, top, _DZ_POINTS) if top > 0 else np.zeros(1)
+
+
+def deadzone_fit_at(
+    model: PlantModel, v: FloatArray, y: FloatArray, added: FloatArray, grid: FloatArray,
+    w: FloatArray,
+) -> tuple[float, _Fit]:
+    """The deadzone of ``grid`` whose fit of ``y`` on ``model``'s response to
+    ``v - clip(v, ±dz) + added`` (a free gain, the initial state free, the output weights
+    ``w``) has the lowest criterion, and that fit (V; ``added`` (N,), V: a friction of a fixed
+    value, say).
+    """
+    resp = ModelResponse(model)
+    free = resp.free_basis(v.size)
+
+    def columns(dz: float) -> FloatArray:
+        u = v - np.clip(v, -dz, dz) + added
+        return np.concatenate([resp.forced(u)[:, :, None], free], axis=2)
+
+    crit, _ = _grid_fits(resp, v, y, free, grid, w, columns, added=added)
+    dz = float(grid[int(np.argmin(crit))])
+    return dz, _Fit(y, columns(dz), w)
 
 
 def _reversals(rate: FloatArray) -> int:
@@ -338,7 +377,6 @@ def deadzone_friction(
     fric = np.tanh(rate / FRICTION_SMOOTHING_DEG_S)
     g_fric = resp.forced(fric)
     moving = np.abs(v) > 0
-    top = float(min(max_deadzone_v, 0.9 * np.max(np.abs(v[moving])))) if moving.any() else 0.0
     levels = np.unique(np.round(np.abs(v[moving]), 6))  # amplitudes, to the microvolt
     reversals = _reversals(rate)
     with np.errstate(invalid="ignore", divide="ignore"):  # a constant sign: no correlation
@@ -353,7 +391,7 @@ def deadzone_friction(
     elif sign_corr > MAX_SIGN_CORRELATION:
         friction_why = (f"not identifiable from this bag: the rate's sign follows the input's "
                         f"(correlation {sign_corr:.3f} > {MAX_SIGN_CORRELATION})")
-    grid = np.linspace(0.0, max(top, 0.0), _DZ_POINTS) if top > 0 else np.zeros(1)
+    grid = deadzone_grid(v, max_deadzone_v)
     others = np.concatenate([g_fric[:, :, None], free] if friction_ok else [free], axis=2)
 
     def columns(dz: float) -> FloatArray:

@@ -3,18 +3,19 @@ on an identification, gathered for ``rfl identify``'s JSON, its summary and the 
 
 :func:`bag_effects` takes the identification of the record and the record's signals. The
 deadzone and the Coulomb friction bias the linear model identified with them present (it
-absorbs part of them), so they are estimated by alternation: the model of the selected order
-is identified again on the effective input ``v - clip(v, ±dz) - Fc tanh(r / w_s)`` of the
-current estimate, the two are estimated again on that model, and so on, until both move by
-less than :data:`TOLERANCE_STD` of their standard deviations or :data:`MAX_ITERATIONS` is
-reached (the JSON says which). When the first estimate puts both within
-:data:`NEGLIGIBLE_V` of 0 (their intervals included), there is nothing to re-identify for and
-no alternation runs. An alternation that does not settle widens the deadzone's
-interval and the friction's standard deviation to cover its last :data:`_SPAN` iterates: on an
-input whose sign the rate follows, the deadzone and the friction trade along a valley the
-alternation crawls down, and the intervals at a fixed model do not see that valley. The noise's
-noise-free response is that final model's, driven by the effective input, with its initial
-state fitted.
+absorbs part of them), so the first estimates, on that model, are followed by passes: in each,
+the Coulomb friction is found by its profile likelihood at the current deadzone (the model
+identified again at every friction value tried, :mod:`.friction_profile`; the interval then
+holds what the model and the friction trade), or, where the record does not allow the
+friction, the model is identified again on the effective input of the deadzone alone; the
+deadzone is then found again on that model. The passes stop when the deadzone stays on its grid
+point, after at most :data:`MAX_PASSES` (the JSON says which). When the first estimate puts
+both within :data:`NEGLIGIBLE_V` of 0 (their intervals included), there is nothing to
+re-identify for and no pass runs. Passes that do not settle widen the deadzone's interval and
+the friction's standard deviation to cover their last :data:`_SPAN` points: on an input whose
+sign the rate follows, the deadzone and the friction trade along a valley that the passes
+crawl down. The noise's noise-free response is that final model's, driven by the effective
+input, with its initial state fitted.
 """
 
 from __future__ import annotations
@@ -30,7 +31,13 @@ from rfl_msgs_tools.analysis.identification.actuator import (
     DelayEstimate,
     _Fit,
     deadzone_friction,
+    deadzone_grid,
     input_delay,
+)
+from rfl_msgs_tools.analysis.identification.friction_profile import (
+    FrictionProfile,
+    effective_input,
+    friction_profile,
 )
 from rfl_msgs_tools.analysis.identification.response import ModelResponse
 from rfl_msgs_tools.analysis.identification.result import IdentificationResult
@@ -42,25 +49,23 @@ from rfl_msgs_tools.analysis.identification.sensors import (
 )
 from rfl_msgs_tools.analysis.identification.uncertainty import z_value
 from rfl_plant_sim.common.records import RunRecord
-from rfl_plant_sim.plant.batch import FRICTION_SMOOTHING_DEG_S
 from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.plant.profile_fields import Uniform
 
-__all__ = ["MAX_ITERATIONS", "NEGLIGIBLE_V", "TOLERANCE_STD", "BagEffects", "bag_effects",
-           "record_effects"]
+__all__ = ["MAX_PASSES", "NEGLIGIBLE_V", "BagEffects", "bag_effects", "record_effects"]
 
 FloatArray = NDArray[np.float64]
 
-#: Largest number of re-identifications of the deadzone/friction alternation.
-MAX_ITERATIONS = 6
-#: The alternation stops when both estimates move by less than this many standard deviations.
-TOLERANCE_STD = 0.2
-#: No alternation when both intervals lie within this of 0, V (the deadzone grid's step).
+#: Most deadzone/friction passes.
+MAX_PASSES = 3
+#: The passes stop when the deadzone moves by less than this, V (under its grid's step).
+_DZ_SETTLED_V = 1e-9
+#: No pass when both intervals lie within this of 0, V (the deadzone grid's step).
 NEGLIGIBLE_V = 0.005
 _CHANNELS = ("theta", "alpha")
-#: Block rows of the re-identifications' subspace step (a start for the refinement only).
+#: Block rows of the passes' subspace step (a start for the refinement only).
 _HORIZON = 20
-#: An alternation that does not settle widens its estimates over this many last iterates.
+#: Passes that do not settle widen the estimates over this many last points.
 _SPAN = 4
 
 
@@ -78,10 +83,14 @@ class BagEffects:
         Why there is none, or where it comes from.
     actuator
         The deadzone and the Coulomb friction.
-    iterations, converged
-        Of the alternation.
+    passes, converged
+        The deadzone/friction passes, and whether the deadzone settled.
     confidence
         Of every interval.
+    history
+        ``(deadzone, friction)`` of the first estimate and after each pass, V.
+    friction_profile
+        The friction's profile of the last pass, None where none ran.
     """
 
     quantisation: dict[str, QuantisationEstimate]
@@ -89,10 +98,11 @@ class BagEffects:
     delay: DelayEstimate | None
     delay_reason: str
     actuator: DeadzoneFrictionEstimate
-    iterations: int
+    passes: int
     converged: bool
     confidence: float
     history: list[tuple[float, float]] = field(default_factory=list)
+    friction_profile: FrictionProfile | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form."""
@@ -103,8 +113,12 @@ class BagEffects:
             "input_delay": (self.delay.to_dict() if self.delay is not None else None),
             "input_delay_reason": self.delay_reason,
             "actuator": self.actuator.to_dict(),
-            "alternation": {"iterations": self.iterations, "converged": self.converged,
-                            "deadzone_friction_v": [list(h) for h in self.history]},
+            "passes": {"count": self.passes, "converged": self.converged,
+                       "deadzone_friction_v": [list(h) for h in self.history]},
+            "friction_profile": (None if self.friction_profile is None else {
+                "bounded": self.friction_profile.bounded, "kappa": self.friction_profile.kappa,
+                "low_v": self.friction_profile.low_v, "high_v": self.friction_profile.high_v,
+                "friction_statistic": [list(e) for e in self.friction_profile.evaluations]}),
         }
 
     def lines(self) -> list[str]:
@@ -136,8 +150,8 @@ class BagEffects:
         else:
             out.append(f"Coulomb friction: {a.friction_reason}")
         if not self.converged and (a.deadzone_identifiable or a.friction_identifiable):
-            out.append(f"deadzone/friction alternation stopped after {self.iterations} "
-                       "re-identifications without settling: treat both as rough")
+            out.append(f"deadzone/friction passes stopped after {self.passes} without the "
+                       "deadzone settling: treat both as rough")
         return out
 
     def profile_sections(self) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -173,21 +187,9 @@ def _range(low: float, high: float) -> float | Uniform:
     return float(low) if high <= low else Uniform(float(low), float(high))
 
 
-def _effective(v: FloatArray, rate: FloatArray, dz: float, fc: float) -> FloatArray:
-    return v - np.clip(v, -dz, dz) - fc * np.tanh(rate / FRICTION_SMOOTHING_DEG_S)
-
-
 def _estimate_point(est: DeadzoneFrictionEstimate) -> tuple[float, float]:
     return (est.deadzone_v if est.deadzone_identifiable else 0.0,
             est.friction_v if est.friction_identifiable else 0.0)
-
-
-def _stds(est: DeadzoneFrictionEstimate) -> tuple[float, float]:
-    z = z_value(est.confidence)
-    dz = ((est.deadzone_high_v - est.deadzone_low_v) / (2 * z)
-          if est.deadzone_identifiable else np.inf)
-    fc = est.friction_std_v if est.friction_identifiable else np.inf
-    return max(dz, 5e-3 / z), max(fc, 1e-6)  # the grid's resolution bounds dz's
 
 
 def _negligible(est: DeadzoneFrictionEstimate) -> bool:
@@ -201,10 +203,22 @@ def _negligible(est: DeadzoneFrictionEstimate) -> bool:
     return dz and fc
 
 
+def _with_profile(est: DeadzoneFrictionEstimate,
+                  profile: FrictionProfile) -> DeadzoneFrictionEstimate:
+    """``est`` with the friction of ``profile``: its minimum, and as standard deviation the
+    larger half of its interval over z, never below the fixed-model one (which holds the
+    deadzone's share).
+    """
+    half = max(profile.high_v - profile.friction_v, profile.friction_v - profile.low_v)
+    std = max(half / z_value(profile.confidence), est.friction_std_v)
+    return replace(est, friction_identifiable=True, friction_v=profile.friction_v,
+                   friction_std_v=float(std))
+
+
 def _widened(est: DeadzoneFrictionEstimate,
              last: list[tuple[float, float]]) -> DeadzoneFrictionEstimate:
-    """The estimate of an alternation that did not settle: the deadzone's interval and the
-    friction's standard deviation grown to cover the last iterates.
+    """The estimate of passes that did not settle: the deadzone's interval and the
+    friction's standard deviation grown to cover the last points.
     """
     dzs = [h[0] for h in last]
     fcs = np.array([h[1] for h in last])
@@ -225,7 +239,7 @@ def bag_effects(
     theta_rate_deg_s: FloatArray | None = None,
     command_v: FloatArray | None = None,
     confidence: float = 0.95,
-    max_iterations: int = MAX_ITERATIONS,
+    max_passes: int = MAX_PASSES,
 ) -> BagEffects:
     """Sensors and actuator of the record ``result`` was identified from (module docstring).
 
@@ -244,8 +258,8 @@ def bag_effects(
         (N,) the command per sample, V; None or all non-finite: no delay estimate.
     confidence
         In (0, 1): of every interval.
-    max_iterations
-        Of the deadzone/friction alternation (0: on the identified model only).
+    max_passes
+        Of the deadzone/friction passes (0: on the identified model only).
 
     Returns
     -------
@@ -263,24 +277,36 @@ def bag_effects(
     model: PlantModel = result.selected.model
     est = deadzone_friction(model, v, y, rate, confidence=confidence)
     history = [_estimate_point(est)]
-    iterations, converged = 0, _negligible(est)
-    while not converged and iterations < max_iterations:
+    passes, converged = 0, _negligible(est)
+    profile: FrictionProfile | None = None
+
+    def identify_at(u_eff: FloatArray) -> PlantModel:
+        return identify(u_eff, y, dt, orders=[result.selected_order],
+                        discretization=result.discretization, horizon=_HORIZON,
+                        confidence=None).selected.model
+
+    dz, fc = history[-1]  # of the current model's effective input
+    while not converged and passes < max_passes:
         dz, fc = history[-1]
-        model = identify(_effective(v, rate, dz, fc), y, dt, orders=[result.selected_order],
-                         discretization=result.discretization, horizon=_HORIZON,
-                         confidence=None).selected.model
+        if est.friction_identifiable:
+            step = max(z_value(confidence) * est.friction_std_v, NEGLIGIBLE_V)
+            grid = deadzone_grid(v) if est.deadzone_identifiable else None
+            profile = friction_profile(identify_at, v, y, rate, dz, fc, step, confidence,
+                                       deadzone_grid=grid)
+            model, fc = profile.model, profile.friction_v
+        else:
+            model = identify_at(effective_input(v, rate, dz, 0.0))
         est = deadzone_friction(model, v, y, rate, confidence=confidence)
-        iterations += 1
-        new = _estimate_point(est)
-        std = _stds(est)
-        converged = all(abs(a - b) < TOLERANCE_STD * s
-                        for a, b, s in zip(new, history[-1], std, strict=True))
-        history.append(new)
-    if not converged:
+        passes += 1
+        new_dz = _estimate_point(est)[0]
+        history.append((new_dz, fc))
+        converged = abs(new_dz - dz) < _DZ_SETTLED_V  # the same point of the deadzone grid
+    if profile is not None:
+        est = _with_profile(est, profile)
+    if not converged and passes:
         est = _widened(est, history[-_SPAN:])
-    dz, fc = history[-1]
     resp = ModelResponse(model)
-    X = np.concatenate([resp.forced(_effective(v, rate, dz, fc))[:, :, None],
+    X = np.concatenate([resp.forced(effective_input(v, rate, dz, fc))[:, :, None],
                         resp.free_basis(v.size)], axis=2)
     clean = X @ _Fit.weighted(y, X).coef
     quant = {ch: quantisation_step(y[:, j]) for j, ch in enumerate(_CHANNELS)}
@@ -290,15 +316,15 @@ def bag_effects(
     if command_v is not None and np.any(np.isfinite(command_v)):
         delay = input_delay(result.selected.model, command_v, y, confidence=confidence)
         why = "from the command to the response, over the identified model's own"
-    return BagEffects(quant, noise, delay, why, est, iterations, converged, float(confidence),
-                      history)
+    return BagEffects(quant, noise, delay, why, est, passes, converged, float(confidence),
+                      history, profile)
 
 
 def record_effects(
     result: IdentificationResult,
     record: RunRecord,
     confidence: float = 0.95,
-    max_iterations: int = MAX_ITERATIONS,
+    max_passes: int = MAX_PASSES,
 ) -> BagEffects:
     """:func:`bag_effects` of the record (e.g. ``rfl_msgs_tools.bag.read_run(bag)``) that
     ``result`` was identified from, as ``rfl identify`` takes it: the applied voltage, theta
@@ -308,4 +334,4 @@ def record_effects(
     y = np.column_stack([record.theta_deg, record.alpha_deg])[:-1]
     return bag_effects(result, record.applied_v[:-1], y, record.theta_rate_deg_s[:-1],
                        record.command_v[:-1], confidence=confidence,
-                       max_iterations=max_iterations)
+                       max_passes=max_passes)
