@@ -4,9 +4,10 @@ on an identification, gathered for ``rfl identify``'s JSON, its summary and the 
 :func:`bag_effects` takes the identification of the record and the record's signals. The
 deadzone and the Coulomb friction bias the linear model identified with them present (it
 absorbs part of them), so the first estimates, on that model, are followed by passes: in each,
-the Coulomb friction is found by its profile likelihood at the current deadzone (the model
-identified again at every friction value tried, :mod:`.friction_profile`; the interval then
-holds what the model and the friction trade), or, where the record does not allow the
+the Coulomb friction is found by its profile likelihood (at every friction value tried the
+model identified again and the deadzone chosen again, :mod:`.friction_profile`; the interval
+then holds what the model, the deadzone and the friction trade), or, where the record does not
+allow the
 friction, the model is identified again on the effective input of the deadzone alone; the
 deadzone is then found again on that model. The passes stop when the deadzone stays on its grid
 point, after at most :data:`MAX_PASSES` (the JSON says which). When the first estimate puts
@@ -285,7 +286,8 @@ def bag_effects(
                         discretization=result.discretization, horizon=_HORIZON,
                         confidence=None).selected.model
 
-    dz, fc = history[-1]  # of the current model's effective input
+    dz, fc = history[-1]
+    model_dz = dz  # the deadzone of the current model's effective input
     while not converged and passes < max_passes:
         dz, fc = history[-1]
         if est.friction_identifiable:
@@ -293,9 +295,9 @@ def bag_effects(
             grid = deadzone_grid(v) if est.deadzone_identifiable else None
             profile = friction_profile(identify_at, v, y, rate, dz, fc, step, confidence,
                                        deadzone_grid=grid)
-            model, fc = profile.model, profile.friction_v
+            model, fc, model_dz = profile.model, profile.friction_v, profile.deadzone_v
         else:
-            model = identify_at(effective_input(v, rate, dz, 0.0))
+            model, model_dz = identify_at(effective_input(v, rate, dz, 0.0)), dz
         est = deadzone_friction(model, v, y, rate, confidence=confidence)
         passes += 1
         new_dz = _estimate_point(est)[0]
@@ -306,7 +308,7 @@ def bag_effects(
     if not converged and passes:
         est = _widened(est, history[-_SPAN:])
     resp = ModelResponse(model)
-    X = np.concatenate([resp.forced(effective_input(v, rate, dz, fc))[:, :, None],
+    X = np.concatenate([resp.forced(effective_input(v, rate, model_dz, fc))[:, :, None],
                         resp.free_basis(v.size)], axis=2)
     clean = X @ _Fit.weighted(y, X).coef
     quant = {ch: quantisation_step(y[:, j]) for j, ch in enumerate(_CHANNELS)}
