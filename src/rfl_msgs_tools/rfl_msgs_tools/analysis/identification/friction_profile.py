@@ -106,7 +106,8 @@ def friction_profile(
     max_evaluations: int = MAX_EVALUATIONS,
     deadzone_grid: FloatArray | None = None,
 ) -> FrictionProfile:
-    """The profile of the Coulomb friction at the deadzone ``dz`` (module docstring).
+    """The profile of the Coulomb friction, the models identified at the deadzone ``dz`` first
+    (module docstring).
 
     Parameters
     ----------
@@ -150,7 +151,8 @@ def friction_profile(
                 return
             best, fit = deadzone_fit_at(model, v, y, -fc * friction_input, deadzone_grid,
                                         weights[0])
-            fits[fc] = (fit, model, best)
+            if fc not in fits or fit.criterion() < fits[fc][0].criterion():
+                fits[fc] = (fit, model, best)
             if best == at:
                 return
             at = best  # the model again, at the deadzone this friction wants
