@@ -21,6 +21,7 @@ input, with its initial state fitted.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -233,6 +234,53 @@ def _widened(est: DeadzoneFrictionEstimate,
     return replace(est, **changes)
 
 
+@dataclass(frozen=True)
+class _Passes:
+    """What the deadzone/friction passes end on: the estimate, the model, the deadzone and the
+    friction of its effective input, the points of every pass and the last friction profile.
+    """
+
+    estimate: DeadzoneFrictionEstimate
+    model: PlantModel
+    model_dz: float
+    fc: float
+    count: int
+    converged: bool
+    history: list[tuple[float, float]]
+    profile: FrictionProfile | None
+
+
+def _passes(est: DeadzoneFrictionEstimate, model: PlantModel,
+            identify_at: Callable[[FloatArray], PlantModel], v: FloatArray, y: FloatArray,
+            rate: FloatArray, confidence: float, max_passes: int) -> _Passes:
+    """The passes of the module docstring from the first estimate ``est`` on ``model``."""
+    history = [_estimate_point(est)]
+    count, converged = 0, _negligible(est)
+    profile: FrictionProfile | None = None
+    dz, fc = history[-1]
+    model_dz = dz  # the deadzone of the current model's effective input
+    while not converged and count < max_passes:
+        dz, fc = history[-1]
+        if est.friction_identifiable:
+            step = max(z_value(confidence) * est.friction_std_v, NEGLIGIBLE_V)
+            grid = deadzone_grid(v) if est.deadzone_identifiable else None
+            profile = friction_profile(identify_at, v, y, rate, dz, fc, step, confidence,
+                                       deadzone_grid=grid)
+            model, fc, model_dz = profile.model, profile.friction_v, profile.deadzone_v
+        else:
+            model, model_dz = identify_at(effective_input(v, rate, dz, 0.0)), dz
+        est = deadzone_friction(model, v, y, rate, confidence=confidence)
+        count += 1
+        new_dz = _estimate_point(est)[0]
+        history.append((new_dz, fc))
+        converged = abs(new_dz - dz) < _DZ_SETTLED_V  # the same point of the deadzone grid
+    if profile is not None:
+        est = _with_profile(est, profile)
+    if not converged and count:
+        est = _widened(est, history[-_SPAN:])
+    return _Passes(est, model, model_dz, fc, count, converged, history, profile)
+
+
 def bag_effects(
     result: IdentificationResult,
     applied_v: FloatArray,
@@ -275,38 +323,16 @@ def bag_effects(
         rate = np.gradient(y[:, 0], dt)
     else:
         rate = np.asarray(theta_rate_deg_s, dtype=np.float64)
-    model: PlantModel = result.selected.model
-    est = deadzone_friction(model, v, y, rate, confidence=confidence)
-    history = [_estimate_point(est)]
-    passes, converged = 0, _negligible(est)
-    profile: FrictionProfile | None = None
+    est = deadzone_friction(result.selected.model, v, y, rate, confidence=confidence)
 
     def identify_at(u_eff: FloatArray) -> PlantModel:
         return identify(u_eff, y, dt, orders=[result.selected_order],
                         discretization=result.discretization, horizon=_HORIZON,
                         confidence=None).selected.model
 
-    dz, fc = history[-1]
-    model_dz = dz  # the deadzone of the current model's effective input
-    while not converged and passes < max_passes:
-        dz, fc = history[-1]
-        if est.friction_identifiable:
-            step = max(z_value(confidence) * est.friction_std_v, NEGLIGIBLE_V)
-            grid = deadzone_grid(v) if est.deadzone_identifiable else None
-            profile = friction_profile(identify_at, v, y, rate, dz, fc, step, confidence,
-                                       deadzone_grid=grid)
-            model, fc, model_dz = profile.model, profile.friction_v, profile.deadzone_v
-        else:
-            model, model_dz = identify_at(effective_input(v, rate, dz, 0.0)), dz
-        est = deadzone_friction(model, v, y, rate, confidence=confidence)
-        passes += 1
-        new_dz = _estimate_point(est)[0]
-        history.append((new_dz, fc))
-        converged = abs(new_dz - dz) < _DZ_SETTLED_V  # the same point of the deadzone grid
-    if profile is not None:
-        est = _with_profile(est, profile)
-    if not converged and passes:
-        est = _widened(est, history[-_SPAN:])
+    passes = _passes(est, result.selected.model, identify_at, v, y, rate, confidence,
+                     max_passes)
+    est, model, model_dz, fc = passes.estimate, passes.model, passes.model_dz, passes.fc
     resp = ModelResponse(model)
     X = np.concatenate([resp.forced(effective_input(v, rate, model_dz, fc))[:, :, None],
                         resp.free_basis(v.size)], axis=2)
@@ -318,8 +344,8 @@ def bag_effects(
     if command_v is not None and np.any(np.isfinite(command_v)):
         delay = input_delay(result.selected.model, command_v, y, confidence=confidence)
         why = "from the command to the response, over the identified model's own"
-    return BagEffects(quant, noise, delay, why, est, passes, converged, float(confidence),
-                      history, profile)
+    return BagEffects(quant, noise, delay, why, est, passes.count, passes.converged,
+                      float(confidence), passes.history, passes.profile)
 
 
 def record_effects(

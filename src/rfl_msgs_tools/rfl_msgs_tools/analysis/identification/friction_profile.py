@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -158,6 +159,23 @@ def friction_profile(
             at = best  # the model again, at the deadzone this friction wants
 
     limit = _chi2_limit(confidence)
+    _search(fits, evaluate, start, step, limit, max_evaluations)
+    points, stat, kappa = _statistic(fits)
+    best = int(np.argmin(stat))
+    low, low_found = _end(points, stat, best, -1, limit)
+    high, high_found = _end(points, stat, best, 1, limit)
+    fc_hat = float(points[best])
+    _, model, dz_hat = fits[fc_hat]
+    return FrictionProfile(fc_hat, low, high, float(dz_hat), float(confidence),
+                           low_found and high_found, kappa, model,
+                           tuple((float(p), float(s)) for p, s in zip(points, stat)))
+
+
+def _search(fits: dict[float, Any], evaluate: Callable[[float], None], start: float,
+            step: float, limit: float, max_evaluations: int) -> None:
+    """The search of the module docstring: ``start`` and its neighbours, each side widened
+    (its step doubled) until its statistic exceeds ``limit``, then the parabola's vertex.
+    """
     for fc in (start, start - step, start + step):
         evaluate(float(fc))
     widen = {-1: 2.0 * step, 1: 2.0 * step}
@@ -183,15 +201,6 @@ def friction_profile(
         vertex = _vertex(points[best - 1 : best + 2], stat[best - 1 : best + 2])
         if vertex is not None and vertex not in fits:
             evaluate(vertex)
-    points, stat, kappa = _statistic(fits)
-    best = int(np.argmin(stat))
-    low, low_found = _end(points, stat, best, -1, limit)
-    high, high_found = _end(points, stat, best, 1, limit)
-    fc_hat = float(points[best])
-    _, model, dz_hat = fits[fc_hat]
-    return FrictionProfile(fc_hat, low, high, float(dz_hat), float(confidence),
-                           low_found and high_found, kappa, model,
-                           tuple((float(p), float(s)) for p, s in zip(points, stat)))
 
 
 def _statistic(
