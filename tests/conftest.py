@@ -72,5 +72,8 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     tool = Path(sys.prefix) / "tools" / "fastdds" / "fastdds.py"
     if hasattr(session.config, "workerinput") or not tool.is_file():
         return
-    subprocess.run([sys.executable, str(tool), "shm", "clean"], capture_output=True,
-                   timeout=60, check=False)
+    try:  # a clean-up: whatever it meets, the run's outcome stays the tests'
+        subprocess.run([sys.executable, str(tool), "shm", "clean"], capture_output=True,
+                       timeout=60, check=False)
+    except (OSError, subprocess.SubprocessError):
+        pass
