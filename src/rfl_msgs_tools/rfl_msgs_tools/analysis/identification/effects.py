@@ -7,16 +7,15 @@ absorbs part of them), so the first estimates, on that model, are followed by pa
 the Coulomb friction is found by its profile likelihood (at every friction value tried the
 model identified again and the deadzone chosen again, :mod:`.friction_profile`; the interval
 then holds what the model, the deadzone and the friction trade), or, where the record does not
-allow the
-friction, the model is identified again on the effective input of the deadzone alone; the
-deadzone is then found again on that model. The passes stop when the deadzone stays on its grid
-point, after at most :data:`MAX_PASSES` (the JSON says which). When the first estimate puts
-both within :data:`NEGLIGIBLE_V` of 0 (their intervals included), there is nothing to
-re-identify for and no pass runs. Passes that do not settle widen the deadzone's interval and
-the friction's standard deviation to cover their last :data:`_SPAN` points: on an input whose
-sign the rate follows, the deadzone and the friction trade along a valley that the passes
-crawl down. The noise's noise-free response is that final model's, driven by the effective
-input, with its initial state fitted.
+allow the friction, the model is identified again on the effective input of the deadzone alone;
+the deadzone is then found again on that model. The passes stop when the deadzone stays on its
+grid point, after at most :data:`MAX_PASSES` (the JSON says which). When the first estimate
+puts both within :data:`NEGLIGIBLE_V` of 0 (their intervals included), there is nothing to
+re-identify for and no pass runs. Passes that do not settle widen the deadzone's interval and the
+friction's standard deviation to cover their last :data:`_SPAN` points: on an input whose sign
+the rate follows, the deadzone and the friction trade along a valley that the passes crawl
+down. The noise's noise-free response is that final model's, driven by the effective input,
+with its initial state fitted.
 """
 
 from __future__ import annotations

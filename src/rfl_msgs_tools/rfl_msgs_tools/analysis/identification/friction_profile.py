@@ -142,14 +142,15 @@ def friction_profile(
         for _ in range(_DEADZONE_STEPS):
             u_eff = effective_input(v, rate, at, fc)
             model = identify_at(u_eff)
-            resp = ModelResponse(model)
-            X = np.concatenate([resp.forced(u_eff)[:, :, None], resp.free_basis(v.size)],
-                               axis=2)
-            if not weights:  # one weighting for every value: their criteria compare
-                weights.append(_Fit.weighted(y, X).w)
-            if deadzone_grid is None:
-                fits[fc] = (_Fit(y, X, weights[0]), model, at)
-                return
+            if deadzone_grid is None or not weights:  # the fit at ``at`` is needed
+                resp = ModelResponse(model)
+                X = np.concatenate([resp.forced(u_eff)[:, :, None], resp.free_basis(v.size)],
+                                   axis=2)
+                if not weights:  # one weighting for every value: their criteria compare
+                    weights.append(_Fit.weighted(y, X).w)
+                if deadzone_grid is None:
+                    fits[fc] = (_Fit(y, X, weights[0]), model, at)
+                    return
             best, fit = deadzone_fit_at(model, v, y, -fc * friction_input, deadzone_grid,
                                         weights[0])
             if fc not in fits or fit.criterion() < fits[fc][0].criterion():
