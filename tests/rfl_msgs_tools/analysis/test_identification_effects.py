@@ -107,6 +107,7 @@ def test_a_coarse_encoder_does_not_invent_a_friction(tmp_path) -> None:
     model trades with the friction there, and the 95 % intervals (the friction's from its
     profile, the model identified again at each value) hold the truth. The first estimate, on
     the model identified with the deadzone in it, is a 0.105 V deadzone and a 0.13 V friction.
+    The input delay, through the identified deadzone, is one delay: the truth.
     """
     u = pseudo_random_square_voltage(20.0, MODEL.dt, seed=3)
     record = bag_of(tmp_path, u, deadzone_v=0.15, theta_quantization_deg=360 / 2048,
@@ -122,6 +123,9 @@ def test_a_coarse_encoder_does_not_invent_a_friction(tmp_path) -> None:
     # the profile is a minimum: every value tried has a statistic of 0 or more
     assert min(s for _, s in profile.evaluations) == 0.0
     assert fx.to_dict()["friction_profile"]["friction_statistic"]
+    # the delay through the identified deadzone: one delay, not the unmodelled deadzone's
+    # coloured misfit spread over 0-2
+    assert fx.delay is not None and fx.delay.confidence_set == (0,), fx.delay
 
 
 def test_no_reversals_and_one_amplitude_say_not_identifiable(tmp_path) -> None:

@@ -8,13 +8,16 @@ likelihood-ratio statistic below is divided by the residual's long-run variance 
 ``κ = LRV(e) / var(e)`` (Bartlett, :mod:`.covariance`), which is what a coloured residual
 does to such a statistic: the confidence statements stay honest.
 
-**Input delay** (:func:`input_delay`). For each candidate d the command ``u(k - d)`` drives
-the model (a free gain ``a`` on its response). The criterion is ``Σ_outputs N log SSE``;
+**Input delay** (:func:`input_delay`). For each candidate d the command ``u(k - d)``, through
+the identified actuator (deadzone and friction, when known), drives the model (a free gain
+``a`` on its response). The criterion is ``Σ_outputs N log SSE``;
 ``d̂`` is its minimum, and the confidence set holds every d whose statistic
 ``(crit(d) - crit(d̂)) / κ`` is within the χ²(1) quantile. The delay is the one from the
 command the bag holds to the plant's response, over what the model already holds: the model
 identified from the voltage the plant reports as applied holds none when the plant reports the
-voltage it really applied, as the project's plant does.
+voltage it really applied, as the project's plant does. Without the actuator, an unmodelled
+deadzone is a large coloured misfit of every candidate alike: κ grows with it and the set
+widens to several delays that the data tell apart.
 
 **Deadzone and Coulomb friction** (:func:`deadzone_friction`). The plant's law
 ``u_eff = v - clip(v, ±dz) - Fc tanh(r / w_s)`` (rfl_plant_sim.plant.batch), with r the
@@ -34,6 +37,7 @@ The bag may not allow them, which is said, not guessed:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -160,7 +164,7 @@ def _shift(u: FloatArray, d: int) -> FloatArray:
 
 def input_delay(
     model: PlantModel, command_v: FloatArray, y: FloatArray, max_delay: int = DEFAULT_MAX_DELAY,
-    confidence: float = 0.95,
+    confidence: float = 0.95, actuator: Callable[[FloatArray], FloatArray] | None = None,
 ) -> DelayEstimate:
     """The delay from ``command_v`` to the outputs, over the model's own (module docstring).
 
@@ -176,6 +180,9 @@ def input_delay(
         Largest candidate, samples.
     confidence
         In (0, 1): of the confidence set.
+    actuator
+        The input the plant's linear part sees for a (delayed) command, V -> V, e.g. the
+        identified deadzone and friction; None: the command itself.
 
     Returns
     -------
@@ -186,7 +193,8 @@ def input_delay(
     resp = ModelResponse(model)
     free = resp.free_basis(u.size)
     max_delay = int(min(max_delay, MAX_DELAY_SAMPLES, u.size // 4))
-    forced = [resp.forced(_shift(u, d)) for d in range(max_delay + 1)]
+    drive = actuator if actuator is not None else (lambda v: v)
+    forced = [resp.forced(drive(_shift(u, d))) for d in range(max_delay + 1)]
     w = None
     crit, fits = [], []
     for g in forced:

@@ -341,8 +341,10 @@ def bag_effects(
              for j, ch in enumerate(_CHANNELS)}
     delay, why = None, "the record holds no command"
     if command_v is not None and np.any(np.isfinite(command_v)):
-        delay = input_delay(result.selected.model, command_v, y, confidence=confidence)
-        why = "from the command to the response, over the identified model's own"
+        delay = input_delay(model, command_v, y, confidence=confidence,
+                            actuator=lambda c: effective_input(c, rate, model_dz, fc))
+        why = ("from the command to the response, through the identified actuator, over the "
+               "identified model's own")
     return BagEffects(quant, noise, delay, why, est, passes.count, passes.converged,
                       float(confidence), passes.history, passes.profile)
 
