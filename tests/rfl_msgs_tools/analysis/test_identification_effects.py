@@ -17,17 +17,25 @@ from rfl_msgs_tools.analysis.identification.sensors import quantisation_step
 from rfl_msgs_tools.analysis.identification.uncertainty import z_value
 from rfl_msgs_tools.bag import read_run, record_to_bag
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
-from rfl_plant_sim.plant.profile import ActuatorSection, PlantProfile, SensorSection
+from rfl_plant_sim.plant.profile import (
+    ActuatorSection,
+    ModelSection,
+    PlantProfile,
+    SensorSection,
+)
 
 MODEL = load_model_file(paper_model_path())
 Z = 3.0  # the assertions' width, in reported standard deviations
 
 
-def bag_of(tmp_path, u: np.ndarray, seed: int = 5, **effects) -> object:
-    """A bag of the paper plant with ``effects`` (profile fields), read back."""
+def bag_of(tmp_path, u: np.ndarray, seed: int = 5, model: ModelSection | None = None,
+           **effects) -> object:
+    """A bag of the paper plant (scaled by ``model``) with ``effects`` (profile fields), read
+    back.
+    """
     sensors = {k: v for k, v in effects.items() if k in SensorSection.__dataclass_fields__}
     actuator = {k: v for k, v in effects.items() if k in ActuatorSection.__dataclass_fields__}
-    profile = PlantProfile(name="known", description="test",
+    profile = PlantProfile(name="known", description="test", model=model or ModelSection(),
                            sensors=SensorSection(**sensors), actuator=ActuatorSection(**actuator))
     _, spec = profile.realise(MODEL, seed)
     path = record_to_bag(spec_open_loop_record(spec, u), tmp_path / "bag", compression="none")
@@ -126,6 +134,23 @@ def test_a_coarse_encoder_does_not_invent_a_friction(tmp_path) -> None:
     # the delay through the identified deadzone: one delay, not the unmodelled deadzone's
     # coloured misfit spread over 0-2
     assert fx.delay is not None and fx.delay.confidence_set == (0,), fx.delay
+
+
+def test_passes_far_from_white_start_again_from_the_best_of_a_grid(tmp_path) -> None:
+    """A softer, stronger rig (mode x0.9 in frequency, x0.8 in damping, gain x1.1) with a
+    0.13 V deadzone and 0.07 V of Coulomb friction, 40 s: the first passes end at no deadzone
+    and 0.31 V of friction, their residual far from white. The search over both, each point's
+    model identified again, starts the passes again near the truth.
+    """
+    u = pseudo_random_square_voltage(40.0, MODEL.dt, seed=3)
+    rig = ModelSection(flex_frequency_scale=0.9, flex_damping_scale=0.8, input_gain_scale=1.1)
+    record = bag_of(tmp_path, u, seed=3, model=rig, deadzone_v=0.13, coulomb_friction_v=0.07,
+                    theta_quantization_deg=360 / 4096, alpha_noise_std_deg=0.03)
+    fx = effects_of(record)
+    assert fx.restart is not None and fx.to_dict()["passes"]["restarted_from_v"]
+    a = fx.actuator
+    assert a.deadzone_low_v - 0.005 <= 0.13 <= a.deadzone_high_v + 0.005  # grid 0.005 V
+    assert abs(a.friction_v - 0.07) < 0.02, a  # the search's resolution: a few of its steps
 
 
 def test_no_reversals_and_one_amplitude_say_not_identifiable(tmp_path) -> None:

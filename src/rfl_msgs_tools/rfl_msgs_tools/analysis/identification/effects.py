@@ -14,8 +14,12 @@ puts both within :data:`NEGLIGIBLE_V` of 0 (their intervals included), there is 
 re-identify for and no pass runs. Passes that do not settle widen the deadzone's interval and the
 friction's standard deviation to cover their last :data:`_SPAN` points: on an input whose sign
 the rate follows, the deadzone and the friction trade along a valley that the passes crawl
-down. The noise's noise-free response is that final model's, driven by the effective input,
-with its initial state fitted.
+down. When the residual at the passes' end is far from white (κ above
+:data:`RESTART_KAPPA`), they may have ended in another basin: the criterion is searched over
+both effects with the model identified again at each point (a grid, then a compass search),
+and the passes start again from its best point; the result that fits better is kept. The
+noise's noise-free response is that final model's, driven by the effective input, with its
+initial state fitted.
 """
 
 from __future__ import annotations
@@ -28,9 +32,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rfl_msgs_tools.analysis.identification.actuator import (
+    DEFAULT_MAX_DEADZONE_V,
     DeadzoneFrictionEstimate,
     DelayEstimate,
     _Fit,
+    _kappa,
     deadzone_friction,
     deadzone_grid,
     input_delay,
@@ -68,6 +74,21 @@ _CHANNELS = ("theta", "alpha")
 _HORIZON = 20
 #: Passes that do not settle widen the estimates over this many last points.
 _SPAN = 4
+#: A residual whose long-run variance factor at the passes' end exceeds this is far from
+#: white: the passes may have ended in the wrong basin, and a start from the grid is tried.
+RESTART_KAPPA = 30.0
+#: The deadzones and frictions of that grid, V (each axis only where the effect is
+#: identifiable), ...
+RESTART_GRID_V = (0.0, 0.1, 0.2, 0.35)
+#: ... the first step of the compass search from its best point, V, ...
+RESTART_STEP_V = 0.04
+#: ... and the most points of both, each one identification.
+RESTART_EVALUATIONS = 48
+#: The compass search's moves (deadzone, friction), in steps: along each axis, and along the
+#: diagonals, where the two trade (``dz sign(v)`` and ``Fc sign(r)`` nearly one regressor).
+_COMPASS = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, -1), (-1, 1), (1, 1), (-1, -1))
+#: The order the search identifies at (the selected one when lower): a start, not a result.
+RESTART_ORDER = 4
 
 
 @dataclass(frozen=True)
@@ -92,6 +113,9 @@ class BagEffects:
         ``(deadzone, friction)`` of the first estimate and after each pass, V.
     friction_profile
         The friction's profile of the last pass, None where none ran.
+    restart
+        ``(deadzone, friction)`` of the grid point the passes started from again, V, when the
+        first passes ended far from white and that start fitted better; None otherwise.
     """
 
     quantisation: dict[str, QuantisationEstimate]
@@ -104,6 +128,7 @@ class BagEffects:
     confidence: float
     history: list[tuple[float, float]] = field(default_factory=list)
     friction_profile: FrictionProfile | None = None
+    restart: tuple[float, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form."""
@@ -115,7 +140,9 @@ class BagEffects:
             "input_delay_reason": self.delay_reason,
             "actuator": self.actuator.to_dict(),
             "passes": {"count": self.passes, "converged": self.converged,
-                       "deadzone_friction_v": [list(h) for h in self.history]},
+                       "deadzone_friction_v": [list(h) for h in self.history],
+                       "restarted_from_v": (None if self.restart is None
+                                            else list(self.restart))},
             "friction_profile": (None if self.friction_profile is None else {
                 "bounded": self.friction_profile.bounded, "kappa": self.friction_profile.kappa,
                 "low_v": self.friction_profile.low_v, "high_v": self.friction_profile.high_v,
@@ -329,24 +356,95 @@ def bag_effects(
                         discretization=result.discretization, horizon=_HORIZON,
                         confidence=None).selected.model
 
+    def search_at(u_eff: FloatArray) -> PlantModel:
+        return identify(u_eff, y, dt, orders=[min(result.selected_order, RESTART_ORDER)],
+                        discretization=result.discretization, horizon=_HORIZON,
+                        confidence=None).selected.model
+
     passes = _passes(est, result.selected.model, identify_at, v, y, rate, confidence,
                      max_passes)
-    est, model, model_dz, fc = passes.estimate, passes.model, passes.model_dz, passes.fc
-    resp = ModelResponse(model)
-    X = np.concatenate([resp.forced(effective_input(v, rate, model_dz, fc))[:, :, None],
-                        resp.free_basis(v.size)], axis=2)
-    clean = X @ _Fit.weighted(y, X).coef
+    X, fit = _end_fit(passes, v, y, rate)
+    restart = None
+    if max_passes and (est.deadzone_identifiable or est.friction_identifiable) \
+            and _kappa(fit.r) > RESTART_KAPPA:
+        again, restart = _restarted(est, identify_at, search_at, v, y, rate, confidence,
+                                    max_passes, fit.w)
+        if again is not None and _end_fit(again, v, y, rate, fit.w)[1].criterion() \
+                < fit.criterion():
+            passes = again
+            X, fit = _end_fit(again, v, y, rate)
+        else:
+            restart = None
+    est = passes.estimate
+    clean = X @ fit.coef
     quant = {ch: quantisation_step(y[:, j]) for j, ch in enumerate(_CHANNELS)}
     noise = {ch: noise_level(y[:, j], clean[:, j], quant[ch].step_deg, confidence)
              for j, ch in enumerate(_CHANNELS)}
     delay, why = None, "the record holds no command"
     if command_v is not None and np.any(np.isfinite(command_v)):
-        delay = input_delay(model, command_v, y, confidence=confidence,
-                            actuator=lambda c: effective_input(c, rate, model_dz, fc))
+        delay = input_delay(passes.model, command_v, y, confidence=confidence,
+                            actuator=lambda c: effective_input(c, rate, passes.model_dz,
+                                                               passes.fc))
         why = ("from the command to the response, through the identified actuator, over the "
                "identified model's own")
     return BagEffects(quant, noise, delay, why, est, passes.count, passes.converged,
-                      float(confidence), passes.history, passes.profile)
+                      float(confidence), passes.history, passes.profile, restart)
+
+
+def _end_fit(passes: _Passes, v: FloatArray, y: FloatArray, rate: FloatArray,
+             w: FloatArray | None = None) -> tuple[FloatArray, _Fit]:
+    """The columns (the passes' model driven through their actuator, its free response) and
+    the fit of the outputs on them (weighted as ``w``, or by its own residual's RMS).
+    """
+    resp = ModelResponse(passes.model)
+    X = np.concatenate([resp.forced(effective_input(v, rate, passes.model_dz,
+                                                    passes.fc))[:, :, None],
+                        resp.free_basis(v.size)], axis=2)
+    return X, (_Fit.weighted(y, X) if w is None else _Fit(y, X, w))
+
+
+def _restarted(est: DeadzoneFrictionEstimate, identify_at: Callable[[FloatArray], PlantModel],
+               search_at: Callable[[FloatArray], PlantModel], v: FloatArray, y: FloatArray,
+               rate: FloatArray, confidence: float, max_passes: int,
+               w: FloatArray) -> tuple[_Passes | None, tuple[float, float]]:
+    """The passes again from the minimum of the criterion over ``(deadzone, friction)``, each
+    point's model identified again (``search_at``) at its effective input: the best point of
+    :data:`RESTART_GRID_V`, then a compass search from it (axes and diagonals, steps halved from
+    :data:`RESTART_STEP_V` to :data:`NEGLIGIBLE_V`, at most :data:`RESTART_EVALUATIONS`
+    points). Returns that point, and None for the passes when it is where the first began.
+    """
+    seen: dict[tuple[float, float], tuple[float, PlantModel]] = {}
+    dz_ok, fc_ok = est.deadzone_identifiable, est.friction_identifiable
+
+    def crit_at(point: tuple[float, float]) -> float:
+        if point not in seen:
+            u_eff = effective_input(v, rate, *point)
+            model = search_at(u_eff)
+            resp = ModelResponse(model)
+            X = np.concatenate([resp.forced(u_eff)[:, :, None], resp.free_basis(v.size)],
+                               axis=2)
+            seen[point] = (_Fit(y, X, w).criterion(), model)
+        return seen[point][0]
+
+    grid = [(dz, fc) for dz in (RESTART_GRID_V if dz_ok else (0.0,))
+            for fc in (RESTART_GRID_V if fc_ok else (0.0,))]
+    point = min(grid, key=crit_at)
+    step = RESTART_STEP_V
+    while step >= NEGLIGIBLE_V and len(seen) < RESTART_EVALUATIONS:
+        moves = [(point[0] + a * step, point[1] + b * step) for a, b in _COMPASS
+                 if (dz_ok or a == 0) and (fc_ok or b == 0)]
+        moves = [(round(dz, 6), round(fc, 6)) for dz, fc in moves
+                 if 0.0 <= dz <= DEFAULT_MAX_DEADZONE_V and fc >= 0.0]
+        better = [m for m in moves if crit_at(m) < crit_at(point)]
+        if better:
+            point = min(better, key=crit_at)
+        else:
+            step /= 2.0
+    if point == (0.0, 0.0):
+        return None, point
+    model = identify_at(effective_input(v, rate, *point))
+    start = deadzone_friction(model, v, y, rate, confidence=confidence)
+    return _passes(start, model, identify_at, v, y, rate, confidence, max_passes), point
 
 
 def record_effects(
