@@ -14,8 +14,8 @@ puts both within :data:`NEGLIGIBLE_V` of 0 (their intervals included), there is 
 re-identify for and no pass runs. Passes that do not settle widen the deadzone's interval and the
 friction's standard deviation to cover their last :data:`_SPAN` points: on an input whose sign
 the rate follows, the deadzone and the friction trade along a valley that the passes crawl
-down. When the residual at the passes' end is far from white (κ above
-:data:`RESTART_KAPPA`), they may have ended in another basin: the criterion is searched over
+down. When passes ran and the residual at their end is far from white (κ
+above :data:`RESTART_KAPPA`), they may have ended in another basin: the criterion is searched over
 both effects with the model identified again at each point (a grid, then a compass search),
 and the passes start again from its best point; the result that fits better is kept. The
 noise's noise-free response is that final model's, driven by the effective input, with its
@@ -365,8 +365,7 @@ def bag_effects(
                      max_passes)
     X, fit = _end_fit(passes, v, y, rate)
     restart = None
-    if max_passes and (est.deadzone_identifiable or est.friction_identifiable) \
-            and _kappa(fit.r) > RESTART_KAPPA:
+    if passes.count and _kappa(fit.r) > RESTART_KAPPA:  # passes ran, and ended far from white
         again, restart = _restarted(est, identify_at, search_at, v, y, rate, confidence,
                                     max_passes, fit.w)
         if again is not None and _end_fit(again, v, y, rate, fit.w)[1].criterion() \
