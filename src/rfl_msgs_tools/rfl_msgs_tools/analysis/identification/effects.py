@@ -75,14 +75,14 @@ _HORIZON = 20
 #: Passes that do not settle widen the estimates over this many last points.
 _SPAN = 4
 #: A residual whose long-run variance factor at the passes' end exceeds this is far from
-#: white: the passes may have ended in the wrong basin, and a start from the grid is tried.
+#: white: the passes may have ended in the wrong basin, and a search over both is tried.
 RESTART_KAPPA = 30.0
 #: The deadzones and frictions of that grid, V (each axis only where the effect is
 #: identifiable), ...
 RESTART_GRID_V = (0.0, 0.1, 0.2, 0.35)
 #: ... the first step of the compass search from its best point, V, ...
 RESTART_STEP_V = 0.04
-#: ... and the most points of both, each one identification.
+#: ... and the points after which no new round of its moves starts, each one identification.
 RESTART_EVALUATIONS = 48
 #: The compass search's moves (deadzone, friction), in steps: along each axis, and along the
 #: diagonals, where the two trade (``dz sign(v)`` and ``Fc sign(r)`` nearly one regressor).
@@ -114,8 +114,9 @@ class BagEffects:
     friction_profile
         The friction's profile of the last pass, None where none ran.
     restart
-        ``(deadzone, friction)`` of the grid point the passes started from again, V, when the
-        first passes ended far from white and that start fitted better; None otherwise.
+        ``(deadzone, friction)`` the passes started from again, V (where the search over both
+        ended), when the first passes ended far from white and the new ones fit better; None
+        otherwise.
     """
 
     quantisation: dict[str, QuantisationEstimate]
@@ -409,10 +410,11 @@ def _restarted(est: DeadzoneFrictionEstimate, identify_at: Callable[[FloatArray]
     """The passes again from the minimum of the criterion over ``(deadzone, friction)``, each
     point's model identified again (``search_at``) at its effective input: the best point of
     :data:`RESTART_GRID_V`, then a compass search from it (axes and diagonals, steps halved from
-    :data:`RESTART_STEP_V` to :data:`NEGLIGIBLE_V`, at most :data:`RESTART_EVALUATIONS`
-    points). Returns that point, and None for the passes when it is where the first began.
+    :data:`RESTART_STEP_V` to :data:`NEGLIGIBLE_V`, no new round after
+    :data:`RESTART_EVALUATIONS` points). Returns that point, and None for the passes when it
+    is no deadzone and no friction.
     """
-    seen: dict[tuple[float, float], tuple[float, PlantModel]] = {}
+    seen: dict[tuple[float, float], float] = {}
     dz_ok, fc_ok = est.deadzone_identifiable, est.friction_identifiable
 
     def crit_at(point: tuple[float, float]) -> float:
@@ -422,8 +424,8 @@ def _restarted(est: DeadzoneFrictionEstimate, identify_at: Callable[[FloatArray]
             resp = ModelResponse(model)
             X = np.concatenate([resp.forced(u_eff)[:, :, None], resp.free_basis(v.size)],
                                axis=2)
-            seen[point] = (_Fit(y, X, w).criterion(), model)
-        return seen[point][0]
+            seen[point] = _Fit(y, X, w).criterion()
+        return seen[point]
 
     grid = [(dz, fc) for dz in (RESTART_GRID_V if dz_ok else (0.0,))
             for fc in (RESTART_GRID_V if fc_ok else (0.0,))]
