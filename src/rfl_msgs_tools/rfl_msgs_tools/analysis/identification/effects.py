@@ -352,27 +352,25 @@ def bag_effects(
         rate = np.asarray(theta_rate_deg_s, dtype=np.float64)
     est = deadzone_friction(result.selected.model, v, y, rate, confidence=confidence)
 
-    def identify_at(u_eff: FloatArray) -> PlantModel:
-        return identify(u_eff, y, dt, orders=[result.selected_order],
-                        discretization=result.discretization, horizon=_HORIZON,
-                        confidence=None).selected.model
+    def at_order(order: int) -> Callable[[FloatArray], PlantModel]:
+        """Identifies the model of ``order`` from an effective input (N,), V."""
+        return lambda u_eff: identify(u_eff, y, dt, orders=[order],
+                                      discretization=result.discretization, horizon=_HORIZON,
+                                      confidence=None).selected.model
 
-    def search_at(u_eff: FloatArray) -> PlantModel:
-        return identify(u_eff, y, dt, orders=[min(result.selected_order, RESTART_ORDER)],
-                        discretization=result.discretization, horizon=_HORIZON,
-                        confidence=None).selected.model
-
+    identify_at = at_order(result.selected_order)
     passes = _passes(est, result.selected.model, identify_at, v, y, rate, confidence,
                      max_passes)
-    X, fit = _end_fit(passes, v, y, rate)
+    X = _end_columns(passes, v, rate)
+    fit = _Fit.weighted(y, X)
     restart = None
     if passes.count and _kappa(fit.r) > RESTART_KAPPA:  # passes ran, and ended far from white
+        search_at = at_order(min(result.selected_order, RESTART_ORDER))
         again, restart = _restarted(est, identify_at, search_at, v, y, rate, confidence,
                                     max_passes, fit.w)
-        if again is not None and _end_fit(again, v, y, rate, fit.w)[1].criterion() \
-                < fit.criterion():
-            passes = again
-            X, fit = _end_fit(again, v, y, rate)
+        X_again = None if again is None else _end_columns(again, v, rate)
+        if X_again is not None and _Fit(y, X_again, fit.w).criterion() < fit.criterion():
+            passes, X, fit = again, X_again, _Fit.weighted(y, X_again)
         else:
             restart = None
     est = passes.estimate
@@ -391,16 +389,10 @@ def bag_effects(
                       float(confidence), passes.history, passes.profile, restart)
 
 
-def _end_fit(passes: _Passes, v: FloatArray, y: FloatArray, rate: FloatArray,
-             w: FloatArray | None = None) -> tuple[FloatArray, _Fit]:
-    """The columns (the passes' model driven through their actuator, its free response) and
-    the fit of the outputs on them (weighted as ``w``, or by its own residual's RMS).
-    """
-    resp = ModelResponse(passes.model)
-    X = np.concatenate([resp.forced(effective_input(v, rate, passes.model_dz,
-                                                    passes.fc))[:, :, None],
-                        resp.free_basis(v.size)], axis=2)
-    return X, (_Fit.weighted(y, X) if w is None else _Fit(y, X, w))
+def _end_columns(passes: _Passes, v: FloatArray, rate: FloatArray) -> FloatArray:
+    """The regression columns of the passes' model driven through their actuator."""
+    return ModelResponse(passes.model).columns(
+        effective_input(v, rate, passes.model_dz, passes.fc))
 
 
 def _restarted(est: DeadzoneFrictionEstimate, identify_at: Callable[[FloatArray], PlantModel],
@@ -420,11 +412,7 @@ def _restarted(est: DeadzoneFrictionEstimate, identify_at: Callable[[FloatArray]
     def crit_at(point: tuple[float, float]) -> float:
         if point not in seen:
             u_eff = effective_input(v, rate, *point)
-            model = search_at(u_eff)
-            resp = ModelResponse(model)
-            X = np.concatenate([resp.forced(u_eff)[:, :, None], resp.free_basis(v.size)],
-                               axis=2)
-            seen[point] = _Fit(y, X, w).criterion()
+            seen[point] = _Fit(y, ModelResponse(search_at(u_eff)).columns(u_eff), w).criterion()
         return seen[point]
 
     grid = [(dz, fc) for dz in (RESTART_GRID_V if dz_ok else (0.0,))

@@ -143,9 +143,7 @@ def friction_profile(
             u_eff = effective_input(v, rate, at, fc)
             model = identify_at(u_eff)
             if deadzone_grid is None or not weights:  # the fit at ``at`` is needed
-                resp = ModelResponse(model)
-                X = np.concatenate([resp.forced(u_eff)[:, :, None], resp.free_basis(v.size)],
-                                   axis=2)
+                X = ModelResponse(model).columns(u_eff)
                 if not weights:  # one weighting for every value: their criteria compare
                     weights.append(_Fit.weighted(y, X).w)
                 if deadzone_grid is None:

@@ -43,6 +43,12 @@ class ModelResponse:
             z[:, i] = lfilter([0.0, b], [1.0, -lam], u)
         return (z @ self._CV.T).real
 
+    def columns(self, u: FloatArray) -> FloatArray:
+        """The regression columns of a fit with a free gain and a free initial state: the forced
+        response to ``u`` (N,), V, then the free-response basis; (N, 2, 1 + n), deg.
+        """
+        return np.concatenate([self.forced(u)[:, :, None], self.free_basis(np.size(u))], axis=2)
+
     def free_basis(self, n_samples: int) -> FloatArray:
         """``C Ad^k e_j`` for k < ``n_samples``: (N, 2, n), the response to each initial state."""
         k = np.arange(n_samples)[:, None]
