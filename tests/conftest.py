@@ -7,6 +7,13 @@ import os
 
 import pytest
 
+# One BLAS and OpenMP thread per test process (a caller's own setting wins). The workers already
+# fill the cores, and OpenBLAS' extra threads spin while they wait: with two of them per worker
+# the suite's CPU time grows by more than the threads save (docs/testing.md). Set before any
+# test module loads numpy or torch; the worker processes and the processes they start inherit it.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 # No cyclic garbage collection in the test processes. An rclpy node that an earlier test left to
 # the collector, finalised in the middle of a later test, destroys its DDS participant with the
 # GIL held, while a Fast DDS listener thread of that participant waits for the GIL: the process
