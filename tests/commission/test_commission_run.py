@@ -19,9 +19,11 @@ from rfl_inverse_controller.training.data import open_loop_record, pseudo_random
 from rfl_msgs_tools.bag import record_to_bag
 from rfl_msgs_tools.cli import main as cli
 from rfl_msgs_tools.commission.pipeline import _nominal_runs, rejudge
-from rfl_msgs_tools.commission.verdict import nominal_verdict, predicted_slowest
+from rfl_msgs_tools.commission.verdict import VERDICT_GOAL, nominal_verdict, predicted_slowest
 from rfl_plant_sim.common.exit_codes import EXIT_OK
 from rfl_plant_sim.plant.profile import load_profile
+from rfl_reference.tracking.criteria import goal_check
+from rfl_reference.tracking.metrics import compute_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
 RECIPE = Path(__file__).with_name("small_recipe.yaml")
@@ -143,3 +145,41 @@ def test_lp_verdict() -> None:
     assert slow["within_lp_margin"] is False and slow["plateaus_in_goal"]
     unsettled = nominal_verdict({"variable_periodic_step": run([1.5, None])}, bound)
     assert unsettled["within_lp_margin"] is False and not unsettled["plateaus_in_goal"]
+
+
+def _second_order_run(zeta: float, wn: float, offset_deg: float, alpha_deg: float) -> dict:
+    """The metrics (``RunMetrics.to_dict``) of a 20 deg step at 1 s followed by a second-order
+    response (damping ``zeta``, ``wn`` rad/s), settling ``offset_deg`` off the reference.
+    """
+    dt = 0.002
+    t = np.arange(0.0, 7.0, dt)
+    ref = np.where(t >= 1.0, 20.0, 0.0)
+    tau = np.clip(t - 1.0, 0.0, None)
+    wd = wn * math.sqrt(1.0 - zeta**2)
+    shape = 1.0 - np.exp(-zeta * wn * tau) * (np.cos(wd * tau)
+                                              + zeta / math.sqrt(1.0 - zeta**2) * np.sin(wd * tau))
+    theta = (20.0 + offset_deg) * shape
+    alpha = alpha_deg * np.sin(wn * tau) * np.exp(-tau)
+    return compute_metrics(t, theta, alpha, ref, dt).to_dict()
+
+
+def test_the_training_scores_rounds_by_what_the_verdict_judges() -> None:
+    """A commissioning's training keeps the round with the most points of VERDICT_GOAL
+    (goal_check, no IAE point): on responses either side of each threshold, all its points
+    hold exactly when the verdict on the identified plant has the criteria on every scenario
+    and every plateau in the goal.
+    """
+    outcomes = []
+    for zeta in (0.45, 0.7, 0.75, 0.95):  # overshoot about 20, 4.6, 2.8 and 0 %
+        for wn in (2.0, 3.0, 6.0):  # slowest settles beyond 2.5 s, about 2, about 1 s
+            for offset in (0.0, 1.5, -2.5):  # |e_ss| within and beyond the 2 deg criterion
+                for alpha in (2.0, 9.0):  # |alpha|peak within and beyond 8.6 deg
+                    run = _second_order_run(zeta, wn, offset, alpha)
+                    judged = nominal_verdict({"step": run}, {})
+                    scored = goal_check({"step": run}, {}, VERDICT_GOAL)["step"]
+                    assert "iae" not in scored
+                    assert scored["all"] == (judged["criteria_all"] and
+                                             judged["plateaus_in_goal"]), (zeta, wn, offset,
+                                                                           alpha, run)
+                    outcomes.append(scored["all"])
+    assert any(outcomes) and not all(outcomes)

@@ -108,14 +108,18 @@ def closed_loop_metrics(
     return out
 
 
-def goal_metrics_record(runs: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
-    """The sidecar's ``metrics``: the offline runs of :func:`closed_loop_metrics` and their goal
-    check.
+def goal_metrics_record(
+    runs: Mapping[str, Mapping[str, Any]],
+    goal: Mapping[str, float] = GOAL,
+    lqr_iae: Mapping[str, float] = LQR_IAE_REFERENCE,
+) -> dict[str, Any]:
+    """The sidecar's ``metrics``: the offline runs of :func:`closed_loop_metrics` and their check
+    against ``goal`` (IAE points against ``lqr_iae``, deg s, for the scenarios it names).
     """
     return {
         "source": OFFLINE_SOURCE,
         "scenarios": dict(runs),
-        "lqr_iae": dict(LQR_IAE_REFERENCE),
-        "goal": dict(GOAL),
-        "goal_check": goal_check(runs),
+        "lqr_iae": dict(lqr_iae),
+        "goal": dict(goal),
+        "goal_check": goal_check(runs, lqr_iae, goal),
     }

@@ -25,7 +25,8 @@ plant model in torch.
    the true one (0 while saturated), so the line search sees the loss it gets. Later stages
    may tighten the loss (``lbfgs.stages``).
    Each round's network is exported and scored on the three scenarios; the round with the
-   most goal points, then the shortest slowest settling, is kept.
+   most goal points (the caller's goal; the bench's nominal goal by default), then the
+   shortest slowest settling, is kept.
 
 The rollout (:mod:`~rfl_inverse_controller.training.rollout`) is the plant of
 :class:`~rfl_plant_sim.plant.simulator.PlantSimulator` written in torch. A test holds the two
@@ -82,7 +83,7 @@ from rfl_inverse_controller.training.warm_start import (
 from rfl_plant_sim.plant.limits import SATURATION_V
 from rfl_plant_sim.plant.model import PlantModel
 from rfl_plant_sim.plant.profile import load_profile
-from rfl_reference.tracking.criteria import goal_check
+from rfl_reference.tracking.criteria import GOAL, LQR_IAE_REFERENCE, goal_check
 
 __all__ = ["CLOSED_LOOP_KIND", "train_specialized"]
 
@@ -144,6 +145,8 @@ class _Training:
     corners: list[Any] = field(default_factory=list)
     stage: dict[str, Any] = field(default_factory=dict)
     last: dict[str, Any] = field(default_factory=dict)
+    goal: Mapping[str, float] = field(default_factory=lambda: dict(GOAL))
+    lqr_iae: Mapping[str, float] = field(default_factory=lambda: dict(LQR_IAE_REFERENCE))
 
     def loss(self, opt: Any) -> Any:
         """The closed-loop loss of the current stage, its gradient taken (an optimiser's
@@ -172,10 +175,12 @@ class _Training:
         self.last.update(parts, total=float(total.detach()))
         return total
 
-    def score(self, weights: MlpWeights, name: str) -> tuple[tuple[int, float], dict[str, Any],
-                                                           dict[str, Any]]:
-        """(goal points, -slowest settling time) of the exported network (higher is better),
-        its runs, and (robust training) its margins and corner runs.
+    def score(self, weights: MlpWeights, name: str) -> tuple[tuple[int, float, float],
+                                                           dict[str, Any], dict[str, Any]]:
+        """(goal points, -slowest settling time, -sum of the scenarios' slowest settling times)
+        of the exported network (higher is better), its runs, and (robust training) its margins
+        and corner runs. The points are those of :attr:`goal` (IAE points against
+        :attr:`lqr_iae`, for the scenarios it names).
 
         A robust round earns ROBUST_POINTS more for each of: the nominal margins, the
         criteria on every corner run, every corner plateau within the robust goal.
@@ -186,7 +191,7 @@ class _Training:
         with tempfile.TemporaryDirectory(prefix="rfl_specialized_") as scratch:
             policy = _as_policy(weights, spec, Path(scratch), name)
             runs = closed_loop_metrics(policy, spec, model)
-            checks = goal_check(runs)
+            checks = goal_check(runs, self.lqr_iae, self.goal)
             times = [np.inf if m["settling_time_s"] is None else m["settling_time_s"]
                      for m in runs.values()]
             points = sum(sum(c.values()) for c in checks.values())
@@ -197,7 +202,7 @@ class _Training:
                 points += ROBUST_POINTS * (int(margins["meets"])
                                            + int(over["criteria_met"] == over["runs"])
                                            + int(over["plateaus_in_goal"] == over["plateaus"]))
-        return (points, -max(times)), runs, extra
+        return (points, -max(times), -sum(times)), runs, extra
 
 
 def _warm_start(model: PlantModel, recipe: SpecializedRecipe, spec: RegressorSpec,
@@ -308,11 +313,12 @@ def _rounds(run: _Training, recipe: SpecializedRecipe, log_file: Any, start: flo
             stop_after_s: float | None) -> tuple[MlpWeights, dict[str, Any] | None,
                                                   dict[str, Any]]:
     """The training rounds, stage by stage, each logged to ``log_file``: the weights of the
-    best round (most goal points, then shortest slowest settling, then lowest loss; the
-    lowest loss without ``evaluate``), its runs and its extra scores.
+    best round (most goal points, then shortest slowest settling, then shortest sum of the
+    scenarios' slowest settling, then lowest loss; the lowest loss without ``evaluate``), its
+    runs and its extra scores.
     """
     name, stages = recipe.name, recipe.stages()
-    best: tuple[tuple[int, float, float], MlpWeights, dict[str, Any] | None,
+    best: tuple[tuple[int, float, float, float], MlpWeights, dict[str, Any] | None,
                 dict[str, Any]] | None = None
     i = 0
     for stage_index, stage in enumerate(stages):
@@ -344,7 +350,7 @@ def _rounds(run: _Training, recipe: SpecializedRecipe, log_file: Any, start: flo
                                      "wall_s": round(time.perf_counter() - start, 1)}
             runs = None
             extra: dict[str, Any] = {}
-            points: tuple[int, float] = (0, 0.0)
+            points: tuple[int, float, float] = (0, 0.0, 0.0)
             if evaluate:
                 points, runs, extra = run.score(weights, name)
                 entry["goal_points"] = points[0]
@@ -374,6 +380,8 @@ def train_specialized(
     num_threads: int = 1,
     rounds_dir: str | Path | None = None,
     stop_after_s: float | None = None,
+    goal: Mapping[str, float] = GOAL,
+    lqr_iae: Mapping[str, float] = LQR_IAE_REFERENCE,
 ) -> Path:
     """Warm-start, train in closed loop and write ``DIR/NAME.onnx``, ``.json``, ``.log.jsonl``.
 
@@ -389,8 +397,11 @@ def train_specialized(
     recipe's rounds are the most it runs.
 
     When ``evaluate`` is set, each round's exported network is run through
-    :func:`closed_loop_metrics` and the round with the most goal points, then the shortest
-    slowest settling, then the lowest loss is kept; otherwise the round with the lowest loss.
+    :func:`closed_loop_metrics` and the round with the most points of ``goal`` (the bench's
+    nominal goal by default; IAE points against ``lqr_iae``, deg s, for the scenarios it names,
+    the shipped LQR's on the paper plant by default), then the shortest slowest settling, then
+    the shortest sum of the scenarios' slowest settling, then the lowest loss is kept; otherwise
+    the round with the lowest loss. The sidecar's ``metrics`` check the same goal.
     """
     torch = torch_float64()
     torch.set_num_threads(int(num_threads))
@@ -401,6 +412,7 @@ def train_specialized(
     spec = specialized_spec(recipe.preview_offsets)
     net, warm_mse = _warm_start(model, recipe, spec, rng, say)
     run = _training(net, model, recipe, spec, say)
+    run.goal, run.lqr_iae = dict(goal), dict(lqr_iae)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     name, stages = recipe.name, recipe.stages()
@@ -413,7 +425,7 @@ def train_specialized(
     export_onnx(weights, out_dir / f"{name}.onnx", name=name)
     metrics: dict[str, Any] = {}
     if evaluate and runs is not None:
-        metrics = {**goal_metrics_record(runs), **extra}
+        metrics = {**goal_metrics_record(runs, run.goal, run.lqr_iae), **extra}
     algorithm, description = _texts(recipe, stages, model.dt)
     lead, train_ep = recipe.preview, run.episodes
     training = {

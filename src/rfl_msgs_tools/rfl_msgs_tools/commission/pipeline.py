@@ -37,7 +37,7 @@ from rfl_msgs_tools.commission.recipe import (
     planned_rounds,
     training_recipe,
 )
-from rfl_msgs_tools.commission.verdict import nominal_verdict, verdict
+from rfl_msgs_tools.commission.verdict import VERDICT_GOAL, nominal_verdict, verdict
 from rfl_plant_sim.common.files import write_atomic
 from rfl_plant_sim.common.numeric import json_ready
 
@@ -209,9 +209,11 @@ def commission(
     rounds = planned_rounds(recipe, train_s)
     say(f"[4/8] robust training: {rounds} round(s) in {train_s:.0f} s of the budget")
     train = training_recipe(recipe, profile_path, rounds)
+    # its rounds scored against what the verdict judges on this rig, not the paper plant's goal
     controller = train_specialized(model, out, train, progress=lambda line: say("  " + line),
                                    stop_after_s=train_s,
-                                   evaluate=bool(recipe.training["evaluate_rounds"]))
+                                   evaluate=bool(recipe.training["evaluate_rounds"]),
+                                   goal=VERDICT_GOAL, lqr_iae={})
 
     mc = recipe.monte_carlo
     say(f"[5/8] Monte-Carlo: {mc['plants']} plants of the profile and its corners")

@@ -17,12 +17,22 @@ from typing import Any
 
 import numpy as np
 
-from rfl_reference.tracking.criteria import ROBUST_GOAL
+from rfl_reference.tracking.criteria import ACCEPTANCE, ROBUST_GOAL
 
-__all__ = ["LP_MARGIN", "nominal_verdict", "predicted_slowest", "verdict"]
+__all__ = ["LP_MARGIN", "VERDICT_GOAL", "nominal_verdict", "predicted_slowest", "verdict"]
 
 #: The slowest plateau may be this fraction slower than the LP bound.
 LP_MARGIN = 0.10
+#: What :func:`nominal_verdict` asks of each scenario, in the terms of
+#: :func:`~rfl_reference.tracking.criteria.goal_check` (the training scores its rounds with it):
+#: every plateau within the robust goal's settling time and overshoot, |e_ss| and |alpha|peak
+#: within the criteria. No IAE: the shipped LQR's IAE is that of the paper's plant, not the rig's.
+VERDICT_GOAL: dict[str, float] = {
+    "settling_time_s": ROBUST_GOAL["settling_time_s"],
+    "overshoot_pct": ROBUST_GOAL["overshoot_pct"],
+    "ess_deg": ACCEPTANCE["ess_deg"],
+    "alpha_peak_deg": ACCEPTANCE["alpha_peak_deg"],
+}
 
 
 def nominal_verdict(runs: Mapping[str, Mapping[str, Any]],
