@@ -183,3 +183,20 @@ def test_the_training_scores_rounds_by_what_the_verdict_judges() -> None:
                                                                            alpha, run)
                     outcomes.append(scored["all"])
     assert any(outcomes) and not all(outcomes)
+
+
+def test_the_shipped_commissioning_kept_the_fastest_round_in_the_verdicts_goal() -> None:
+    """Rig B's shipped K200: its rounds were scored against VERDICT_GOAL, and the round kept is
+    the one with the most points and, among those, the shortest slowest plateau.
+    """
+    shipped = ROOT / "bags" / "rig_b" / "commissioned"
+    metrics = json.loads((shipped / "K200.json").read_text())["metrics"]
+    assert metrics["goal"] == VERDICT_GOAL and metrics["lqr_iae"] == {}
+    judged = json.loads((shipped / "commission.json").read_text())["verdict"]["identified_plant"]
+    assert all(c["all"] for c in metrics["goal_check"].values()) == (
+        judged["criteria_all"] and judged["plateaus_in_goal"])
+    rounds = [json.loads(line) for line in (shipped / "K200.log.jsonl").read_text().splitlines()]
+    most = max(r["goal_points"] for r in rounds)
+    fastest = min(max(r["worst_settling_s"].values()) for r in rounds if r["goal_points"] == most)
+    kept = max(m["settling_time_s"] for m in metrics["scenarios"].values())
+    assert kept == pytest.approx(fastest, abs=1e-9)
