@@ -139,14 +139,14 @@ class _Training:
     x0: Any
     u0: Any
     R: Any
+    goal: Mapping[str, float]
+    lqr_iae: Mapping[str, float]
     robust: Mapping[str, Any] | None = None
     perturbed: Episodes | None = None
     margin: MarginPenalty | None = None
     corners: list[Any] = field(default_factory=list)
     stage: dict[str, Any] = field(default_factory=dict)
     last: dict[str, Any] = field(default_factory=dict)
-    goal: Mapping[str, float] = field(default_factory=lambda: dict(GOAL))
-    lqr_iae: Mapping[str, float] = field(default_factory=lambda: dict(LQR_IAE_REFERENCE))
 
     def loss(self, opt: Any) -> Any:
         """The closed-loop loss of the current stage, its gradient taken (an optimiser's
@@ -248,16 +248,19 @@ def _warm_start(model: PlantModel, recipe: SpecializedRecipe, spec: RegressorSpe
 
 
 def _training(net: TorchMlp, model: PlantModel, recipe: SpecializedRecipe, spec: RegressorSpec,
-              say: Callable[[str], None]) -> _Training:
+              say: Callable[[str], None], goal: Mapping[str, float],
+              lqr_iae: Mapping[str, float]) -> _Training:
     """The rows ``net`` is trained on: the recipe's grid of steps on the nominal plant, and
-    with ``robust`` the same steps on plants of the profile, with the margin penalty.
+    with ``robust`` the same steps on plants of the profile, with the margin penalty; its
+    rounds are scored against ``goal`` (IAE points against ``lqr_iae``).
     """
     ep_cfg, robust = recipe.episodes, recipe.robust
     train_ep = step_episodes(grid_pairs(ep_cfg), ep_cfg["pre_s"], ep_cfg["post_s"],
                              recipe.preview, model.dt)
     x0, u0 = initial_state(model, train_ep.r0)
     run = _Training(net=net, spec=spec, offsets=recipe.preview_offsets, model=model,
-                    episodes=train_ep, plants=model, x0=x0, u0=u0, R=train_ep.R)
+                    episodes=train_ep, plants=model, x0=x0, u0=u0, R=train_ep.R,
+                    goal=dict(goal), lqr_iae=dict(lqr_iae))
     if robust is not None:
         rows = build_rows(model, robust, train_ep, recipe.preview)
         run.plants, run.x0, run.u0 = rows.plants, rows.x0, rows.u0
@@ -411,8 +414,7 @@ def train_specialized(
     rng = np.random.default_rng(recipe.seed)
     spec = specialized_spec(recipe.preview_offsets)
     net, warm_mse = _warm_start(model, recipe, spec, rng, say)
-    run = _training(net, model, recipe, spec, say)
-    run.goal, run.lqr_iae = dict(goal), dict(lqr_iae)
+    run = _training(net, model, recipe, spec, say, goal, lqr_iae)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     name, stages = recipe.name, recipe.stages()
