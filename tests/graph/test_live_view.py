@@ -96,12 +96,14 @@ def test_live_view_streams_a_lockstep_run(tmp_path, layout: str) -> None:
         client.subscribe_all()
         while proc.poll() is None:
             client.poll(0.2)
+        client.poll(RUN_TIMEOUT_S)  # what is still in the socket, until the server's close
     finally:
         run = finish_rfl(proc, RUN_TIMEOUT_S)
         if client is not None:
             client.close()
     assert run.returncode == 0, run.stderr[-3000:]
     assert f"lqr/step lockstep: {int(DURATION_S / DT_S)} samples" in run.stdout
+    view = json.loads(summary_path.read_text())["live_view"]
 
     assert client.server_info is not None and client.server_info["name"] == "rfl-hil live view"
     advertised = {c["topic"]: c for c in client.channels.values()}
@@ -118,7 +120,12 @@ def test_live_view_streams_a_lockstep_run(tmp_path, layout: str) -> None:
         assert t == round(msg["t_s"] * 1e9)  # log time = header stamp (simulated time)
         assert abs(msg["alpha_deg"]) < 10.0
     assert 15.0 < states[-1][1]["theta_deg"] < 25.0  # tracking the 20 deg step
-    assert states[-1][0] == int(DURATION_S / DT_S - 1) * int(DT_S * 1e9)  # the last sample
+    last_ns = int(DURATION_S / DT_S - 1) * int(DT_S * 1e9)
+    assert states[-1][0] <= last_ns
+    # a client that took all that was queued for it, and lost nothing to the slow-reader
+    # bound, has the last sample; one the view's close aborted may not (docs/live_view.md)
+    if view["open_at_close"] == 0 and view["dropped_messages"] == 0:
+        assert states[-1][0] == last_ns, view
 
     volts = client.topic_messages("/rfl/voltage")
     assert len(volts) > 500
@@ -139,7 +146,7 @@ def test_live_view_streams_a_lockstep_run(tmp_path, layout: str) -> None:
     if stats[-1]["final"]:  # what a client gets in the close's grace depends on the host's load
         assert counts[-1] == DURATION_S / DT_S, stats[-1]
     if layout == "single":  # the view takes the plant's final statistics before it closes
-        assert json.loads(summary_path.read_text())["live_view"]["final_stats"] is True
+        assert view["final_stats"] is True
 
 
 class _Run:

@@ -24,7 +24,7 @@ def test_parse_matches_rclpy(names, frame, pos, vel, eff) -> None:
     msg.name, msg.header.frame_id = names, frame
     msg.position, msg.velocity, msg.effort = pos, vel, eff
     msg.header.stamp.sec, msg.header.stamp.nanosec = 1_234_567, 999_999_999
-    view = parse_joint_state(serialize_message(msg), names=True)
+    view = parse_joint_state(serialize_message(msg))
     assert (view.header.stamp.sec, view.header.stamp.nanosec) == (1_234_567, 999_999_999)
     assert view.header.frame_id == frame and list(view.name) == names
     for got, want in ((view.position, pos), (view.velocity, vel), (view.effort, eff)):
@@ -37,3 +37,34 @@ def test_truncated_bytes_raise() -> None:
     data = serialize_message(msg)
     with pytest.raises(CdrError):
         parse_joint_state(data[:30])
+
+
+def _joint_state(names: list[str], frame: str, pos: list[float], vel: list[float],
+                 eff: list[float], sec: int) -> JointState:
+    msg = JointState()
+    msg.name, msg.header.frame_id = names, frame
+    msg.position, msg.velocity, msg.effort = pos, vel, eff
+    msg.header.stamp.sec = sec
+    return msg
+
+
+def test_messages_of_one_size_but_other_layouts_are_read_as_they_are() -> None:
+    """The fast path reads a repeated layout; same-size messages whose names, frame id or
+    split between velocity and effort differ are each read as rclpy reads them.
+    """
+    msgs = [
+        _joint_state(["base", "tip"], "", [0.1, 0.2], [0.3, 0.4], [0.5], 1),
+        _joint_state(["base", "tip"], "", [1.1, 1.2], [1.3, 1.4], [1.5], 2),  # the same layout
+        _joint_state(["bass", "top"], "", [2.1, 2.2], [2.3, 2.4], [2.5], 3),  # other names
+        _joint_state(["base", "tip"], "", [3.1, 3.2], [3.3], [3.4, 3.5], 4),  # other split
+        _joint_state(["base", "tip"], "w", [4.1, 4.2], [4.3, 4.4], [4.5], 5),  # a frame id
+        _joint_state(["base", "tip"], "", [5.1, 5.2], [5.3, 5.4], [5.5], 6),
+    ]
+    datas = [serialize_message(m) for m in msgs]
+    assert len(set(map(len, datas[:4]))) == 1  # one size: the fast path is tried on each
+    for msg, data in zip(msgs * 2, datas * 2):
+        view = parse_joint_state(data)
+        assert view.header.stamp.sec == msg.header.stamp.sec
+        assert view.header.frame_id == msg.header.frame_id and list(view.name) == msg.name
+        assert (list(view.position), list(view.velocity), list(view.effort)) == (
+            list(msg.position), list(msg.velocity), list(msg.effort))

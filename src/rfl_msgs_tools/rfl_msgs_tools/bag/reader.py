@@ -74,6 +74,22 @@ def _closed_file_damage(path: Path) -> str | None:
     return None
 
 
+def _opened(path: Path) -> Any:
+    """An opened ``AnyReader`` of ``path``: with the types the bag defines (rosbag2 has written
+    them since Iron, and so do RFL bags), else with the shared typestore, whose standard types
+    take a tenth of a second to build.
+    """
+    from rosbags.highlevel import AnyReader, AnyReaderError
+
+    reader = AnyReader([path])
+    try:
+        reader.open()
+    except AnyReaderError:  # no definitions in the bag, or not readable: the second says which
+        reader = AnyReader([path], default_typestore=typestore())
+        reader.open()
+    return reader
+
+
 def open_reader(path: Path, verify: bool = True) -> Any:
     """An opened rosbags ``AnyReader`` of the bag ``path``; the caller closes it.
 
@@ -91,13 +107,10 @@ def open_reader(path: Path, verify: bool = True) -> Any:
         The bag does not exist, does not open (e.g. a recorder killed before its footer: the
         message points to ``rfl bag repair``) or fails a CRC.
     """
-    from rosbags.highlevel import AnyReader
-
     if not path.exists():
         raise BagError(f"{path}: bag not found")
     try:
-        reader = AnyReader([path], default_typestore=typestore())
-        reader.open()
+        reader = _opened(path)
     except Exception as exc:  # rosbags raises several reader error types
         damage = _closed_file_damage(path)  # a closed file that fails a CRC: say where
         if damage is not None:

@@ -32,7 +32,7 @@ def add_parser(sub: Any) -> None:
     from rfl_msgs_tools.cli.loop_arguments import add_loop_arguments
     from rfl_msgs_tools.cli.plant_arguments import add_profile_arguments
     from rfl_msgs_tools.hil.options import MODE_LOCKSTEP, MODES
-    from rfl_msgs_tools.live.server import DEFAULT_PORT
+    from rfl_msgs_tools.live import DEFAULT_PORT
 
     p = sub.add_parser("hil", help="run plant, reference, controller and recorder into a bag")
     add_controller_arguments(p)

@@ -20,15 +20,13 @@ from __future__ import annotations
 import threading
 from typing import Any
 
+from rfl_msgs_tools.live import DEFAULT_HOST, DEFAULT_PORT
 from rfl_msgs_tools.live.channels import LIVE_CHANNELS, LiveChannel
 from rfl_msgs_tools.live.guard import ClientGuard, GuardLimits
 from rfl_plant_sim.common.errors import RflError
 
 __all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "STOP_TIMEOUT_S", "LiveServer", "LiveViewError"]
 
-#: Where the server listens by default: this machine only, Foxglove's default port.
-DEFAULT_HOST = "127.0.0.1"
-DEFAULT_PORT = 8765
 #: The server's name, shown by the Foxglove app.
 SERVER_NAME = "rfl-hil live view"
 #: Where the Foxglove server itself listens (the guard's upstream; port 0: any free one).

@@ -14,6 +14,13 @@ endian), then ``Header{Time{int32 sec, uint32 nanosec}, string frame_id}``, ``st
 ``float64[] position, velocity, effort``. Strings are ``uint32 length`` (with the NUL) + bytes;
 sequences are ``uint32 count`` + elements; every primitive is aligned to its size relative to
 the end of the encapsulation header.
+
+A stream of one publisher repeats its layout: the same frame id, names and array lengths, so
+the same bytes up to the position count and the same size. The first message of a layout is
+read field by field; its layout is kept (per message size, at most :data:`MAX_LAYOUTS`), and a
+later message of that size whose bytes up to the position count are the same is read with one
+precompiled :class:`struct.Struct` from there on, its two other counts checked. Both paths
+give the same fields.
 """
 
 from __future__ import annotations
@@ -23,9 +30,12 @@ from typing import Any
 
 from rfl_plant_sim.common.errors import RflError
 
-__all__ = ["CdrError", "JointStateView", "parse_float64", "parse_joint_state"]
+__all__ = ["MAX_LAYOUTS", "CdrError", "JointStateView", "parse_float64", "parse_joint_state"]
 
 _ORIGIN = 4  # alignment is relative to the end of the encapsulation header
+#: Layouts kept for the fast path (streams of other layouts, beyond it, start the table again).
+MAX_LAYOUTS = 64
+_STAMP = {"<": struct.Struct("<iI"), ">": struct.Struct(">iI")}
 
 
 class CdrError(RflError):
@@ -73,14 +83,66 @@ def _align(offset: int, size: int) -> int:
     return offset + (-rel % size)
 
 
-def parse_joint_state(data: bytes | memoryview, names: bool = False) -> JointStateView:
-    """A :class:`JointStateView` of serialized JointState bytes (``names``: also decode names).
+class _Layout:
+    """What messages of one layout share: the bytes from the frame id's length to the position
+    count (``prefix``, from offset 12), the decoded frame id and names, and the arrays' tail.
+    """
+
+    __slots__ = ("counts", "encoding", "frame_id", "names", "prefix", "stamp", "start", "tail")
+
+    def __init__(self, data: bytes | memoryview, start: int, frame_id: str,
+                 names: tuple[str, ...], fields: list[tuple[int, str]],
+                 counts: tuple[int, int, int], endian: str) -> None:
+        self.encoding = data[1]
+        self.prefix = bytes(data[12:start])
+        self.start = start
+        self.frame_id = frame_id
+        self.names = names
+        self.counts = counts
+        self.stamp = _STAMP[endian]
+        fmt, at = endian, start
+        for offset, code in fields:  # (offset, struct code) in order; gaps are padding
+            fmt += f"{offset - at}x{code}" if offset > at else code
+            at = offset + struct.calcsize("<" + code)
+        self.tail = struct.Struct(fmt)
+
+
+_layouts: dict[int, _Layout] = {}
+
+
+def _fast(data: bytes | memoryview, layout: _Layout) -> JointStateView | None:
+    """The message read with ``layout``, or None if its bytes are not of that layout."""
+    if data[1] != layout.encoding or data[12 : layout.start] != layout.prefix:
+        return None
+    values = layout.tail.unpack_from(data, layout.start)
+    n_pos, n_vel, n_eff = layout.counts
+    if values[n_pos] != n_vel or values[n_pos + 1 + n_vel] != n_eff:
+        return None
+    sec, nanosec = layout.stamp.unpack_from(data, 4)
+    return JointStateView(
+        _Header(_Stamp(sec, nanosec), layout.frame_id), layout.names, values[:n_pos],
+        values[n_pos + 1 : n_pos + 1 + n_vel], values[n_pos + 2 + n_vel :],
+    )
+
+
+def parse_joint_state(data: bytes | memoryview) -> JointStateView:
+    """A :class:`JointStateView` of serialized JointState bytes.
 
     Raises
     ------
     CdrError
         Truncated or malformed bytes.
     """
+    layout = _layouts.get(len(data))
+    if layout is not None:
+        view = _fast(data, layout)
+        if view is not None:
+            return view
+    return _parse(data)
+
+
+def _parse(data: bytes | memoryview) -> JointStateView:
+    """:func:`parse_joint_state` field by field; keeps the message's layout for the fast path."""
     try:
         e = "<" if data[1] & 1 else ">"
         sec, nanosec, flen = struct.unpack_from(e + "iII", data, 4)
@@ -93,25 +155,34 @@ def parse_joint_state(data: bytes | memoryview, names: bool = False) -> JointSta
         for _ in range(count):
             o = _align(o, 4)
             (slen,) = struct.unpack_from(e + "I", data, o)
-            if names:
-                joint_names.append(bytes(data[o + 4 : o + 3 + slen]).decode())
+            joint_names.append(bytes(data[o + 4 : o + 3 + slen]).decode())
             o += 4 + slen
         arrays: list[tuple[float, ...]] = []
-        for _ in range(3):
+        fields: list[tuple[int, str]] = []  # the tail after the position count, for the layout
+        start = 0
+        for k in range(3):
             o = _align(o, 4)
             (count,) = struct.unpack_from(e + "I", data, o)
+            if k == 0:
+                start = o + 4
+            else:
+                fields.append((o, "I"))
             o += 4
             if count:
                 o = _align(o, 8)
                 arrays.append(struct.unpack_from(f"{e}{count}d", data, o))
+                fields.append((o, f"{count}d"))
                 o += 8 * count
             else:
                 arrays.append(())
     except (struct.error, IndexError, UnicodeDecodeError) as exc:
         raise CdrError(f"not a JointState: {exc}") from exc
-    return JointStateView(
-        _Header(_Stamp(sec, nanosec), frame_id), tuple(joint_names), *arrays
-    )
+    if len(_layouts) >= MAX_LAYOUTS:
+        _layouts.clear()
+    names = tuple(joint_names)
+    _layouts[len(data)] = _Layout(data, start, frame_id, names, fields,
+                                  (len(arrays[0]), len(arrays[1]), len(arrays[2])), e)
+    return JointStateView(_Header(_Stamp(sec, nanosec), frame_id), names, *arrays)
 
 
 def parse_float64(data: bytes | memoryview) -> float:

@@ -16,10 +16,30 @@ from scipy.signal import lfilter
 
 from rfl_msgs_tools.analysis.identification.shapes import N_OUT, ComplexArray, FloatArray
 
-__all__ = ["Modal", "estimate_x0", "modal_from_poles", "modal_from_subspace"]
+__all__ = ["Modal", "estimate_x0", "modal_from_poles", "modal_from_subspace", "powers"]
 
 # ZOH: a real discrete pole at or below this has no real continuous equivalent; it is moved here
 _ZOH_MIN_REAL_POLE = 1e-3
+
+
+def powers(lam: Any, n: int) -> NDArray[Any]:
+    """``lam**k`` for ``k = 0 .. n-1``: (n,) for one base, (n, m) for an array of m bases.
+
+    Complex bases as ``exp(k log lam)``, a quarter of the cost of numpy's complex power to
+    integer exponents and within a few 1e-14 of it (relative, over 10^5 samples); real bases
+    through numpy's own power. A base of 0 gives 1, 0, 0, ...
+    """
+    lam = np.asarray(lam)
+    k = np.arange(n).reshape((n,) + (1,) * lam.ndim)
+    if not np.iscomplexobj(lam):
+        return np.power(lam, k)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.exp(k * np.log(lam))
+    zero = lam == 0
+    if np.any(zero):  # exp(0 * log 0) is not a number
+        out[1:, zero] = 0
+        out[0] = 1
+    return out
 
 
 class Modal:
@@ -130,9 +150,8 @@ class Modal:
     def free_basis(self, p: FloatArray, N: int) -> FloatArray:
         """Free responses: ``F[j]`` (N, n) is the state trajectory from ``x0 = e_j``, u = 0."""
         F = np.zeros((self.n, N, self.n))
-        k = np.arange(N)
         for kind, i, lam in zip(self.kinds, self.offsets, self.discrete_eigs(p)):
-            pw = np.power(lam, k)
+            pw = powers(lam, N)
             if kind == "r":
                 F[i, :, i] = pw
             else:
@@ -155,9 +174,8 @@ class Modal:
         """
         N, n = X.shape
         JT = np.zeros((4 * n, N_OUT, N))
-        k = np.arange(N)
         for kind, i, lam, x in zip(self.kinds, self.offsets, self.discrete_eigs(p), raw):
-            pw = np.power(lam, k)
+            pw = powers(lam, N)
             if kind == "r":
                 dx = lfilter([0.0, 1.0], [1.0, -lam], x) * self.dphi(p[i])
                 for o in range(N_OUT):

@@ -20,7 +20,12 @@ from numpy.typing import NDArray
 from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
-from rfl_msgs_tools.analysis.identification.modal import Modal, estimate_x0, modal_from_poles
+from rfl_msgs_tools.analysis.identification.modal import (
+    Modal,
+    estimate_x0,
+    modal_from_poles,
+    powers,
+)
 from rfl_msgs_tools.analysis.identification.shapes import N_OUT, FloatArray
 
 __all__ = ["Fit", "OEProblem", "initial_B_x0", "normalise_B", "refine_best"]
@@ -60,13 +65,12 @@ def initial_B_x0(
 ) -> tuple[FloatArray, FloatArray]:
     """Least-squares ``B`` (general) and ``x0`` given poles and ``C`` (modal basis), D = 0."""
     N = u.shape[0]
-    k = np.arange(N)
     cols_b: list[FloatArray] = []
     cols_x: list[FloatArray] = []
     for kind, i, lam in zip(modal.kinds, modal.offsets, modal.discrete_eigs(p)):
         g = lfilter([0.0, modal.dt], [1.0, -lam], u.astype(np.complex128 if kind == "c" else float))
         cols_b += _output_regressors(Cm, g, kind, i)
-        cols_x += _output_regressors(Cm, np.power(lam, k), kind, i)
+        cols_x += _output_regressors(Cm, powers(lam, N), kind, i)
     regs = cols_b + cols_x
     G = np.stack([(r * wy).T.ravel() for r in regs], axis=1)
     coef = np.linalg.lstsq(G, (y * wy).T.ravel(), rcond=None)[0]

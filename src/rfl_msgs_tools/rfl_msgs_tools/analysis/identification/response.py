@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.signal import lfilter
 
+from rfl_msgs_tools.analysis.identification.modal import powers
 from rfl_plant_sim.plant.model import PlantModel
 
 __all__ = ["ModelResponse"]
@@ -51,7 +52,5 @@ class ModelResponse:
 
     def free_basis(self, n_samples: int) -> FloatArray:
         """``C Ad^k e_j`` for k < ``n_samples``: (N, 2, n), the response to each initial state."""
-        k = np.arange(n_samples)[:, None]
-        powers = self._lam[None, :] ** k            # (N, n)
-        out = np.einsum("kn,on,nj->koj", powers, self._CV, self._Winv)
+        out = np.einsum("kn,on,nj->koj", powers(self._lam, n_samples), self._CV, self._Winv)
         return out.real
