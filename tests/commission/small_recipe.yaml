@@ -16,6 +16,7 @@ training:
   max_rounds: 1
   training_share: 0.5
   evaluate_rounds: false
+  settle_target_of_start: null
   overrides:
     episodes: {step_sizes_deg: [20], start_levels_deg: [0], extra_pairs_deg: []}
     lbfgs: {stages: [{rounds: 1, saturation_leak: 0.05, adam: {steps: 1, lr: 1.0e-4}}]}

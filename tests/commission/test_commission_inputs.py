@@ -68,11 +68,19 @@ def test_noise_floor_of_white_noise_under_a_prbs() -> None:
     assert alpha_noise_floor(record.alpha_deg) == pytest.approx(0.02, rel=0.05)
 
 
-def test_bad_recipe_field(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(("old", "new", "field", "value"), [
+    ("plants: 16", "plants: -3", "monte_carlo.plants", "-3"),
+    ("settle_target_of_start: null", "settle_target_of_start: 1.2",
+     "training.settle_target_of_start", "1.2"),
+    ("settle_target_of_start: null", "settle_target_of_start: fast",
+     "training.settle_target_of_start", "fast"),
+])
+def test_bad_recipe_field(tmp_path: Path, capsys: pytest.CaptureFixture[str], old: str,
+                          new: str, field: str, value: str) -> None:
     recipe = tmp_path / "recipe.yaml"
-    recipe.write_text(RECIPE.read_text().replace("plants: 16", "plants: -3"))
+    recipe.write_text(RECIPE.read_text().replace(old, new))
     code = cli.main(["commission", str(ROOT / "bags" / "rig_b" / "excite"), "--out",
                      str(tmp_path / "out"), "--recipe", str(recipe)])
     lines = capsys.readouterr().err.strip().splitlines()
     assert code == EXIT_BAD_INPUT and len(lines) == 1
-    assert str(recipe) in lines[0] and "monte_carlo.plants" in lines[0] and "-3" in lines[0]
+    assert str(recipe) in lines[0] and field in lines[0] and value in lines[0]

@@ -19,6 +19,7 @@ from rfl_inverse_controller.training.data import open_loop_record, pseudo_random
 from rfl_msgs_tools.bag import record_to_bag
 from rfl_msgs_tools.cli import main as cli
 from rfl_msgs_tools.commission.pipeline import _nominal_runs, rejudge
+from rfl_msgs_tools.commission.recipe import load_commission_recipe
 from rfl_msgs_tools.commission.verdict import VERDICT_GOAL, nominal_verdict, predicted_slowest
 from rfl_plant_sim.common.exit_codes import EXIT_OK
 from rfl_plant_sim.plant.profile import load_profile
@@ -196,6 +197,13 @@ def test_the_shipped_commissioning_kept_the_fastest_round_in_the_verdicts_goal()
     assert all(c["all"] for c in metrics["goal_check"].values()) == (
         judged["criteria_all"] and judged["plateaus_in_goal"])
     rounds = [json.loads(line) for line in (shipped / "K200.log.jsonl").read_text().splitlines()]
+    # round 0 is the start (R200), and the rounds' settle target is the recipe's share of its
+    # slowest plateau on the identified plant
+    start = rounds[0]
+    assert start["round"] == 0 and "loss" not in start
+    ratio = load_commission_recipe().training["settle_target_of_start"]
+    assert start["settle_after_s"] == round(ratio * max(start["worst_settling_s"].values()), 4)
+    assert [r["round"] for r in rounds] == list(range(len(rounds)))
     most = max(r["goal_points"] for r in rounds)
     fastest = min(max(r["worst_settling_s"].values()) for r in rounds if r["goal_points"] == most)
     kept = max(m["settling_time_s"] for m in metrics["scenarios"].values())

@@ -271,3 +271,52 @@ def test_time_budget_stops_before_a_new_round(tmp_path: Path) -> None:
     log = [json.loads(line)
            for line in (tmp_path / "all" / "Sbudget.log.jsonl").read_text().splitlines()]
     assert [e["round"] for e in log] == [1, 2, 3, 4]
+
+
+class _StartRun:
+    """What round 0 reads of a training run: the start's weights, its score, the robust rows."""
+
+    def __init__(self, slowest: dict[str, float | None]) -> None:
+        self.net = type("Net", (), {"weights": lambda _self: "start weights"})()
+        self.robust = {"weight": 3.0, "loss": {"settle_after_s": 2.4, "band_margin": 0.85}}
+        self._slowest = slowest
+
+    def score(self, weights, name):  # type: ignore[no-untyped-def]
+        times = [np.inf if t is None else t for t in self._slowest.values()]
+        runs = {k: {"settling_time_s": t} for k, t in self._slowest.items()}
+        return (7, -max(times), -sum(times)), runs, {"margins": {"meets": True}}
+
+
+@pytest.mark.parametrize(("slowest", "target"), [
+    ({"step": 1.3, "variable_periodic_step": 1.9, "constant_periodic_step": 1.3}, 1.8525),
+    ({"step": 1.3, "variable_periodic_step": None, "constant_periodic_step": 1.3}, None),
+])
+def test_round_zero_scores_the_start_and_sets_the_settle_target_from_it(
+        tmp_path: Path, slowest: dict, target: float | None) -> None:
+    """Round 0: the start is a candidate behind any trained round of the same score, and every
+    stage (the robust rows too) asks the band from the ratio times its slowest plateau on; a
+    start that never settles leaves the targets as they were.
+    """
+    from rfl_inverse_controller.training.specialized import _start_round
+
+    run = _StartRun(slowest)
+    stages = [{"rounds": 2, "loss": {"settle_after_s": 2.0, "band_margin": 0.85}},
+              {"rounds": 1, "loss": {"settle_after_s": 2.1, "band_margin": 0.85}}]
+    with (tmp_path / "log.jsonl").open("w") as log:
+        key, weights, runs, extra = _start_round(run, stages, log, lambda _m: None, "K", 0.975)
+    (entry,) = [json.loads(line) for line in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert weights == "start weights" and extra == {"margins": {"meets": True}}
+    assert entry["round"] == 0 and entry["goal_points"] == 7
+    assert entry["worst_settling_s"] == slowest
+    assert key[:2] == (7, -max(np.inf if t is None else t for t in slowest.values()))
+    assert key[3] == -np.inf
+    assert key < (*key[:3], -1e9)  # a trained round of the same score comes first
+    if target is None:
+        assert "settle_after_s" not in entry
+        assert [s["loss"]["settle_after_s"] for s in stages] == [2.0, 2.1]
+        assert run.robust["loss"]["settle_after_s"] == 2.4
+    else:
+        assert entry["settle_after_s"] == pytest.approx(target)
+        assert [s["loss"]["settle_after_s"] for s in stages] == [pytest.approx(target)] * 2
+        assert run.robust["loss"] == {"settle_after_s": pytest.approx(target), "band_margin": 0.85}
+        assert run.robust["weight"] == 3.0

@@ -311,18 +311,51 @@ def _optimizer(run: _Training, lbfgs: Mapping[str, Any]) -> Any:
                            history=int(lbfgs["history"]))
 
 
+def _start_round(run: _Training, stages: Sequence[dict[str, Any]], log_file: Any,
+                 say: Callable[[str], None], name: str, ratio: float) -> tuple[
+                     tuple[int, float, float, float], MlpWeights, dict[str, Any],
+                     dict[str, Any]]:
+    """Round 0: the starting network scored like a round (a candidate, behind any trained
+    round that scores the same), and every stage's settle target, the robust rows' too, set to
+    ``ratio`` times its slowest settling time (left as it is when the start never settles).
+    """
+    weights = run.net.weights()
+    points, runs, extra = run.score(weights, name)
+    slowest = -points[1]
+    entry: dict[str, Any] = {"round": 0, "goal_points": points[0],
+                             "worst_settling_s": {k: v["settling_time_s"]
+                                                  for k, v in runs.items()}, **extra}
+    if np.isfinite(slowest):
+        target = round(ratio * slowest, 4)
+        for stage in stages:
+            stage["loss"] = {**stage["loss"], "settle_after_s": target}
+        if run.robust is not None:
+            run.robust = {**run.robust,
+                          "loss": {**dict(run.robust.get("loss") or {}), "settle_after_s": target}}
+        entry["settle_after_s"] = target
+    log_file.write(json.dumps(entry) + "\n")
+    log_file.flush()
+    say(f"{name} round  0 (the start): goal points {points[0]}, settling "
+        f"{entry['worst_settling_s']}"
+        + (f" | settle target {entry['settle_after_s']} s" if "settle_after_s" in entry else ""))
+    return (*points, -np.inf), weights, runs, extra
+
+
 def _rounds(run: _Training, recipe: SpecializedRecipe, log_file: Any, start: float,
             say: Callable[[str], None], evaluate: bool, rounds_dir: str | Path | None,
-            stop_after_s: float | None) -> tuple[MlpWeights, dict[str, Any] | None,
-                                                  dict[str, Any]]:
+            stop_after_s: float | None, settle_target_of_start: float | None = None,
+            ) -> tuple[MlpWeights, dict[str, Any] | None, dict[str, Any]]:
     """The training rounds, stage by stage, each logged to ``log_file``: the weights of the
     best round (most goal points, then shortest slowest settling, then shortest sum of the
     scenarios' slowest settling, then lowest loss; the lowest loss without ``evaluate``), its
-    runs and its extra scores.
+    runs and its extra scores. With ``settle_target_of_start`` (and ``evaluate``) the start is
+    round 0 (:func:`_start_round`).
     """
     name, stages = recipe.name, recipe.stages()
     best: tuple[tuple[int, float, float, float], MlpWeights, dict[str, Any] | None,
                 dict[str, Any]] | None = None
+    if evaluate and settle_target_of_start is not None:
+        best = _start_round(run, stages, log_file, say, name, float(settle_target_of_start))
     i = 0
     for stage_index, stage in enumerate(stages):
         run.stage = stage
@@ -385,6 +418,7 @@ def train_specialized(
     stop_after_s: float | None = None,
     goal: Mapping[str, float] = GOAL,
     lqr_iae: Mapping[str, float] = LQR_IAE_REFERENCE,
+    settle_target_of_start: float | None = None,
 ) -> Path:
     """Warm-start, train in closed loop and write ``DIR/NAME.onnx``, ``.json``, ``.log.jsonl``.
 
@@ -405,6 +439,12 @@ def train_specialized(
     the shipped LQR's on the paper plant by default), then the shortest slowest settling, then
     the shortest sum of the scenarios' slowest settling, then the lowest loss is kept; otherwise
     the round with the lowest loss. The sidecar's ``metrics`` check the same goal.
+
+    With ``settle_target_of_start`` (a ratio, with ``evaluate``) the starting network is
+    scored first, as round 0, and kept if no trained round scores better; every stage then
+    asks the ±2 % band from that ratio times the start's slowest settling time on (loss
+    ``settle_after_s``, the robust rows' too): a given share more speed than where it starts,
+    whatever the plant.
     """
     torch = torch_float64()
     torch.set_num_threads(int(num_threads))
@@ -423,7 +463,7 @@ def train_specialized(
     log_path = out_dir / f"{name}.log.jsonl"
     with log_path.open("w") as log_file:
         weights, runs, extra = _rounds(run, recipe, log_file, start, say, evaluate, rounds_dir,
-                                       stop_after_s)
+                                       stop_after_s, settle_target_of_start)
     export_onnx(weights, out_dir / f"{name}.onnx", name=name)
     metrics: dict[str, Any] = {}
     if evaluate and runs is not None:

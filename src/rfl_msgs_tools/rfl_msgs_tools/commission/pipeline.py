@@ -213,7 +213,9 @@ def commission(
     controller = train_specialized(model, out, train, progress=lambda line: say("  " + line),
                                    stop_after_s=train_s,
                                    evaluate=bool(recipe.training["evaluate_rounds"]),
-                                   goal=VERDICT_GOAL, lqr_iae={})
+                                   goal=VERDICT_GOAL, lqr_iae={},
+                                   settle_target_of_start=recipe.training[
+                                       "settle_target_of_start"])
 
     mc = recipe.monte_carlo
     say(f"[5/8] Monte-Carlo: {mc['plants']} plants of the profile and its corners")

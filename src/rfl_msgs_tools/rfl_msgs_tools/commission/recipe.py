@@ -33,7 +33,8 @@ _FIELDS: dict[str, dict[str, type | tuple[type, ...]]] = {
                        "min_alpha_to_noise": float},
     "training": {"base": str, "name": str, "warm_start_from": str,
                  "seconds_per_round": float, "max_rounds": int, "training_share": float,
-                 "evaluate_rounds": bool, "overrides": dict},
+                 "evaluate_rounds": bool, "settle_target_of_start": (float, type(None)),
+                 "overrides": dict},
     "monte_carlo": {"plants": int, "seed": int, "workers": (int, type(None))},
     "lp_bound": {"preview_samples": int, "scenarios": list},
 }
@@ -66,7 +67,8 @@ def _check(path: Path, section: str, data: Any) -> dict[str, Any]:
         if name not in data:
             raise CommissionError(f"{path}: {section}: missing field '{name}'")
         value = data[name]
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        if float in (kind if isinstance(kind, tuple) else (kind,)) \
+                and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if (isinstance(value, bool) and kind is not bool) or not isinstance(value, kind):
             raise CommissionError(f"{path}: {section}.{name} has the wrong type: {value!r}")
@@ -104,6 +106,8 @@ def load_commission_recipe(path: str | Path | None = None) -> CommissionRecipe:
         ("training.seconds_per_round", train["seconds_per_round"] > 0.0),
         ("training.max_rounds", train["max_rounds"] >= 1),
         ("training.training_share", 0.0 < train["training_share"] <= 1.0),
+        ("training.settle_target_of_start", train["settle_target_of_start"] is None
+         or 0.5 <= train["settle_target_of_start"] <= 1.0),
         ("monte_carlo.plants", mc["plants"] >= 1),
         ("monte_carlo.seed", mc["seed"] >= 0),
         ("monte_carlo.workers", mc["workers"] is None or mc["workers"] >= 1),
