@@ -8,10 +8,13 @@ import numpy as np
 import pytest
 
 from rfl_inverse_controller.training.data import open_loop_record, pseudo_random_square_voltage
+from rfl_inverse_controller.training.specialized_recipe import load_specialized_recipe
 from rfl_msgs_tools.bag import record_to_bag
 from rfl_msgs_tools.cli import main as cli
 from rfl_msgs_tools.commission.bags import alpha_noise_floor
+from rfl_msgs_tools.commission.recipe import load_commission_recipe, training_recipe
 from rfl_plant_sim.common.exit_codes import EXIT_BAD_INPUT
+from rfl_plant_sim.common.files import package_data_dir
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -84,3 +87,18 @@ def test_bad_recipe_field(tmp_path: Path, capsys: pytest.CaptureFixture[str], ol
     lines = capsys.readouterr().err.strip().splitlines()
     assert code == EXIT_BAD_INPUT and len(lines) == 1
     assert str(recipe) in lines[0] and field in lines[0] and value in lines[0]
+
+
+def test_overrides_merge_into_the_base_recipe() -> None:
+    """The shipped overrides change the settle weight and the stages and nothing else: a
+    nested mapping is merged field by field, a list replaced.
+    """
+    base = load_specialized_recipe(package_data_dir("rfl_inverse_controller", "config")
+                                   / "robust.yaml")
+    trained = training_recipe(load_commission_recipe(), "rig.yaml", 6)
+    assert trained.loss == {**base.loss, "weights": {**base.loss["weights"], "settle": 400.0}}
+    assert trained.stages()[0]["adam"] == {"steps": 20, "lr": 2.0e-3}
+    assert sum(st["rounds"] for st in trained.stages()) == 6
+    assert trained.lbfgs["history"] == base.lbfgs["history"]
+    assert trained.robust == {**base.robust, "profile": "rig.yaml", "warm_start_from": "R200"}
+    assert trained.episodes == base.episodes

@@ -26,21 +26,12 @@ training:
   # and every round asks the 2 % band from this ratio of its slowest settling time on, on the
   # nominal and the profile's rows (null: the base's targets, no round 0).
   settle_target_of_start: 0.975
-  # fields of the base recipe replaced: the settle term weighs enough to act on that target,
-  # and the Adam steps move the warm start's weights (the base's barely do)
+  # fields of the base recipe replaced (mappings merged field by field, lists replaced): the
+  # settle term weighs enough to act on that target, and the Adam steps move the warm start's
+  # weights (the base's barely do)
   overrides:
-    loss:
-      settle_after_s: 2.0
-      band_margin: 0.85
-      band_before_deg: 0.05
-      overshoot_free_pct: 1.0
-      ess_scale_deg: 0.1
-      weights: {iae: 10.0, settle: 400.0, before: 100.0, overshoot: 50.0, ess: 1.0, du: 1.0e-3}
-    lbfgs:
-      max_iter: 20
-      history: 30
-      stages:
-        - {rounds: 12, saturation_leak: 0.05, adam: {steps: 20, lr: 2.0e-3}}
+    loss: {weights: {settle: 400.0}}
+    lbfgs: {stages: [{rounds: 12, saturation_leak: 0.05, adam: {steps: 20, lr: 2.0e-3}}]}
 monte_carlo:
   plants: 1000                        # sampled plants of the identified profile, plus corners
   seed: 0

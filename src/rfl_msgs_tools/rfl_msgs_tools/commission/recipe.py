@@ -128,9 +128,19 @@ def planned_rounds(recipe: CommissionRecipe, seconds: float) -> int:
     return max(1, min(int(t["max_rounds"]), int(seconds // float(t["seconds_per_round"]))))
 
 
+def _merged(base: Any, override: Any) -> Any:
+    """``override`` laid over ``base``: mappings field by field, at every depth; anything else
+    (a list, a number) replaced.
+    """
+    if isinstance(base, Mapping) and isinstance(override, Mapping):
+        return {**base, **{k: _merged(base.get(k), v) for k, v in override.items()}}
+    return override
+
+
 def training_recipe(recipe: CommissionRecipe, profile_file: str | Path,
                     rounds: int) -> SpecializedRecipe:
-    """The base training recipe with the overrides, trained over ``profile_file``.
+    """The base training recipe with the overrides (merged field by field into its mappings,
+    lists replaced), trained over ``profile_file``.
 
     The base's stages are kept and their rounds scaled so that they sum to ``rounds`` (each
     stage at least one); ``robust.profile`` is the file, ``robust.warm_start_from`` the recipe's.
@@ -152,8 +162,7 @@ def training_recipe(recipe: CommissionRecipe, profile_file: str | Path,
             if key not in data:
                 raise CommissionError(f"{recipe.source}: training.overrides: unknown field "
                                       f"'{key}'")
-            data[key] = ({**data[key], **value} if isinstance(data[key], dict)
-                         and isinstance(value, Mapping) else value)
+            data[key] = _merged(data[key], value)
         if data.get("robust") is None:
             raise CommissionError(f"{recipe.source}: training.base {base} has no robust "
                                   "section: commissioning trains over the identified profile")
