@@ -62,7 +62,10 @@ def test_player_republishes_a_bag(tmp_path) -> None:
     source = tmp_path / "source"
     run_hil(HilRequest("lqr", "step", "lockstep", source, duration_s=0.4))
     copy = tmp_path / "copy"
-    recorder = Proc(node("recorder_node", f"output:={copy}", "topics:=['/rfl/joint_states']"))
+    # transient-local, as the lock-step bag's publishers offered (and the player offers again):
+    # the recorder gets the player's history whichever end of the match comes first
+    recorder = Proc(node("recorder_node", f"output:={copy}", "topics:=['/rfl/joint_states']",
+                         "lockstep:=true"))
     player = Proc(node("player_node", f"bag:={source}", "rate:=50.0",
                         "topics:=['/rfl/joint_states']",
                         f"wait_for_subscribers_s:={RUN_TIMEOUT_S}"))
