@@ -34,6 +34,9 @@ STATE_TOPIC = "/rfl_floor/joint_states"
 COMMAND_TOPIC = "/rfl_floor/voltage"
 #: How long the floor graph may take to connect, s.
 CONNECT_TIMEOUT_S = 10.0
+#: How long, after the last deadline, the floor waits for the answers and deliveries still in
+#: flight, s (a hang detector: an idle host needs a millisecond).
+DRAIN_TIMEOUT_S = 30.0
 NS_PER_S = 1_000_000_000
 
 
@@ -90,7 +93,8 @@ class _BarePlant:
 
 
 def bench_echo_floor(seconds: float, dt_s: float = 0.002) -> dict[str, Any]:
-    """Run the floor graph (module docstring) in real time for ``seconds``.
+    """Run the floor graph (module docstring) in real time for ``seconds``, then take the
+    answers and deliveries still in flight (at most :data:`DRAIN_TIMEOUT_S`).
 
     Returns
     -------
@@ -133,6 +137,12 @@ def bench_echo_floor(seconds: float, dt_s: float = 0.002) -> dict[str, Any]:
         freeze_gc()
         plant.start()
         drive_plant(executor, plant, stop=lambda: False)
+        # the last samples' answers and deliveries may still be in flight on a busy host: take
+        # them, so that every sample is answered, timed and received, however late
+        give_up = time.monotonic() + DRAIN_TIMEOUT_S
+        while (plant.stats.commands < plant.samples or len(received) < plant.samples) \
+                and time.monotonic() < give_up:
+            executor.spin_once(timeout_sec=0.01)
         executor.shutdown()
     finally:
         rclpy.try_shutdown(context=context)
