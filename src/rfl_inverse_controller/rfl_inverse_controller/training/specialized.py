@@ -311,6 +311,15 @@ def _optimizer(run: _Training, lbfgs: Mapping[str, Any]) -> Any:
                            history=int(lbfgs["history"]))
 
 
+def _score_fields(points: tuple[int, float, float], runs: Mapping[str, Any],
+                  extra: Mapping[str, Any]) -> dict[str, Any]:
+    """A scored round's fields of the log: its goal points, each scenario's slowest settling
+    time (s) and the extra scores (margins, corners).
+    """
+    return {"goal_points": points[0],
+            "worst_settling_s": {k: v["settling_time_s"] for k, v in runs.items()}, **extra}
+
+
 def _start_round(run: _Training, stages: Sequence[dict[str, Any]], log_file: Any,
                  say: Callable[[str], None], name: str, ratio: float) -> tuple[
                      tuple[int, float, float, float], MlpWeights, dict[str, Any],
@@ -322,9 +331,7 @@ def _start_round(run: _Training, stages: Sequence[dict[str, Any]], log_file: Any
     weights = run.net.weights()
     points, runs, extra = run.score(weights, name)
     slowest = -points[1]
-    entry: dict[str, Any] = {"round": 0, "goal_points": points[0],
-                             "worst_settling_s": {k: v["settling_time_s"]
-                                                  for k, v in runs.items()}, **extra}
+    entry: dict[str, Any] = {"round": 0, **_score_fields(points, runs, extra)}
     if np.isfinite(slowest):
         target = round(ratio * slowest, 4)
         for stage in stages:
@@ -389,9 +396,7 @@ def _rounds(run: _Training, recipe: SpecializedRecipe, log_file: Any, start: flo
             points: tuple[int, float, float] = (0, 0.0, 0.0)
             if evaluate:
                 points, runs, extra = run.score(weights, name)
-                entry["goal_points"] = points[0]
-                entry["worst_settling_s"] = {k: v["settling_time_s"] for k, v in runs.items()}
-                entry.update(extra)
+                entry.update(_score_fields(points, runs, extra))
             log_file.write(json.dumps(entry) + "\n")
             log_file.flush()
             say(f"{name} round {i:2d} (stage {stage_index + 1}): loss {value:.5g} "
