@@ -19,6 +19,12 @@ ANSWER_TIMEOUT_S = 5.0
 #: Where a lifecycle transition leads (what :meth:`SpunNode.transition` checks after a resend).
 TRANSITION_GOALS = {"configure": "inactive", "activate": "active", "deactivate": "inactive",
                     "cleanup": "unconfigured", "shutdown": "finalized"}
+#: How long a node that a transition may have ended gets to answer its state, s.
+ENDED_TIMEOUT_S = 2 * ANSWER_TIMEOUT_S
+
+
+class NoAnswer(AssertionError):
+    """No request of :meth:`SpunNode.answer` had its answer in time."""
 
 
 class SpunNode:
@@ -75,7 +81,7 @@ class SpunNode:
             if future.done():
                 return future.result(), attempt
             future.cancel()
-        raise AssertionError(f"no answer to {attempt} requests in {timeout_s:g} s")
+        raise NoAnswer(f"no answer to {attempt} requests in {timeout_s:g} s")
 
     def wait_for(self, ready, what: str, timeout_s: float) -> None:
         """Until ``ready()`` holds (spinning meanwhile when no spin thread runs)."""
@@ -101,10 +107,14 @@ class SpunNode:
         self.wait_for(client.service_is_ready, f"no {service}", timeout_s)
         return client
 
-    def transition(self, node: str, label: str,
-                   timeout_s: float = START_TIMEOUT_S) -> bool:
+    def transition(self, node: str, label: str, timeout_s: float = START_TIMEOUT_S,
+                   ends_process: bool = False) -> bool:
         """``ros2 lifecycle set NODE LABEL``: whether the node took it. A resent request that a
-        lost answer made necessary is judged by the state the node is in.
+        lost answer made necessary is judged by the state the node is in. With ``ends_process``
+        (a transition after which the node's process ends, as a deactivate of a ``rfl hil``
+        run's node does), a node that refused the resent request and then answers no state
+        request within :data:`ENDED_TIMEOUT_S` took the first one and ended: the caller checks
+        how it ended.
         """
         from lifecycle_msgs.srv import ChangeState
 
@@ -114,7 +124,13 @@ class SpunNode:
         result, attempts = self.answer(lambda: client.call_async(request), timeout_s)
         if result.success or attempts == 1:
             return bool(result.success)
-        return self.state(node, timeout_s) == TRANSITION_GOALS[label]
+        try:
+            state = self.state(node, ENDED_TIMEOUT_S if ends_process else timeout_s)
+        except NoAnswer:
+            if ends_process:
+                return True
+            raise
+        return state == TRANSITION_GOALS[label]
 
     def state(self, node: str, timeout_s: float = START_TIMEOUT_S) -> str:
         """``ros2 lifecycle get NODE``."""

@@ -95,7 +95,7 @@ def test_plant_process_through_its_lifecycle() -> None:
         plant.wait_for("cannot activate: the run ended")
         assert user.state(PLANT) == "inactive"
         assert user.transition(PLANT, "cleanup") and user.state(PLANT) == "unconfigured"
-        assert user.transition(PLANT, "shutdown")
+        assert user.transition(PLANT, "shutdown", ends_process=True)
         assert plant.p.wait(STOP_TIMEOUT_S) == 0  # shutdown ends the process
     finally:
         user.close()

@@ -165,7 +165,7 @@ def test_a_transition_from_outside_ends_the_run_with_its_own_code(tmp_path, outs
                                                                   label, mode, layout):
     hil = start_hil(tmp_path, mode, layout, outsider)
     try:
-        assert outsider.transition(node, label)
+        assert outsider.transition(node, label, ends_process=True)
         code = finish(hil)
     finally:
         hil.stop()
@@ -195,7 +195,7 @@ def test_safety_limits_cannot_be_loosened_while_the_run_is_active(tmp_path, outs
         assert faults["level"] == "1"  # WARN
         loop = outsider.wait_diagnostics("rfl_plant: loop", lambda v: "last_change" in v)
         assert loop["last_change"] == "parameter watchdog_s = 0.04"
-        assert outsider.transition("/rfl_controller", "deactivate")
+        assert outsider.transition("/rfl_controller", "deactivate", ends_process=True)
         code = finish(hil)
     finally:
         hil.stop()
