@@ -65,23 +65,29 @@ class SpunNode:
     def answer(self, send, timeout_s: float = START_TIMEOUT_S):
         """The answer to the request that ``send()`` makes (it returns the call's future).
 
-        A request whose answer has not come within :data:`ANSWER_TIMEOUT_S` is sent again, for
+        While no answer has come, the request is sent again every :data:`ANSWER_TIMEOUT_S`, for
         up to ``timeout_s``: a DDS service drops its answer while it has not yet matched the
         client's answer reader, and on a loaded host that discovery can lag the client's own
-        ``wait_for_service`` by many seconds. ``(answer, attempts)``; a caller whose request is
-        not idempotent checks what a resent one did.
+        ``wait_for_service`` by many seconds. The earlier requests stay pending: a node that
+        serves its requests late (a loaded run's executor, many seconds behind) answers each of
+        them after its resend, and the first answer to come is taken. ``(answer, attempts)``; a
+        caller whose request is not idempotent checks what a resent one did.
         """
-        end, attempt = time.monotonic() + timeout_s, 0
-        while time.monotonic() < end:
-            attempt += 1
-            future = send()
-            deadline = min(end, time.monotonic() + ANSWER_TIMEOUT_S)
-            while not future.done() and time.monotonic() < deadline:
-                self._wait_a_turn()
-            if future.done():
-                return future.result(), attempt
-            future.cancel()
-        raise NoAnswer(f"no answer to {attempt} requests in {timeout_s:g} s")
+        end, pending = time.monotonic() + timeout_s, []
+        try:
+            while time.monotonic() < end:
+                pending.append(send())
+                deadline = min(end, time.monotonic() + ANSWER_TIMEOUT_S)
+                while time.monotonic() < deadline:
+                    done = next((f for f in pending if f.done()), None)
+                    if done is not None:
+                        return done.result(), len(pending)
+                    self._wait_a_turn()
+        finally:
+            for future in pending:
+                if not future.done():
+                    future.cancel()
+        raise NoAnswer(f"no answer to {len(pending)} requests in {timeout_s:g} s")
 
     def wait_for(self, ready, what: str, timeout_s: float) -> None:
         """Until ``ready()`` holds (spinning meanwhile when no spin thread runs)."""
