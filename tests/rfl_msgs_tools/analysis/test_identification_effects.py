@@ -140,7 +140,9 @@ def test_passes_far_from_white_start_again_from_the_best_of_a_grid(tmp_path) -> 
     """A softer, stronger rig (mode x0.9 in frequency, x0.8 in damping, gain x1.1) with a
     0.13 V deadzone and 0.07 V of Coulomb friction, 40 s: the first passes end at no deadzone
     and 0.31 V of friction, their residual far from white. The search over both, each point's
-    model identified again, starts the passes again near the truth.
+    model identified again, starts the passes again near the truth; they end on the deadzone's
+    grid (0.135 V, 0.057 V), and the refinement off the grid moves both down the valley along
+    which they trade, to intervals that hold the truth (without its grid's slack).
     """
     u = pseudo_random_square_voltage(40.0, MODEL.dt, seed=3)
     rig = ModelSection(flex_frequency_scale=0.9, flex_damping_scale=0.8, input_gain_scale=1.1)
@@ -148,9 +150,21 @@ def test_passes_far_from_white_start_again_from_the_best_of_a_grid(tmp_path) -> 
                     theta_quantization_deg=360 / 4096, alpha_noise_std_deg=0.03)
     fx = effects_of(record)
     assert fx.restart is not None and fx.to_dict()["passes"]["restarted_from_v"]
+    refined = fx.to_dict()["passes"]["refinement"]
+    assert refined["settled"] and refined["reason"] == "", refined
+    assert fx.history[-1] != tuple(refined["deadzone_friction_v"])  # it moved off the grid
     a = fx.actuator
-    assert a.deadzone_low_v - 0.005 <= 0.13 <= a.deadzone_high_v + 0.005  # grid 0.005 V
-    assert abs(a.friction_v - 0.07) < 0.02, a  # the search's resolution: a few of its steps
+    assert (a.deadzone_v, a.friction_v) == tuple(refined["deadzone_friction_v"])
+    assert a.deadzone_low_v <= 0.13 <= a.deadzone_high_v, a
+    assert a.deadzone_high_v - a.deadzone_low_v < 0.005  # finer than the grid
+    assert abs(a.friction_v - 0.07) <= z_value(fx.confidence) * a.friction_std_v, a
+    dz_std, fc_std = np.sqrt(np.diag(refined["covariance_v2"]))
+    assert a.friction_std_v == pytest.approx(fc_std)
+    assert (a.deadzone_high_v - a.deadzone_low_v) / 2 == pytest.approx(
+        z_value(fx.confidence) * dz_std)
+    _, actuator = fx.profile_sections()
+    assert actuator["deadzone_v"].low <= 0.13 <= actuator["deadzone_v"].high
+    assert actuator["coulomb_friction_v"].low <= 0.07 <= actuator["coulomb_friction_v"].high
 
 
 def test_no_reversals_and_one_amplitude_say_not_identifiable(tmp_path) -> None:

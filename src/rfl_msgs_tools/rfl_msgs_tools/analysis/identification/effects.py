@@ -17,7 +17,9 @@ the rate follows, the deadzone and the friction trade along a valley that the pa
 down. When passes ran and the residual at their end is far from white (κ
 above :data:`RESTART_KAPPA`), they may have ended in another basin: the criterion is searched over
 both effects with the model identified again at each point (a grid, then a compass search),
-and the passes start again from its best point; the result that fits better is kept. The
+and the passes start again from its best point; the result that fits better is kept. Where
+passes ran and the deadzone's interval excludes 0, both are then refined off the deadzone's
+grid (:mod:`.actuator_refinement`), their intervals from the criterion's curvature. The
 noise's noise-free response is that final model's, driven by the effective input, with its
 initial state fitted.
 """
@@ -40,6 +42,10 @@ from rfl_msgs_tools.analysis.identification.actuator import (
     deadzone_friction,
     deadzone_grid,
     input_delay,
+)
+from rfl_msgs_tools.analysis.identification.actuator_refinement import (
+    ActuatorRefinement,
+    refine_actuator,
 )
 from rfl_msgs_tools.analysis.identification.friction_profile import (
     FrictionProfile,
@@ -117,6 +123,9 @@ class BagEffects:
         ``(deadzone, friction)`` the passes started from again, V (where the search over both
         ended), when the first passes ended far from white and the new ones fit better; None
         otherwise.
+    refinement
+        The refinement of both off the deadzone's grid (:mod:`.actuator_refinement`), None
+        where it was not tried (no passes, or a deadzone whose interval holds 0).
     """
 
     quantisation: dict[str, QuantisationEstimate]
@@ -130,6 +139,7 @@ class BagEffects:
     history: list[tuple[float, float]] = field(default_factory=list)
     friction_profile: FrictionProfile | None = None
     restart: tuple[float, float] | None = None
+    refinement: ActuatorRefinement | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form."""
@@ -143,7 +153,9 @@ class BagEffects:
             "passes": {"count": self.passes, "converged": self.converged,
                        "deadzone_friction_v": [list(h) for h in self.history],
                        "restarted_from_v": (None if self.restart is None
-                                            else list(self.restart))},
+                                            else list(self.restart)),
+                       "refinement": (None if self.refinement is None
+                                      else self.refinement.to_dict())},
             "friction_profile": (None if self.friction_profile is None else {
                 "bounded": self.friction_profile.bounded, "kappa": self.friction_profile.kappa,
                 "low_v": self.friction_profile.low_v, "high_v": self.friction_profile.high_v,
@@ -181,6 +193,9 @@ class BagEffects:
         if not self.converged and (a.deadzone_identifiable or a.friction_identifiable):
             out.append(f"deadzone/friction passes stopped after {self.passes} without the "
                        "deadzone settling: treat both as rough")
+        if self.refinement is not None and not self.refinement.settled:
+            out.append(f"deadzone/friction off the deadzone's grid: not refined "
+                       f"({self.refinement.reason}); the deadzone's interval is on its grid")
         return out
 
     def profile_sections(self) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -373,6 +388,14 @@ def bag_effects(
             passes, X, fit = again, X_again, _Fit.weighted(y, X_again)
         else:
             restart = None
+    refinement = None
+    ended = passes.estimate
+    if passes.count and ended.deadzone_identifiable and ended.deadzone_low_v > 0.0:
+        refinement = _refinement(passes, identify_at, v, y, rate, fit.w)
+        if refinement.settled:
+            passes = _refined(passes, refinement)
+            X = _end_columns(passes, v, rate)
+            fit = _Fit.weighted(y, X)
     est = passes.estimate
     clean = X @ fit.coef
     quant = {ch: quantisation_step(y[:, j]) for j, ch in enumerate(_CHANNELS)}
@@ -386,7 +409,35 @@ def bag_effects(
         why = ("from the command to the response, through the identified actuator, over the "
                "identified model's own")
     return BagEffects(quant, noise, delay, why, est, passes.count, passes.converged,
-                      float(confidence), passes.history, passes.profile, restart)
+                      float(confidence), passes.history, passes.profile, restart, refinement)
+
+
+def _refinement(passes: _Passes, identify_at: Callable[[FloatArray], PlantModel],
+                v: FloatArray, y: FloatArray, rate: FloatArray,
+                w: FloatArray) -> ActuatorRefinement:
+    """The refinement off the grid from where the passes' model is, its first steps the
+    passes' standard deviations (a deadzone's interval over 2 z; at least half a grid step).
+    """
+    est = passes.estimate
+    z = z_value(est.confidence)
+    steps = (max((est.deadzone_high_v - est.deadzone_low_v) / (2.0 * z), NEGLIGIBLE_V / 2),
+             max(est.friction_std_v, NEGLIGIBLE_V / 2) if est.friction_identifiable else 0.0)
+    return refine_actuator(identify_at, v, y, rate, (passes.model_dz, passes.fc), steps,
+                           (True, est.friction_identifiable), w)
+
+
+def _refined(passes: _Passes, refinement: ActuatorRefinement) -> _Passes:
+    """The passes' end moved to where the refinement settled, with its intervals."""
+    assert refinement.covariance is not None and refinement.model is not None
+    est = passes.estimate
+    z = z_value(est.confidence)
+    dz, fc = refinement.point
+    sd_dz, sd_fc = np.sqrt(np.diag(refinement.covariance))
+    est = replace(est, deadzone_v=dz, deadzone_low_v=max(dz - z * sd_dz, 0.0),
+                  deadzone_high_v=dz + z * sd_dz)
+    if est.friction_identifiable:
+        est = replace(est, friction_v=fc, friction_std_v=float(sd_fc))
+    return replace(passes, estimate=est, model=refinement.model, model_dz=dz, fc=fc)
 
 
 def _end_columns(passes: _Passes, v: FloatArray, rate: FloatArray) -> FloatArray:
