@@ -40,7 +40,7 @@ from rfl_msgs_tools.analysis.identification.response import ModelResponse
 from rfl_msgs_tools.analysis.identification.shapes import FloatArray
 from rfl_plant_sim.plant.model import PlantModel
 
-__all__ = ["MAX_ROUNDS", "ActuatorRefinement", "refine_actuator"]
+__all__ = ["MAX_ROUNDS", "ActuatorRefinement", "fit_at", "refine_actuator"]
 
 #: Most stencils.
 MAX_ROUNDS = 6
@@ -95,6 +95,16 @@ class ActuatorRefinement:
                                   else self.covariance.tolist()),
                 "kappa": self.kappa, "rounds": self.rounds,
                 "evaluations": self.evaluations, "reason": self.reason}
+
+
+def fit_at(identify_at: Callable[[FloatArray], PlantModel], v: FloatArray, y: FloatArray,
+           rate: FloatArray, point: tuple[float, float], w: FloatArray) -> tuple[_Fit, PlantModel]:
+    """The fit of ``y`` on the response of the model identified again on the effective input
+    of ``point = (dz, Fc)`` (V), weighted by ``w``, and that model: one point of the criterion.
+    """
+    u_eff = effective_input(v, rate, *point)
+    model = identify_at(u_eff)
+    return _Fit(y, ModelResponse(model).columns(u_eff), w), model
 
 
 def _features(x: FloatArray) -> FloatArray:
@@ -158,9 +168,7 @@ def refine_actuator(
     def at(point: tuple[float, float]) -> tuple[_Fit, PlantModel]:
         key = (round(point[0], 7), round(point[1], 7))
         if key not in fits:
-            u_eff = effective_input(v, rate, *key)
-            model = identify_at(u_eff)
-            fits[key] = (_Fit(y, ModelResponse(model).columns(u_eff), w), model)
+            fits[key] = fit_at(identify_at, v, y, rate, key, w)
         return fits[key]
 
     center = np.array(start, dtype=np.float64)

@@ -45,6 +45,7 @@ from rfl_msgs_tools.analysis.identification.actuator import (
 )
 from rfl_msgs_tools.analysis.identification.actuator_refinement import (
     ActuatorRefinement,
+    fit_at,
     refine_actuator,
 )
 from rfl_msgs_tools.analysis.identification.friction_profile import (
@@ -462,8 +463,7 @@ def _restarted(est: DeadzoneFrictionEstimate, identify_at: Callable[[FloatArray]
 
     def crit_at(point: tuple[float, float]) -> float:
         if point not in seen:
-            u_eff = effective_input(v, rate, *point)
-            seen[point] = _Fit(y, ModelResponse(search_at(u_eff)).columns(u_eff), w).criterion()
+            seen[point] = fit_at(search_at, v, y, rate, point, w)[0].criterion()
         return seen[point]
 
     grid = [(dz, fc) for dz in (RESTART_GRID_V if dz_ok else (0.0,))
