@@ -33,7 +33,8 @@ FOREIGN_GRAPH = (
     ("reference_node", "scenario:=variable_periodic_step", "mode:=realtime"),
     ("controller_node", "controller:=lqr", "mode:=realtime", "min_command_subscribers:=1"),
 )
-BURN = "while True: pass"
+#: A busy loop that ends quietly on the SIGINT of :func:`_end` (no traceback in the log).
+BURN = "import signal\nsignal.signal(signal.SIGINT, signal.SIG_DFL)\nwhile True: pass"
 
 
 def _start_graph(domain: int, log_dir: Path) -> list[subprocess.Popen]:
