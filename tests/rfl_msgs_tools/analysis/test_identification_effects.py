@@ -167,6 +167,23 @@ def test_passes_far_from_white_start_again_from_the_best_of_a_grid(tmp_path) -> 
     assert actuator["coulomb_friction_v"].low <= 0.07 <= actuator["coulomb_friction_v"].high
 
 
+def test_a_deadzone_interval_flat_to_zero_starts_the_passes_again(tmp_path) -> None:
+    """The ``realistic`` plant's actuator and sensors, 20 s of seed 15: the first passes end at
+    0.06 V of deadzone with an interval down to 0 and 0.18 V of friction, their residual white
+    (κ 28). That interval reaching 0 from a deadzone beyond the grid's step starts the search
+    over both, and the passes end near the truth, both intervals holding it.
+    """
+    u = pseudo_random_square_voltage(20.0, MODEL.dt, seed=15)
+    record = bag_of(tmp_path, u, seed=15, deadzone_v=0.1, coulomb_friction_v=0.1,
+                    theta_quantization_deg=360 / 4096, alpha_quantization_deg=20 / 2**16,
+                    alpha_noise_std_deg=0.01)
+    fx = effects_of(record)
+    assert fx.restart is not None, fx.history
+    a = fx.actuator
+    assert a.deadzone_low_v <= 0.1 <= a.deadzone_high_v, a
+    assert abs(a.friction_v - 0.1) <= z_value(fx.confidence) * a.friction_std_v, a
+
+
 def test_no_reversals_and_one_amplitude_say_not_identifiable(tmp_path) -> None:
     k = np.arange(int(10.0 / MODEL.dt))
     u = np.where((k // 250) % 2 == 0, 2.0, 0.0)  # 0.5 s on, 0.5 s off: one way, one amplitude

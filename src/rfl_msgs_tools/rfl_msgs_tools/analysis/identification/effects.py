@@ -15,13 +15,14 @@ re-identify for and no pass runs. Passes that do not settle widen the deadzone's
 friction's standard deviation to cover their last :data:`_SPAN` points: on an input whose sign
 the rate follows, the deadzone and the friction trade along a valley that the passes crawl
 down. When passes ran and the residual at their end is far from white (κ
-above :data:`RESTART_KAPPA`), they may have ended in another basin: the criterion is searched over
-both effects with the model identified again at each point (a grid, then a compass search),
-and the passes start again from its best point; the result that fits better is kept. Where
-passes ran and the deadzone's interval excludes 0, both are then refined off the deadzone's
-grid (:mod:`.actuator_refinement`), their intervals from the criterion's curvature. The
-noise's noise-free response is that final model's, driven by the effective input, with its
-initial state fitted.
+above :data:`RESTART_KAPPA`), or their deadzone's interval reaches 0 while the deadzone itself
+does not (:func:`_flat_to_zero`), they may have ended in another basin: the criterion is
+searched over both effects with the model identified again at each point (a grid, then a
+compass search), and the passes start again from its best point; the result that fits better
+is kept. Where passes ran and the deadzone's interval excludes 0, both are then refined off
+the deadzone's grid (:mod:`.actuator_refinement`), their intervals from the criterion's
+curvature. The noise's noise-free response is that final model's, driven by the effective
+input, with its initial state fitted.
 """
 
 from __future__ import annotations
@@ -380,7 +381,7 @@ def bag_effects(
     X = _end_columns(passes, v, rate)
     fit = _Fit.weighted(y, X)
     restart = None
-    if passes.count and _kappa(fit.r) > RESTART_KAPPA:  # passes ran, and ended far from white
+    if passes.count and (_kappa(fit.r) > RESTART_KAPPA or _flat_to_zero(passes.estimate)):
         search_at = at_order(min(result.selected_order, RESTART_ORDER))
         again, restart = _restarted(est, identify_at, search_at, v, y, rate, confidence,
                                     max_passes, fit.w)
@@ -411,6 +412,17 @@ def bag_effects(
                "identified model's own")
     return BagEffects(quant, noise, delay, why, est, passes.count, passes.converged,
                       float(confidence), passes.history, passes.profile, restart, refinement)
+
+
+def _flat_to_zero(est: DeadzoneFrictionEstimate) -> bool:
+    """Whether the deadzone's interval reaches 0 V while its estimate lies more than two grid
+    steps (:data:`NEGLIGIBLE_V`) above it: the criterion is flat along the valley down to no
+    deadzone, where the friction takes the deadzone's part, and the passes may stand in the
+    wrong basin with a white residual (κ of 6.7 and 28 on two 20 s bags of the ``realistic``
+    plant that ended there).
+    """
+    return bool(est.deadzone_identifiable and est.deadzone_low_v <= 0.0
+                and est.deadzone_v > 2.0 * NEGLIGIBLE_V)
 
 
 def _refinement(passes: _Passes, identify_at: Callable[[FloatArray], PlantModel],
