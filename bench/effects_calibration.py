@@ -8,7 +8,8 @@ Every interval the report gives is checked against the rig's truth: the deadzone
 the Coulomb friction's and each channel's noise ``± z std``, the quantisation step, and the
 input delay's confidence set. docs/identification.md ("Calibration of the sensors and the
 actuator") comes from
-``python bench/effects_calibration.py --seeds 40 --out bench/results/effects_calibration.json``.
+``python bench/effects_calibration.py --seeds 30 --out bench/results/effects_calibration.json``
+(``--rigs realistic --update`` runs one rig again and keeps the others' runs).
 """
 
 from __future__ import annotations
@@ -113,14 +114,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=40, help="bags per rig (seeds 0..N-1)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", required=True)
+    parser.add_argument("--update", action="store_true",
+                        help="replace only these rigs' runs in an existing --out")
     args = parser.parse_args(argv)
     from tqdm import tqdm
 
     jobs = [(rig, seed) for rig in args.rigs for seed in range(args.seeds)]
     with ProcessPoolExecutor(args.workers) as pool:
         runs = list(tqdm(pool.map(run_one, *zip(*jobs)), total=len(jobs), desc="bags"))
-    Path(args.out).write_text(json.dumps({"rigs": {r: RIGS[r] for r in args.rigs},
-                                          "runs": runs}, indent=1) + "\n")
+    rigs = {r: RIGS[r] for r in args.rigs}
+    if args.update:
+        old = json.loads(Path(args.out).read_text())
+        runs = [r for r in old["runs"] if r["rig"] not in rigs] + runs
+        rigs = {**old["rigs"], **rigs}
+    Path(args.out).write_text(json.dumps({"rigs": rigs, "runs": runs}, indent=1) + "\n")
     print("\n".join(_table(runs)))
     return 0
 
