@@ -58,7 +58,7 @@ def analyse(closed_loop: Path, open_loop: Path, out: Path) -> dict[str, Any]:
 
 
 def main() -> None:
-    """Record the runs into OUT and print what their bags say (the module docstring)."""
+    """Analyse the two bags and write their results to OUT (the module docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path)
     parser.add_argument("--closed-loop", type=Path, default=BAGS / "lqr_step")
