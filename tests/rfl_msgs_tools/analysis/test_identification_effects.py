@@ -169,9 +169,9 @@ def test_passes_far_from_white_start_again_from_the_best_of_a_grid(tmp_path) -> 
 
 def test_a_deadzone_interval_flat_to_zero_starts_the_passes_again(tmp_path) -> None:
     """The ``realistic`` plant's actuator and sensors, 20 s of seed 15: the first passes end at
-    0.06 V of deadzone with an interval down to 0 and 0.18 V of friction, their residual white
-    (κ 28). That interval reaching 0 from a deadzone beyond the grid's step starts the search
-    over both, and the passes end near the truth, both intervals holding it.
+    0.06 V of deadzone with an interval down to 0 and 0.18 V of friction, their residual not
+    far from white. That interval reaching 0 from a deadzone more than two grid steps above it
+    starts the search over both, and the passes end near the truth, both intervals holding it.
     """
     u = pseudo_random_square_voltage(20.0, MODEL.dt, seed=15)
     record = bag_of(tmp_path, u, seed=15, deadzone_v=0.1, coulomb_friction_v=0.1,
