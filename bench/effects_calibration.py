@@ -111,7 +111,7 @@ def _table(runs: list[dict]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rigs", nargs="+", default=list(RIGS), choices=list(RIGS))
-    parser.add_argument("--seeds", type=int, default=40, help="bags per rig (seeds 0..N-1)")
+    parser.add_argument("--seeds", type=int, default=30, help="bags per rig (seeds 0..N-1)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", required=True)
     parser.add_argument("--update", action="store_true",
