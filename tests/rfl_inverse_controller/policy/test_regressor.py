@@ -8,6 +8,7 @@ from numpy.testing import assert_array_equal
 
 from rfl_inverse_controller.policy.regressor import (
     PAPER_REGRESSOR,
+    BatchRegressorWindow,
     RegressorError,
     RegressorSpec,
     RegressorWindow,
@@ -57,6 +58,35 @@ def test_streaming_window_equals_batch_builder(terms) -> None:
     rows = _stream(spec, sig)
     assert_array_equal(np.array([rows[i] for i in k]), X)
     assert_array_equal(target, sig["u"][k])
+
+
+@pytest.mark.parametrize("terms", [None, ["theta_ref@-3", "theta@0", "u@1", "u@5", "e_int@0"]])
+def test_a_batch_window_is_its_loops_windows_with_skipped_samples(terms) -> None:
+    """Each loop of a batch sees what a window of its own sees when its bad samples (not
+    accepted) are left out: its history neither ages nor takes them; the first sample a loop
+    accepts fills its ages, however late it comes.
+    """
+    spec = PAPER_REGRESSOR if terms is None else RegressorSpec.parse(terms)
+    rng = np.random.default_rng(5)
+    size, samples, lead = 4, 40, spec.max_lead
+    y, ydot = rng.normal(size=(2, samples, size, 2))
+    u_prev = rng.normal(size=(samples, size))
+    ref = rng.normal(size=(size, samples + lead))
+    accept = rng.random((samples, size)) > 0.3
+    accept[:6, 3] = False  # loop 3 starts late
+    accept[10:14] = True  # a stretch where every loop takes its samples
+    batch = BatchRegressorWindow(spec, DT, size)
+    alone = [RegressorWindow(spec, DT) for _ in range(size)]
+    for k in range(samples):
+        preview = ref[:, k : k + lead + 1]
+        batch.push(y[k], ydot[k], u_prev[k], preview, accept=accept[k])
+        got = batch.vectors()
+        for i, window in enumerate(alone):
+            if accept[k, i]:
+                window.push(*y[k, i], *ydot[k, i], u_prev[k, i], preview[i])
+            if window.samples_seen:
+                assert_array_equal(got[i], window.vector(), err_msg=f"loop {i}, sample {k}")
+    assert_array_equal(batch.counts, accept.sum(axis=0))
 
 
 def test_window_values_by_hand() -> None:

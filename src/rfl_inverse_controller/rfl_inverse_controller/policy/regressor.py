@@ -213,11 +213,13 @@ PAPER_REGRESSOR = RegressorSpec.parse(
 class BatchRegressorWindow:
     """Streaming regressor windows of P closed loops with one :class:`RegressorSpec`.
 
-    Per loop one row of a buffer holds the history (signal x age: ``hist[s, j]`` is signal s at
-    sample ``k - j``; the ``u`` row holds ``u(k-1-j)``) followed by the previewed reference
-    values the spec uses, so phi(k) of every loop is a single gather. :meth:`push` adds a
-    sample to every loop (or to those ``accept`` selects); :meth:`push_one` is the same for a
-    batch of one loop, on scalars (the controller node's per-sample path).
+    Loop-last: one (rows, P) buffer holds, per signal, a ring of ``max_lag + 1`` ages, then the
+    previewed reference values the spec uses; each row is one value of every loop, contiguous.
+    A sample writes one slot of each ring (no history moves) and phi(k) of every loop is one
+    gather of L rows, the row of term (signal, age) at slot ``(phase - age) % depth``. The
+    ``u`` ring holds ``u(k-1-age)``. :meth:`push` adds a sample to every loop (or to those
+    ``accept`` selects: the others keep their history as it was); :meth:`push_one` is the
+    same for a batch of one loop, on scalars (the controller node's per-sample path).
     """
 
     def __init__(self, spec: RegressorSpec, dt_s: float, size: int = 1) -> None:
@@ -234,31 +236,38 @@ class BatchRegressorWindow:
         preview_at = sorted(leads)
         self._preview_at = np.array(preview_at, dtype=np.intp)
         width = n_sig * depth
-        self._buf = np.zeros((self.size, width + len(preview_at)))
-        self._hist = self._buf[:, :width].reshape(self.size, n_sig, depth)
-        self._preview = self._buf[:, width:]
+        self._buf = np.zeros((width + len(preview_at), self.size))
+        self._hist = self._buf[:width].reshape(n_sig, depth, self.size)
+        self._preview = self._buf[width:]
         row = {s: i for i, s in enumerate(SIGNALS)}
         slot = {lead: width + i for i, lead in enumerate(preview_at)}
-        flat = []
-        for term in spec.terms:
-            if term.signal == "u":
-                flat.append(row["u"] * depth + term.delay - 1)
-            elif term.delay < 0:
-                flat.append(slot[-term.delay])
-            else:
-                flat.append(row[term.signal] * depth + term.delay)
-        self._flat = np.array(flat, dtype=np.intp)
+
+        def rows(phase: int) -> list[int]:  # the buffer row of every term at this phase
+            out = []
+            for term in spec.terms:
+                if term.delay < 0:
+                    out.append(slot[-term.delay])
+                else:
+                    age = term.delay - 1 if term.signal == "u" else term.delay
+                    out.append(row[term.signal] * depth + (phase - age) % depth)
+            return out
+
+        self._gather = np.array([rows(phase) for phase in range(depth)], dtype=np.intp)
+        # loop 0: the slot of age 0 of every signal by phase (push_one's writes), its column
+        self._slots_one = [self._hist[:, phase, 0] for phase in range(depth)]
+        self._column_one = self._buf[:, 0]
         self._e_int = np.zeros(self.size)
         self.counts = np.zeros(self.size, dtype=np.int64)
-        self._all_started = False  # every loop has had a sample: its history shifts
-        self._current = np.zeros((self.size, n_sig))
-        self._first_row = self._buf[0]
+        self._phase = 0
+        self._all_started = False  # every loop has had a sample
+        self._current = np.zeros((n_sig, self.size))
 
     def reset(self) -> None:
         """Forget all history of every loop."""
         self._buf[:] = 0.0
         self._e_int[:] = 0.0
         self.counts[:] = 0
+        self._phase = 0
         self._all_started = False
 
     def _check_preview(self, width: int) -> None:
@@ -284,24 +293,20 @@ class BatchRegressorWindow:
         ref0 = float(ref[0])
         e_int = float(self._e_int[0]) + (ref0 - theta_deg) * self.dt_s
         self._e_int[0] = e_int
+        phase = self._phase = (self._phase + 1) % self._depth
         # Order of SIGNALS: theta, alpha, theta_dot, alpha_dot, u, theta_ref, e_int.
-        current = self._current[0]
-        current[0] = theta_deg
-        current[1] = alpha_deg
-        current[2] = theta_dot_deg_s
-        current[3] = alpha_dot_deg_s
-        current[4] = u_prev_v
-        current[5] = ref0
-        current[6] = e_int
-        hist = self._hist[0]
-        if self.counts[0] == 0:
-            hist[:] = current[:, None]
-        else:
-            if self._depth > 1:
-                hist[:, 1:] = hist[:, :-1]
-            hist[:, 0] = current
+        now = self._slots_one[phase]
+        now[0] = theta_deg
+        now[1] = alpha_deg
+        now[2] = theta_dot_deg_s
+        now[3] = alpha_dot_deg_s
+        now[4] = u_prev_v
+        now[5] = ref0
+        now[6] = e_int
+        if self.counts[0] == 0:  # the first sample fills every age
+            self._hist[:, :, 0] = now[:, None]
         if self._preview_at.size:
-            self._preview[0] = ref[self._preview_at]
+            self._preview[:, 0] = ref[self._preview_at]
         self.counts[0] += 1
 
     def push(
@@ -332,61 +337,58 @@ class BatchRegressorWindow:
             )
         self._check_preview(ref.shape[1])
         every = accept is None or bool(np.all(accept))
-        take: slice | NDArray[np.bool_] = slice(None) if every else np.asarray(accept, bool)
         e_int = self._e_int + (ref[:, 0] - y_deg[:, 0]) * self.dt_s
-        self._e_int = e_int if every else np.where(take, e_int, self._e_int)
-        hist = self._hist
-        if every and self._all_started:  # the common case: the sample straight into age 0
-            if self._depth > 1:
-                hist[:, :, 1:] = hist[:, :, :-1]
-            now = hist[:, :, 0]
-            now[:, 0:2] = y_deg
-            now[:, 2:4] = ydot_deg_s
-            now[:, 4] = u_prev_v
-            now[:, 5] = ref[:, 0]
-            now[:, 6] = e_int
-            self._push_preview(ref, every, take)
+        phase = self._phase = (self._phase + 1) % self._depth
+        if every and self._all_started:  # the common case: the sample straight into its slot
+            self._e_int = e_int
+            self._write(self._hist[:, phase], y_deg, ydot_deg_s, u_prev_v, ref, e_int)
+            self._push_preview(ref, slice(None))
             self.counts += 1
             return
+        take = np.ones(self.size, dtype=bool) if every else np.asarray(accept, dtype=bool)
+        self._e_int = np.where(take, e_int, self._e_int)
         current = self._current
-        current[:, 0:2] = y_deg
-        current[:, 2:4] = ydot_deg_s
-        current[:, 4] = u_prev_v
-        current[:, 5] = ref[:, 0]
-        current[:, 6] = self._e_int
-        mask = np.ones(self.size, dtype=bool) if every else np.asarray(take)
-        first = mask & (self.counts == 0)
-        later = mask & (self.counts > 0)
-        if later.any():
-            if self._depth > 1:
-                hist[later, :, 1:] = hist[later, :, :-1]
-            hist[later, :, 0] = current[later]
-        if first.any():
-            hist[first] = current[first, :, None]
-        self._push_preview(ref, every, take)
+        self._write(current, y_deg, ydot_deg_s, u_prev_v, ref, self._e_int)
+        hist = self._hist
+        first = take & (self.counts == 0)
+        later = take & (self.counts > 0)
+        hist[:, phase, later] = current[:, later]
+        hist[:, :, first] = current[:, None, first]
+        if not every:  # the ages of a skipped loop stay: its ring turns with the phase
+            hist[:, :, ~take] = np.roll(hist[:, :, ~take], 1, axis=1)
+        self._push_preview(ref, take)
         self.counts[take] += 1
         if not self._all_started:
             self._all_started = bool(np.all(self.counts > 0))
 
-    def _push_preview(self, ref: FloatArray, every: bool,
-                      take: slice | NDArray[np.bool_]) -> None:
-        """The previewed reference values of the loops ``take`` selects (all when ``every``)."""
+    @staticmethod
+    def _write(rows: FloatArray, y_deg: FloatArray, ydot_deg_s: FloatArray,
+               u_prev_v: FloatArray, ref: FloatArray, e_int: FloatArray) -> None:
+        """The (signals, P) values of one sample into ``rows``, in the order of SIGNALS."""
+        rows[0:2] = y_deg.T
+        rows[2:4] = ydot_deg_s.T
+        rows[4] = u_prev_v
+        rows[5] = ref[:, 0]
+        rows[6] = e_int
+
+    def _push_preview(self, ref: FloatArray, take: slice | NDArray[np.bool_]) -> None:
+        """The previewed reference values of the loops ``take`` selects."""
         if not self._preview_at.size:
             return
-        if every and ref.strides[0] == 0:  # one reference broadcast to every loop
-            self._preview[:] = ref[0, self._preview_at]
-        elif every:
-            self._preview[:] = np.take(ref, self._preview_at, axis=1)
+        if isinstance(take, slice) and ref.strides[0] == 0:  # one reference for every loop
+            self._preview[:] = ref[0, self._preview_at][:, None]
         else:
-            self._preview[take] = ref[take][:, self._preview_at]
+            self._preview[:, take] = ref[take][:, self._preview_at].T
 
     def vectors(self) -> FloatArray:
-        """phi(k) of every loop, (P, L), in the spec's order and units."""
-        return np.take(self._buf, self._flat, axis=1)  # C order, unlike _buf[:, _flat]
+        """phi(k) of every loop, (P, L), in the spec's order and units: the transpose of a
+        C-ordered (L, P) block.
+        """
+        return self._buf[self._gather[self._phase]].T
 
     def vector_one(self) -> FloatArray:
         """phi(k) of the first loop, (L,) (the one loop of :meth:`push_one`)."""
-        return self._first_row[self._flat]
+        return self._column_one[self._gather[self._phase]]
 
 
 class RegressorWindow:
