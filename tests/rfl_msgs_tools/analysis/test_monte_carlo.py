@@ -18,7 +18,7 @@ from rfl_msgs_tools.analysis.robustness.monte_carlo import (
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.profile import load_profile
 from rfl_plant_sim.plant.simulator import PlantSimulator
-from rfl_reference.scenarios import load_scenario
+from rfl_reference.scenarios import PAPER_SCENARIOS, load_scenario
 from rfl_reference.tracking.metrics import compute_metrics
 
 METRICS = ("rmse_deg", "iae", "overshoot_pct", "ess_deg", "alpha_peak_deg")
@@ -172,3 +172,28 @@ def test_the_local_default_is_one_worker_per_core(monkeypatch) -> None:
     assert mc.local_workers(5) == 3 and mc.local_workers(2) == 2 and mc.local_workers(1) is None
     with pytest.raises(RobustnessError, match="workers must be a whole number"):
         run_monte_carlo("lqr", plants, ["step"], MODEL, workers=0)
+
+
+def test_the_local_workers_get_even_shares() -> None:
+    """One scenario of 1000 plants is cut in two for two workers, its plants in order; the
+    three paper scenarios (already balanced: the longest against the two others), ten chunks
+    per scenario, one worker, or too few plants to cut stay as they are.
+    """
+    import rfl_msgs_tools.analysis.robustness.monte_carlo as mc
+
+    samples = {name: load_scenario(name).sample_count(MODEL.dt) for name in PAPER_SCENARIOS}
+
+    def chunks(count: int, per_task: int, names=PAPER_SCENARIOS) -> list[mc.MonteCarloChunk]:
+        return [mc.MonteCarloChunk("lqr", (name,), MODEL, tuple(range(start, start + per_task)),
+                                   tuple(range(start, start + per_task)), start)
+                for name in names for start in range(0, count, per_task)]
+
+    one = chunks(1000, 1000, ("step",))
+    halves = mc.balanced_tasks(one, samples, 2)
+    assert [(t.first_index, len(t.profiles)) for t in halves] == [(0, 500), (500, 500)]
+    assert halves[1].profiles == halves[1].noise_seeds == tuple(range(500, 1000))
+    costs = [mc._cost(t, samples) for t in halves]
+    assert mc._makespan(costs, 2) < mc._makespan([mc._cost(t, samples) for t in one], 2)
+    for unchanged, workers in ((chunks(1000, 1000), 2), (chunks(10_000, 1000), 2), (one, 1),
+                               (chunks(400, 400, ("step",)), 2)):
+        assert mc.balanced_tasks(unchanged, samples, workers) == unchanged

@@ -11,7 +11,8 @@ every plant on every scenario with the batched closed loop
 (a few plants: on all the scenarios in one batch), and scores each run with the tracking
 metrics (docs/metrics.md). The chunks are independent tasks:
 by default they run on a local Dask cluster of one worker per core of this machine
-(:func:`local_workers`), with ``workers=1`` here one after the other, or on a running Dask
+(:func:`local_workers`; a task cut in two where that evens out the workers' shares,
+:func:`balanced_tasks`), with ``workers=1`` here one after the other, or on a running Dask
 cluster (``scheduler``); the results are the same (:func:`rfl_msgs_tools.scale.run_tasks`).
 """
 
@@ -32,11 +33,14 @@ from rfl_plant_sim.plant.profile import PlantProfile
 from rfl_reference.scenarios import load_scenario
 
 __all__ = [
+    "BATCH_OVERHEAD_LOOPS",
     "DEFAULT_CHUNK",
+    "MIN_SPLIT_PLANTS",
     "MonteCarloChunk",
     "MonteCarloPlants",
     "MonteCarloResult",
     "PACKED_LOOPS",
+    "balanced_tasks",
     "even_chunk",
     "local_workers",
     "run_chunk",
@@ -53,6 +57,12 @@ DEFAULT_CHUNK = 1024
 #: a narrow batch is then paid for the longest scenario only. Wider ones run a scenario each
 #: (their reference is then one row broadcast, not one per loop).
 PACKED_LOOPS = 256
+#: What one sample of a batch costs beyond its loops, in loops: a batch of P loops costs about
+#: ``P + 512`` loops' worth per sample (S200 at 512, 1024 and 2048 loops: 462, 752 and 1187 µs
+#: per sample, measured one after the other). The balance of the local workers uses it.
+BATCH_OVERHEAD_LOOPS = 512
+#: A task is cut in two for balance only where both halves keep at least this many plants.
+MIN_SPLIT_PLANTS = 256
 
 
 @dataclass(frozen=True)
@@ -197,14 +207,11 @@ def run_monte_carlo(
         for group in groups
         for start in range(0, len(plants), size)
     ]
-
-    def cost(task: MonteCarloChunk) -> int:  # the longest scenario's samples x loops
-        return max(samples[s] for s in task.scenarios) * len(task.profiles) * len(task.scenarios)
-
-    # the longest first: the workers then finish together (longest-processing-time order)
-    order = sorted(range(len(tasks)), key=lambda i: -cost(tasks[i]))
     if scheduler is None:
+        tasks = balanced_tasks(tasks, samples, _cores(workers))
         workers = local_workers(len(tasks), workers)
+    # the longest first: the workers then finish together (longest-processing-time order)
+    order = sorted(range(len(tasks)), key=lambda i: -_cost(tasks[i], samples))
     results = run_tasks([tasks[i] for i in order], run_chunk, workers=workers,
                         scheduler=scheduler, progress=progress,
                         names=[tasks[i].name for i in order], desc=f"monte-carlo {sidecar.name}")
@@ -217,6 +224,70 @@ def run_monte_carlo(
     return result
 
 
+def _cost(task: MonteCarloChunk, samples: dict[str, int]) -> int:
+    """A task's cost in loop-samples: its longest scenario's samples x (its loops + the batch's
+    overhead, :data:`BATCH_OVERHEAD_LOOPS`).
+    """
+    loops = len(task.profiles) * len(task.scenarios)
+    return max(samples[s] for s in task.scenarios) * (loops + BATCH_OVERHEAD_LOOPS)
+
+
+def _makespan(costs: Sequence[int], workers: int) -> int:
+    """The busiest worker's cost when ``costs`` go longest first to the least loaded worker."""
+    loads = [0] * workers
+    for cost in sorted(costs, reverse=True):
+        loads[loads.index(min(loads))] += cost
+    return max(loads)
+
+
+def balanced_tasks(tasks: Sequence[MonteCarloChunk], samples: dict[str, int],
+                   workers: int) -> list[MonteCarloChunk]:
+    """``tasks`` with some cut in two halves of consecutive plants, where that shortens the
+    busiest of ``workers`` workers' share (costs by :func:`_cost`, shares longest first).
+
+    1000 plants on one scenario are one task, which leaves a second worker idle: cut in two,
+    each worker runs a batch of 500 (by the model 0.67 of the cost of the batch of 1000; S200
+    measured 462 against 752 µs per sample). On the three paper scenarios the same plants
+    stay three tasks: the longest scenario on one worker and the two others on the second
+    (30 500 against 25 500 samples) is already the best the model finds. A cut keeps
+    :data:`MIN_SPLIT_PLANTS` plants in each half and happens only where the model says it
+    pays, so small runs and runs of many chunks stay as they are. The plants stay in order: a
+    half takes its task's place.
+    """
+    tasks = list(tasks)
+    best = _makespan([_cost(t, samples) for t in tasks], workers)
+    while True:
+        trials = []
+        for i, task in enumerate(tasks):
+            if len(task.profiles) < 2 * MIN_SPLIT_PLANTS:
+                continue
+            trial = [*tasks[:i], *_halves(task), *tasks[i + 1:]]
+            trials.append((_makespan([_cost(t, samples) for t in trial], workers), trial))
+        if not trials:
+            return tasks
+        span, trial = min(trials, key=lambda found: found[0])
+        if span >= best:
+            return tasks
+        best, tasks = span, trial
+
+
+def _halves(task: MonteCarloChunk) -> tuple[MonteCarloChunk, MonteCarloChunk]:
+    """``task`` as two tasks of its first and second half of plants."""
+    half = len(task.profiles) // 2
+    return tuple(  # type: ignore[return-value]
+        MonteCarloChunk(task.controller, task.scenarios, task.model, task.profiles[a:b],
+                        task.noise_seeds[a:b], task.first_index + a)
+        for a, b in ((0, half), (half, len(task.profiles))))
+
+
+def _cores(workers: int | None) -> int:
+    """The workers a local run may use: ``workers``, or the cores this process may run on."""
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise RobustnessError(f"workers must be a whole number of 1 or more, got {workers!r}")
+    return len(os.sched_getaffinity(0)) if workers is None else workers
+
+
 def local_workers(tasks: int, workers: int | None = None) -> int | None:
     """The worker processes of a local run of ``tasks`` tasks, as :func:`run_tasks` takes them:
     ``workers`` (None: the cores this process may run on), at most one per task; None where
@@ -227,11 +298,7 @@ def local_workers(tasks: int, workers: int | None = None) -> int | None:
     RobustnessError
         ``workers`` not a whole number of 1 or more.
     """
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 1):
-        raise RobustnessError(f"workers must be a whole number of 1 or more, got {workers!r}")
-    wanted = len(os.sched_getaffinity(0)) if workers is None else workers
-    count = min(wanted, tasks)
+    count = min(_cores(workers), tasks)
     return count if count > 1 else None
 
 
