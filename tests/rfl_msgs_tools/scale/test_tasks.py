@@ -38,6 +38,14 @@ def malloc_trim(_: int) -> str | None:
     return os.environ.get("MALLOC_TRIM_THRESHOLD_")
 
 
+def worker_settings(_: int) -> tuple[str | None, bool]:
+    """The worker's glibc trim setting and whether Dask's statistical profiler runs."""
+    import dask
+
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_"), \
+        bool(dask.config.get("distributed.worker.profile.enabled"))
+
+
 def fail_first_time(arg: tuple[str, int]) -> int:
     """Fails on its first attempt (leaves a marker file), returns ``x`` on the next."""
     marker, x = arg
@@ -90,9 +98,12 @@ def test_embedded_cluster_equals_serial_keeps_order_and_shuts_down() -> None:
 
 
 def test_embedded_workers_keep_glibc_malloc_defaults(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Dask would start them with MALLOC_TRIM_THRESHOLD_=65536 (2x slower batched loop)."""
+    """Dask would start them with MALLOC_TRIM_THRESHOLD_=65536 (2x slower batched loop) and
+    its statistical profiler on (a fifth slower); an embedded cluster's workers run with
+    neither.
+    """
     monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
-    assert run_tasks([0], malloc_trim, workers=1, progress=False) == [None]
+    assert run_tasks([0], worker_settings, workers=1, progress=False) == [(None, False)]
     # a plain LocalCluster does set it: the setting above is what removes it
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address="127.0.0.1:0") as plain:

@@ -58,6 +58,11 @@ LOCAL_HOST = "127.0.0.1"
 #: 256 KiB), and ran 2x slower in such a worker than in a plain process (measured, 32 s
 #: against 15 s for 1000 plants on variable_periodic_step).
 MALLOC_TRIM_SETTING = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
+#: The Dask setting of its workers' statistical profiler, off in an embedded cluster. It takes
+#: the interpreter from the task every 10 ms to read its stack; a task of the batched loop (one
+#: long Python loop) then ran about a fifth slower than in a plain process (measured: 1000
+#: plants on constant_periodic_step, 25 s without it and 32 s with it, one run each).
+PROFILE_SETTING = "distributed.worker.profile.enabled"
 #: The Dask setting of the folder its scheduler, nannies and workers keep their files in
 #: (``dask-scratch-space/worker-*``, their ``.dirlock`` files ...).
 TEMPORARY_DIRECTORY_SETTING = "temporary-directory"
@@ -246,6 +251,7 @@ def _run_on_cluster(tasks: list[T], fn: Callable[[T], R], labels: list[str],
             scratch = new_scratch("dask")
             stack.callback(scratch.remove)
             stack.enter_context(dask.config.set({MALLOC_TRIM_SETTING: None,  # None: unset
+                                                 PROFILE_SETTING: False,
                                                  TEMPORARY_DIRECTORY_SETTING: str(scratch.path)}))
             cluster = stack.enter_context(LocalCluster(
                 n_workers=int(workers), threads_per_worker=1, processes=True,
