@@ -52,8 +52,9 @@ class BatchPolicy:
     normalisation is folded into the first layer. The chain runs feature-major: each layer is
     ``W h + b`` on an (H, P) block, the block's columns the loops, so every product has the
     batch as its long, contiguous dimension (S200 on 1024 loops: 319 µs a call against 375 µs
-    with the loops as rows, R200 80 against 90 µs; medians of 15 alternating runs). A (P, L) input that is the transpose
-    of an (L, P) block (:meth:`BatchRegressorWindow.vectors`) enters without a copy.
+    with the loops as rows, R200 80 against 90 µs; medians of 15 alternating runs). A (P, L)
+    input that is the transpose of an (L, P) block (:meth:`BatchRegressorWindow.vectors`)
+    enters without a copy.
 
     Where torch is installed the whole chain runs there on one thread (``addmm`` per layer,
     the activation in place, into buffers kept per batch size), else in numpy. One thread,
