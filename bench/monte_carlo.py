@@ -13,6 +13,8 @@ Usage::
    plants and scenarios, in the same run; its time per plant is scaled to ``--plants``.
 3. Throughput (plant-steps per second) of the Monte-Carlo's batched run against the batch
    size, on the step scenario.
+4. The batched loop beside its floor, a plain batched loop of the same plants and controller
+   (``plain_loop_us``), alternating round by round at a batch of 1024.
 
 Writes ``bench/results/monte_carlo.json`` and ``docs/benchmarks_monte_carlo.md``.
 """
@@ -30,10 +32,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from rfl_inverse_controller.loop.batched import scenario_metrics
+from rfl_inverse_controller.loop.batched import _run, scenario_metrics
 from rfl_inverse_controller.loop.simulate import simulate_closed_loop
 from rfl_inverse_controller.policy.batch import BatchPolicy
 from rfl_inverse_controller.policy.exported import load_policy
+from rfl_inverse_controller.policy.regressor import BatchRegressorWindow
 from rfl_msgs_tools.analysis.robustness.monte_carlo import (
     DEFAULT_CHUNK,
     even_chunk,
@@ -43,6 +46,7 @@ from rfl_msgs_tools.analysis.robustness.monte_carlo import (
 )
 from rfl_msgs_tools.bench.machine import matmul_gflops
 from rfl_plant_sim.common.markdown import markdown_grid
+from rfl_plant_sim.plant.batch import BatchPlant
 from rfl_plant_sim.plant.model import load_model_file, paper_model_path
 from rfl_plant_sim.plant.profile import load_profile
 from rfl_plant_sim.plant.simulator import PlantSimulator
@@ -122,6 +126,69 @@ def throughput_curve(controller: str, plants, model) -> list[dict[str, float]]:
     return rows
 
 
+def plain_loop_us(policy: BatchPolicy, spec, specs, ref, samples: int) -> float:
+    """µs per sample of a plain batched loop over ``specs``: the floor numpy and torch set.
+
+    The Monte-Carlo's work written as directly as numpy allows and free of the rule's
+    obligations: each product one ``einsum`` over the (P, r, n) matrices (numpy's order of
+    summation, not the rule's), every plant's noise drawn up front in one block from one
+    generator, quantisation, the same regressor window and the same policy evaluator, the clip;
+    no input delay, no checks for non-finite values, no counts, theta and alpha recorded.
+    """
+    discrete = [s.model.discrete(s.integrator or s.model.discretization) for s in specs]
+    Ad = np.stack([ad for ad, _ in discrete])
+    bd = np.stack([b[:, 0] for _, b in discrete])
+    C = np.stack([s.model.C for s in specs])
+    A = np.stack([s.model.A for s in specs])
+    b = np.stack([s.model.B[:, 0] for s in specs])
+    size = len(specs)
+    std = np.array([[s.theta_noise_std_deg, s.alpha_noise_std_deg] for s in specs])
+    q = np.array([[s.theta_quantization_deg, s.alpha_quantization_deg] for s in specs])
+    q_safe = np.where(q > 0, q, 1.0)
+    limit = np.array([s.saturation_v for s in specs])
+    noise = np.random.default_rng(0).standard_normal((samples, size, 2)) * std
+    window = BatchRegressorWindow(spec, specs[0].model.dt, size)
+    x = np.zeros((size, A.shape[1]))
+    u = np.zeros(size)
+    theta, alpha = np.empty((samples, size)), np.empty((samples, size))
+    lead = spec.max_lead
+    start = time.perf_counter()
+    for k in range(samples):
+        y = np.einsum("pij,pj->pi", C, x)
+        ydot = np.einsum("pij,pj->pi", C, np.einsum("pij,pj->pi", A, x) + b * u[:, None])
+        y = np.where(q > 0, np.round((y + noise[k]) / q_safe) * q_safe, y + noise[k])
+        theta[k], alpha[k] = y[:, 0], y[:, 1]
+        window.push(y, ydot, u, ref[:, k : k + lead + 1])
+        u = np.clip(policy(window.vectors()), -limit, limit)
+        x = np.einsum("pij,pj->pi", Ad, x) + bd * u[:, None]
+    return (time.perf_counter() - start) / samples * 1e6
+
+
+def loop_beside_floor(controller: str, plants, model, size: int = 1024, samples: int = 2000,
+                      rounds: int = 3) -> dict[str, float]:
+    """The batched loop (``_run``: plants, windows, policy, records of theta and alpha) and the
+    plain loop (:func:`plain_loop_us`) on the same ``size`` plants and step reference,
+    alternating for ``rounds`` rounds: the medians, µs per sample of the whole batch.
+    """
+    policy = load_policy(controller)
+    spec = policy.sidecar.regressor
+    evaluate = BatchPolicy(policy.onnx_path)
+    specs = [p.plant_spec(model, noise_seed=seed)
+             for p, seed in list(zip(plants.profiles, plants.noise_seeds))[:size]]
+    ref = np.broadcast_to(load_scenario(PAPER_SCENARIOS[0]).sample(samples, model.dt,
+                                                                   spec.max_lead),
+                          (size, samples + spec.max_lead))
+    ours, plain = [], []
+    for _ in tqdm(range(rounds), desc="loop beside its floor", unit="round"):
+        start = time.perf_counter()
+        _run(BatchPlant(specs), evaluate, spec, ref, samples, 0, None, ("theta", "alpha"))
+        ours.append((time.perf_counter() - start) / samples * 1e6)
+        plain.append(plain_loop_us(evaluate, spec, specs, ref, samples))
+    return {"batch": size, "samples": samples, "rounds": rounds,
+            "loop_us_per_step": float(np.median(ours)),
+            "plain_us_per_step": float(np.median(plain))}
+
+
 def policy_share(controller: str, size: int, calls: int = 200) -> float:
     """Median µs of one BatchPolicy call on a (size, L) block of regressors."""
     policy = load_policy(controller)
@@ -171,6 +238,7 @@ def main() -> None:
     curve = throughput_curve(args.controller, curve_plants, model)
     profile_batch = 1024
     policy_us = policy_share(args.controller, profile_batch)
+    floor = loop_beside_floor(args.controller, curve_plants, model, profile_batch)
     out = {
         "machine": {"python": platform.python_version(), "processor": platform.processor(),
                     "cores": len(os.sched_getaffinity(0)), "matmul_gflops": gflops},
@@ -193,6 +261,7 @@ def main() -> None:
         "ratio": serial_full_s / batched_s,
         "pass_rate": {s: result.pass_rate(s) for s in PAPER_SCENARIOS},
         "throughput_curve": curve,
+        "floor": floor,
         "profile": {"batch": profile_batch, "policy_us_per_step": policy_us,
                     "total_us_per_step": next(r["us_per_step"] for r in curve
                                               if r["batch"] == profile_batch)},
@@ -305,17 +374,40 @@ def render_markdown(r: dict) -> str:
         "(the rest: the cluster's start, the tasks' imports and the scenario lengths' "
         "imbalance).",
         "",
+    ]
+    floor = r.get("floor")
+    if floor:
+        lines += [
+            f"Beside its floor, in the same run ({floor['rounds']} alternating rounds of "
+            f"{floor['samples']} samples at a batch of {floor['batch']}, medians): the batched "
+            f"loop of the Monte-Carlo takes {floor['loop_us_per_step']:.0f} µs per sample "
+            f"({floor['loop_us_per_step'] / floor['batch'] * 1e3:.0f} ns per plant-step), a "
+            "plain batched loop of the same plants and controller "
+            f"{floor['plain_us_per_step']:.0f} µs "
+            f"({floor['plain_us_per_step'] / floor['batch'] * 1e3:.0f} ns; `plain_loop_us`: "
+            "each product one einsum, the noise drawn up front, the same window and policy, no "
+            "delay line, checks or counts): "
+            f"{floor['loop_us_per_step'] / floor['plain_us_per_step']:.2f}× the floor.",
+            "",
+        ]
+    lines += [
         "What the batched loop does per sample, for the batch as a whole "
         "(`rfl_inverse_controller.loop.batched`): the controller's layers run in torch on one "
         "thread into buffers kept for the batch (numpy's products went to OpenBLAS, whose "
         "threads spin against the other processes of a shared machine: in one process the "
-        "whole loop ran 3-4x slower with them); the plants' products run in a plant-last "
+        "whole loop ran 3-4x slower with them), feature-major: each layer is W h + b on an "
+        "(H, P) block, the loops along its contiguous rows; the regressor windows are rings "
+        "in the same loop-last layout, so a sample writes one slot per signal and phi(k) of "
+        "every loop is one gather of L rows, which enters the first layer without a copy; the "
+        "plants' products run in a plant-last "
         "layout, each term over rows of P contiguous values and summed in the order of the "
         "rule's own products, so every plant stays equal to the rule bit for bit "
         "(`tests/rfl_plant_sim/plant/test_batch.py`); each plant's noise is drawn into its own "
         "rows 512 samples at a time and transposed once into sample-major order. The "
         "controller's two 32-wide sigmoid layers remain the largest single share; float64 "
-        "throughout, as the rule requires.",
+        "throughout, as the rule requires. The local workers run without Dask's statistical "
+        "profiler, and a task is cut in two where that evens out the workers' shares "
+        "(`balanced_tasks`).",
     ]
     return "\n".join(lines) + "\n"
 
