@@ -387,7 +387,9 @@ def render_markdown(r: dict) -> str:
             f"({floor['plain_us_per_step'] / floor['batch'] * 1e3:.0f} ns; `plain_loop_us`: "
             "each product one einsum, the noise drawn up front, the same window and policy, no "
             "delay line, checks or counts): "
-            f"{floor['loop_us_per_step'] / floor['plain_us_per_step']:.2f}× the floor.",
+            f"{floor['loop_us_per_step'] / floor['plain_us_per_step']:.2f}× the floor. The "
+            "two alternate, so their ratio holds; against the sections above, measured minutes "
+            "earlier, the absolute times carry the shared host's drift.",
             "",
         ]
     lines += [
