@@ -273,11 +273,12 @@ def balanced_tasks(tasks: Sequence[MonteCarloChunk], samples: dict[str, int],
 
 def _halves(task: MonteCarloChunk) -> tuple[MonteCarloChunk, MonteCarloChunk]:
     """``task`` as two tasks of its first and second half of plants."""
+    def part(a: int, b: int) -> MonteCarloChunk:
+        return MonteCarloChunk(task.controller, task.scenarios, task.model, task.profiles[a:b],
+                               task.noise_seeds[a:b], task.first_index + a)
+
     half = len(task.profiles) // 2
-    return tuple(  # type: ignore[return-value]
-        MonteCarloChunk(task.controller, task.scenarios, task.model, task.profiles[a:b],
-                        task.noise_seeds[a:b], task.first_index + a)
-        for a, b in ((0, half), (half, len(task.profiles))))
+    return part(0, half), part(half, len(task.profiles))
 
 
 def _cores(workers: int | None) -> int:
