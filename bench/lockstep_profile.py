@@ -16,10 +16,11 @@ Three measurements, side by side in one run (one process, rclpy's EventsExecutor
    against the unprofiled time per sample.
 3. **The floor**: a graph of the same shape whose callbacks do nothing but answer, with the
    same message types, raw subscriptions where the real graph has them and the same QoS:
-   per sample 4 publishes and 8 deliveries (joint states to the controller and the recorder,
-   /clock to the reference node and the recorder, the reference to the controller and the
-   recorder, the command to the plant and the recorder). No Python work can make the real
-   graph faster than this; a two-node ping-pong gives the cost of one publish and delivery.
+   per sample 4 publishes of CDR bytes serialised once and 8 deliveries (joint states to the
+   controller and the recorder, /clock to the reference node and the recorder, the reference
+   to the controller and the recorder, the command to the plant and the recorder). No Python
+   work can make the real graph faster than this; a two-node ping-pong gives the cost of one
+   publish and delivery.
 
 Writes ``bench/results/lockstep_profile.json``; ``docs/benchmarks_lockstep.md`` quotes it.
 ``python bench/lockstep_profile.py [--seconds 20] [--rounds 3]`` from the repo root with the
@@ -126,6 +127,7 @@ def floor_graph(samples: int) -> dict:
     """The graph's shape with callbacks that only answer: µs per sample."""
     import rclpy
     from rclpy.experimental import EventsExecutor
+    from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
@@ -141,11 +143,14 @@ def floor_graph(samples: int) -> dict:
     clock_pub = plant.create_publisher(Clock, "/fl/clock", qos)
     ref_pub = ref.create_publisher(JointState, "/fl/reference", qos)
     volt_pub = ctrl.create_publisher(Float64, "/fl/voltage", cmd_qos)
-    state, clock, reference, volt = JointState(), Clock(), JointState(), Float64()
+    # the messages as CDR bytes, serialised once: publishing them costs rclpy's publish alone
+    state, reference = JointState(), JointState()
     state.position = [0.0, 0.0]
     state.velocity = [0.0, 0.0]
     state.effort = [0.0, 0.0]
     reference.position = [0.0]
+    state, clock, reference, volt = (serialize_message(m)
+                                     for m in (state, Clock(), reference, Float64()))
     count = {"k": 0, "state": False, "ref": False}
     done = rclpy.task.Future()
 

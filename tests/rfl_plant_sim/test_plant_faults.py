@@ -13,6 +13,8 @@ import math
 import pytest
 from std_msgs.msg import Float64
 
+from rfl_plant_sim.common.cdr import parse_joint_state
+
 pytestmark = pytest.mark.graph  # builds rclpy nodes (no DDS traffic is needed)
 
 
@@ -45,7 +47,8 @@ def make_plant(context, **params):
     plant = PlantNode(context=context, parameter_overrides=overrides)
     published: list[tuple[int, float, float]] = []  # (k, alpha rad, effort[0] V)
 
-    def capture(msg) -> None:
+    def capture(data: bytes) -> None:
+        msg = parse_joint_state(data)  # the plant publishes CDR bytes
         k = round((msg.header.stamp.sec * 1e9 + msg.header.stamp.nanosec) / plant.dt_ns)
         published.append((k, msg.position[1], msg.effort[0]))
 

@@ -11,6 +11,7 @@ from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 
+from rfl_plant_sim.common.cdr import parse_joint_state
 from rfl_plant_sim.plant.profile import ProfileError
 
 pytestmark = pytest.mark.graph  # builds rclpy nodes (no DDS traffic is needed)
@@ -28,7 +29,8 @@ def managed_plant(context, **params):
 def capture(plant) -> list[float]:
     """effort[0] of every joint_states sample the plant publishes from now on."""
     efforts: list[float] = []
-    plant.pub_state.publish = lambda msg: efforts.append(msg.effort[0])  # type: ignore[method-assign]
+    plant.pub_state.publish = (  # type: ignore[method-assign]
+        lambda data: efforts.append(parse_joint_state(data).effort[0]))
     plant.peers_ready = lambda: True  # type: ignore[method-assign]
     return efforts
 

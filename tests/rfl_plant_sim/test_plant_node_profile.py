@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from std_msgs.msg import Float64
 
+from rfl_plant_sim.common.cdr import parse_joint_state
 from rfl_plant_sim.plant.profile import ProfileError, load_profile
 
 pytestmark = pytest.mark.graph  # builds rclpy nodes (no DDS traffic is needed)
@@ -22,7 +23,8 @@ def make_plant(context, **params):
     overrides = [Parameter(k, value=v) for k, v in {**defaults, **params}.items()]
     plant = PlantNode(context=context, parameter_overrides=overrides)
     positions: list[list[float]] = []
-    plant.pub_state.publish = lambda msg: positions.append(list(msg.position))  # type: ignore
+    plant.pub_state.publish = (  # type: ignore[method-assign]
+        lambda data: positions.append(list(parse_joint_state(data).position)))
     plant.positions = positions  # type: ignore[attr-defined]
     return plant
 

@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState
 
 from rfl_plant_sim.common.bad_messages import BadMessages
 from rfl_plant_sim.common.bounds import MAX_PREVIEW_SAMPLES, check_dt_s
+from rfl_plant_sim.common.cdr import JointStateEncoder
 from rfl_plant_sim.common.message_checks import joint_state_problem
 from rfl_plant_sim.common.node_main import EXECUTOR_PARAMETER, destroyed_on_error, run_node
 from rfl_plant_sim.common.parameters import ParameterError, ParameterSpec, declare_parameters
@@ -134,8 +135,7 @@ class ReferenceNode(Node):
             )
         self._lockstep = lockstep
         self._start_afresh()
-        self._msg = JointState()
-        self._msg.name = [REFERENCE_JOINT]
+        self._encoder = JointStateEncoder((REFERENCE_JOINT,), 1, 0, 0)
         self.get_logger().info(
             f"scenario '{self.scenario.name}' ({self.scenario.duration_s:g} s), "
             f"preview {self.lead} samples"
@@ -188,13 +188,12 @@ class ReferenceNode(Node):
     def publish_through(self, k: int) -> None:
         """Publish all samples up to ``k + lead + 1`` that were not sent yet."""
         last = k + self.lead + 1
-        msg = self._msg
+        encode, publish = self._encoder.encode, self.pub.publish
         while self.next_index <= last:
             t_ns = self.next_index * self.dt_ns
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
-                t_ns + (self.origin_index or 0) * self.dt_ns, NS_PER_S)
-            msg.position = [deg_to_rad(self.scenario.value_at_ns(t_ns))]
-            self.pub.publish(msg)
+            sec, nanosec = divmod(t_ns + (self.origin_index or 0) * self.dt_ns, NS_PER_S)
+            # CDR bytes: rclpy publishes them as they are (rfl_plant_sim.common.cdr)
+            publish(encode(sec, nanosec, (deg_to_rad(self.scenario.value_at_ns(t_ns)),)))
             self.next_index += 1
 
 

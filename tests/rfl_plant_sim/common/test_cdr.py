@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import pytest
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-from rfl_plant_sim.common.cdr import CdrError, parse_joint_state
+from rfl_plant_sim.common.cdr import CdrError, JointStateEncoder, parse_joint_state
 
 
 @pytest.mark.parametrize(
@@ -68,3 +68,42 @@ def test_messages_of_one_size_but_other_layouts_are_read_as_they_are() -> None:
         assert view.header.frame_id == msg.header.frame_id and list(view.name) == msg.name
         assert (list(view.position), list(view.velocity), list(view.effort)) == (
             list(msg.position), list(msg.velocity), list(msg.effort))
+
+
+@pytest.mark.parametrize(
+    ("names", "frame", "pos", "vel", "eff"),
+    [
+        (["base", "tip"], "", [0.1, -0.2], [0.3, 0.4], [0.5, 0.0]),
+        (["theta_ref"], "", [1.5], [], []),
+        ([], "world", [], [], []),
+        (["a", "bb", "ccc"], "xy", [1.0, 2.0, 3.0], [4.0], [5.0, 6.0]),
+        (["long_joint_name_here"], "f", [float("nan")], [float("inf")], [-0.0]),
+    ],
+)
+def test_encoder_writes_what_rclpy_and_rosbags_read_as_the_message(names, frame, pos, vel,
+                                                                   eff) -> None:
+    """Every message of an encoder, with changing stamps and values, is read back as the
+    message by rclpy and by rosbags (the bag reader's library, strict about the size), and is
+    the bytes rosbags writes for it (zero padding).
+    """
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.LATEST)
+    encoder = JointStateEncoder(names, len(pos), len(vel), len(eff), frame_id=frame)
+    for sec, nanosec, scale in ((0, 0, 1.0), (1_234_567, 999_999_999, -3.0), (-5, 1, 0.5)):
+        want = [[scale * v for v in values] for values in (pos, vel, eff)]
+        data = encoder.encode(sec, nanosec, *want)
+        for back in (deserialize_message(data, JointState),
+                     store.deserialize_cdr(data, "sensor_msgs/msg/JointState")):
+            assert (back.header.stamp.sec, back.header.stamp.nanosec) == (sec, nanosec)
+            assert back.header.frame_id == frame and list(back.name) == names
+            for got, values in zip((back.position, back.velocity, back.effort), want):
+                assert [repr(float(v)) for v in got] == [repr(v) for v in values]
+        # byte for byte what rosbags writes for it: the size, the fields, the padding zero
+        assert data == bytes(store.serialize_cdr(back, "sensor_msgs/msg/JointState"))
+
+
+def test_encoder_refuses_arrays_of_other_lengths() -> None:
+    encoder = JointStateEncoder(["base", "tip"], 2, 2, 1)
+    with pytest.raises(CdrError, match=r"lengths \(2, 1, 2\)"):
+        encoder.encode(0, 0, (0.1, 0.2), (0.3,), (0.4, 0.5))

@@ -8,7 +8,8 @@ drive_plant` over :class:`~rfl_plant_sim.plant.supervisor.DeadlineSchedule`), th
 and message types, and :class:`~rfl_plant_sim.common.loop_stats.LoopStats` measuring what it
 measures on the plant. What is left out is all of the nodes' own work:
 
-- a bare plant publishes a JointState per sample and steps nothing;
+- a bare plant publishes a JointState per sample (CDR bytes serialised once, as the plant node
+  publishes bytes) and steps nothing;
 - a bare controller answers each with a Float64 at once, computing nothing;
 - a bare recorder takes both topics raw and notes when each joint state arrived, writing
   nothing.
@@ -44,6 +45,7 @@ class _BarePlant:
     """What :func:`drive_plant` ticks: publish sample k on its deadline, count its command."""
 
     def __init__(self, node: Any, samples: int, dt_ns: int, qos: Any, cmd_qos: Any) -> None:
+        from rclpy.serialization import serialize_message
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64
 
@@ -57,10 +59,11 @@ class _BarePlant:
         self.schedule = DeadlineSchedule(dt_ns)
         self.pub = node.create_publisher(JointState, STATE_TOPIC, qos)
         node.create_subscription(Float64, COMMAND_TOPIC, self._on_command, cmd_qos, raw=True)
-        self._msg = JointState()
-        self._msg.position = [0.0, 0.0]
-        self._msg.velocity = [0.0, 0.0]
-        self._msg.effort = [0.0, 0.0]
+        msg = JointState()
+        msg.position = [0.0, 0.0]
+        msg.velocity = [0.0, 0.0]
+        msg.effort = [0.0, 0.0]
+        self._msg = serialize_message(msg)  # CDR bytes, as the plant node publishes its samples
 
     def start(self) -> None:
         self.started = True

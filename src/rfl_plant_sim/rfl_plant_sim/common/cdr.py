@@ -1,4 +1,4 @@
-"""Read sensor_msgs/JointState straight from its CDR bytes (the per-step cost; docs/realtime.md).
+"""Read and write sensor_msgs/JointState as CDR bytes (the per-step cost; docs/realtime.md).
 
 The bag reader uses the same functions on the recorded bytes, which are the wire bytes.
 
@@ -21,6 +21,15 @@ read field by field; its layout is kept (per message size, at most :data:`MAX_LA
 later message of that size whose bytes up to the position count are the same is read with one
 precompiled :class:`struct.Struct` from there on, its two other counts checked. Both paths
 give the same fields.
+
+Writing goes the other way: rclpy's publication of a JointState message converts the message,
+its header and three Python lists to C before it serialises them, about 10 us per message
+here; publishing bytes (``Publisher.publish(bytes)``, rclpy's ``publish_raw``) hands the
+middleware the CDR as it is, about 3 us. :class:`JointStateEncoder` lays out the bytes of one
+layout once (padding zero), then writes each message's stamp and arrays into them with two
+precompiled :class:`struct.Struct` packs. Subscribers read them as the message rclpy would have
+sent (``rclpy.serialization.serialize_message`` is no template: its buffer carries
+uninitialised padding and trailing bytes, which rosbags' reader refuses).
 """
 
 from __future__ import annotations
@@ -30,7 +39,14 @@ from typing import Any
 
 from rfl_plant_sim.common.errors import RflError
 
-__all__ = ["MAX_LAYOUTS", "CdrError", "JointStateView", "parse_float64", "parse_joint_state"]
+__all__ = [
+    "MAX_LAYOUTS",
+    "CdrError",
+    "JointStateEncoder",
+    "JointStateView",
+    "parse_float64",
+    "parse_joint_state",
+]
 
 _ORIGIN = 4  # alignment is relative to the end of the encapsulation header
 #: Layouts kept for the fast path (streams of other layouts, beyond it, start the table again).
@@ -143,6 +159,15 @@ def parse_joint_state(data: bytes | memoryview) -> JointStateView:
 
 def _parse(data: bytes | memoryview) -> JointStateView:
     """:func:`parse_joint_state` field by field; keeps the message's layout for the fast path."""
+    view, layout = _read(data)
+    if len(_layouts) >= MAX_LAYOUTS:
+        _layouts.clear()
+    _layouts[len(data)] = layout
+    return view
+
+
+def _read(data: bytes | memoryview) -> tuple[JointStateView, _Layout]:
+    """The message field by field, and its layout."""
     try:
         e = "<" if data[1] & 1 else ">"
         sec, nanosec, flen = struct.unpack_from(e + "iII", data, 4)
@@ -177,12 +202,72 @@ def _parse(data: bytes | memoryview) -> JointStateView:
                 arrays.append(())
     except (struct.error, IndexError, UnicodeDecodeError) as exc:
         raise CdrError(f"not a JointState: {exc}") from exc
-    if len(_layouts) >= MAX_LAYOUTS:
-        _layouts.clear()
     names = tuple(joint_names)
-    _layouts[len(data)] = _Layout(data, start, frame_id, names, fields,
-                                  (len(arrays[0]), len(arrays[1]), len(arrays[2])), e)
-    return JointStateView(_Header(_Stamp(sec, nanosec), frame_id), names, *arrays)
+    layout = _Layout(data, start, frame_id, names, fields,
+                     (len(arrays[0]), len(arrays[1]), len(arrays[2])), e)
+    return JointStateView(_Header(_Stamp(sec, nanosec), frame_id), names, *arrays), layout
+
+
+class JointStateEncoder:
+    """The CDR bytes of JointStates of one layout: fixed names, frame id and array lengths.
+
+    Parameters
+    ----------
+    names
+        The joint names every message carries.
+    position, velocity, effort
+        How many values each array holds.
+    frame_id
+        The header's frame id.
+    """
+
+    __slots__ = ("_buffer", "_counts", "_stamp", "_start", "_tail")
+
+    def __init__(self, names: tuple[str, ...] | list[str], position: int, velocity: int,
+                 effort: int, frame_id: str = "") -> None:
+        # The layout of the module docstring, little endian, padding zero: the header and
+        # names up to the position count, then the arrays at their alignment (zeros here).
+        out = bytearray(b"\x00\x01\x00\x00") + bytes(8)  # encapsulation, stamp
+
+        def string(text: str) -> None:
+            raw = text.encode() + b"\x00"
+            out.extend(bytes(_align(len(out), 4) - len(out)))
+            out.extend(struct.pack("<I", len(raw)) + raw)
+
+        string(frame_id)
+        out.extend(bytes(_align(len(out), 4) - len(out)) + struct.pack("<I", len(names)))
+        for name in names:
+            string(name)
+        for count in (position, velocity, effort):
+            out.extend(bytes(_align(len(out), 4) - len(out)) + struct.pack("<I", count))
+            if count:
+                out.extend(bytes(_align(len(out), 8) - len(out) + 8 * count))
+        _, layout = _read(out)
+        self._buffer = out
+        self._stamp = layout.stamp
+        self._tail = layout.tail
+        self._start = layout.start
+        self._counts = (position, velocity, effort)
+
+    def encode(self, sec: int, nanosec: int, position: tuple[float, ...] | list[float],
+               velocity: tuple[float, ...] | list[float] = (),
+               effort: tuple[float, ...] | list[float] = ()) -> bytes:
+        """One message: stamp ``sec``/``nanosec`` and the arrays (lengths as constructed).
+
+        Raises
+        ------
+        CdrError
+            An array of another length than the encoder's.
+        """
+        if (len(position), len(velocity), len(effort)) != self._counts:
+            raise CdrError(
+                f"JointState arrays of lengths {(len(position), len(velocity), len(effort))}, "
+                f"the encoder writes {self._counts}")
+        buffer = self._buffer
+        self._stamp.pack_into(buffer, 4, sec, nanosec)
+        self._tail.pack_into(buffer, self._start, *position, self._counts[1], *velocity,
+                             self._counts[2], *effort)
+        return bytes(buffer)
 
 
 def parse_float64(data: bytes | memoryview) -> float:

@@ -72,6 +72,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
 from rfl_plant_sim.common.bad_messages import BadMessages
+from rfl_plant_sim.common.cdr import JointStateEncoder
 from rfl_plant_sim.common.diagnostics import (
     PLANT_CHECKS,
     DiagnosticsSchedule,
@@ -155,8 +156,8 @@ class PlantNode(ManagedNode):
         self._build_plant()
         self._new_run_state()
         self._build_topics()
-        self._msg = JointState()
-        self._msg.name = list(JOINT_NAMES)
+        self._encoder = JointStateEncoder(JOINT_NAMES, 2, 2, 2)
+        self._alpha_rad = 0.0  # the last published alpha, for the supervisor
         self._timer = None
         self._watchdog_timer = None
         self._arm_lockstep_watchdog()
@@ -476,14 +477,14 @@ class PlantNode(ManagedNode):
             stamp = self._clock_msg.clock
             stamp.sec, stamp.nanosec = sec, nanosec
             self.pub_clock.publish(self._clock_msg)
-        msg = self._msg
-        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-        msg.position = [deg_to_rad(sample.theta_deg), deg_to_rad(sample.alpha_deg)]
-        msg.velocity = [deg_to_rad(sample.theta_rate_deg_s), deg_to_rad(sample.alpha_rate_deg_s)]
-        msg.effort = [sample.u_prev_v, 0.0]
+        self._alpha_rad = deg_to_rad(sample.alpha_deg)
+        data = self._encoder.encode(  # CDR bytes: rclpy publishes them as they are (common.cdr)
+            sec, nanosec, (deg_to_rad(sample.theta_deg), self._alpha_rad),
+            (deg_to_rad(sample.theta_rate_deg_s), deg_to_rad(sample.alpha_rate_deg_s)),
+            (sample.u_prev_v, 0.0))
         now = time.perf_counter()
         self.loop_stats.published(sample.k, now)
-        self.pub_state.publish(msg)
+        self.pub_state.publish(data)
         # Real time: the statistics go out with a command (_on_voltage); here only when no
         # command did for a whole extra period (a silent controller).
         slack = self.stats_period_s if self.mode == REALTIME else 0.0
@@ -496,7 +497,7 @@ class PlantNode(ManagedNode):
             self._finish()
             return
         self._publish(sample)
-        fault = self.supervisor.published(self._msg.position[1], self.sim.k)
+        fault = self.supervisor.published(self._alpha_rad, self.sim.k)
         if fault is not None:
             self.stop_run(fault.reason, kind=fault.kind)
 
