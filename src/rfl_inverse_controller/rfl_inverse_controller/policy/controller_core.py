@@ -59,6 +59,7 @@ class ControllerCore:
         self.non_finite_events = 0
         self.steps = 0
         self.last_compute_s = 0.0
+        self._ones = np.ones(spec.max_lead + 1)  # a preview's sum as one dot product
 
     @property
     def preview_samples(self) -> int:
@@ -86,13 +87,17 @@ class ControllerCore:
         self.steps += 1
         isfinite = math.isfinite
         ref = np.asarray(reference_deg, dtype=np.float64).ravel()
+        ones = self._ones
         if not (
             isfinite(theta_deg)
             and isfinite(alpha_deg)
             and isfinite(theta_dot_deg_s)
             and isfinite(alpha_dot_deg_s)
             and isfinite(u_prev_v)
-            and (isfinite(ref[0]) if ref.size == 1 else bool(np.isfinite(ref).all()))
+            and (isfinite(ref[0]) if ref.size == 1
+                 # a sum is finite only when every term is (one that overflowed: each term)
+                 else (ref.size == ones.size and isfinite(ref.dot(ones)))
+                 or bool(np.isfinite(ref).all()))
         ):
             self.non_finite_events += 1
             return self.last_output_v
