@@ -5,9 +5,9 @@ light enough for the ``rfl`` parser, which reads them at every start.
 from __future__ import annotations
 
 __all__ = [
-    "DEFAULT_COMPARE_ROUNDS", "DEFAULT_COMPARE_S", "DEFAULT_DOCS", "DEFAULT_INFERENCE_CALLS",
-    "DEFAULT_LOCKSTEP_S", "DEFAULT_OUT_DIR", "DEFAULT_PLATFORM_S", "DEFAULT_REALTIME_S",
-    "DEFAULT_ROUNDS",
+    "DEFAULT_CALLBACK_S", "DEFAULT_COMPARE_ROUNDS", "DEFAULT_COMPARE_S", "DEFAULT_DOCS",
+    "DEFAULT_INFERENCE_CALLS", "DEFAULT_LOCKSTEP_S", "DEFAULT_OUT_DIR", "DEFAULT_PLATFORM_S",
+    "DEFAULT_REALTIME_S", "DEFAULT_ROUNDS",
 ]
 
 #: Folder of ``results.json``.
@@ -26,5 +26,7 @@ DEFAULT_COMPARE_S = 10.0
 DEFAULT_COMPARE_ROUNDS = 2
 #: The platform comparison, s per run.
 DEFAULT_PLATFORM_S = 10.0
+#: Each neural controller's real-time run for its callback time, s.
+DEFAULT_CALLBACK_S = 10.0
 #: Inference calls per evaluator.
 DEFAULT_INFERENCE_CALLS = 20000

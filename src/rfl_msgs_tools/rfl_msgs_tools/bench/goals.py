@@ -15,7 +15,10 @@ recorder_period_dev_p99_ms
 lockstep_x_real_time
     Lock-step throughput through the whole graph, times real time (at least).
 compute_p50_us
-    Median controller compute time per sample, µs.
+    Median controller compute time per sample, µs (the benchmark's LQR).
+neural_callback_p50_us
+    Median controller callback time per sample in real time, µs, of each shipped neural
+    controller.
 offline_x_real_time
     Offline closed-loop simulation speed, times real time (at least).
 """
@@ -32,5 +35,6 @@ GOALS: dict[str, float] = {
     "recorder_period_dev_p99_ms": 0.3,
     "lockstep_x_real_time": 10.0,
     "compute_p50_us": 50.0,
+    "neural_callback_p50_us": 30.0,
     "offline_x_real_time": 100.0,
 }

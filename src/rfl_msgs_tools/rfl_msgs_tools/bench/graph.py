@@ -70,9 +70,10 @@ def bag_loop_timing(bag: str | Path, period_s: float | None = None) -> dict[str,
 
 
 def measure_hil(
-    mode: str, seconds: float, loop: LoopOptions, workdir: Path, tag: str
+    mode: str, seconds: float, loop: LoopOptions, workdir: Path, tag: str,
+    controller: str = BENCH_CONTROLLER,
 ) -> dict[str, Any]:
-    """One ``rfl hil`` run of the benchmark's controller and scenario; the bag is deleted.
+    """One ``rfl hil`` run of ``controller`` on the benchmark's scenario; the bag is deleted.
 
     Parameters
     ----------
@@ -86,6 +87,8 @@ def measure_hil(
         Folder for the bag ``workdir/tag``.
     tag
         The bag's name.
+    controller
+        A shipped controller's name (the benchmark's LQR unless given).
     """
     from rfl_msgs_tools.hil.request import HilRequest
     from rfl_msgs_tools.hil.runner import run_hil
@@ -93,7 +96,7 @@ def measure_hil(
     bag = workdir / tag
     if bag.exists():
         shutil.rmtree(bag)
-    summary = run_hil(HilRequest(BENCH_CONTROLLER, BENCH_SCENARIO, mode, bag, duration_s=seconds,
+    summary = run_hil(HilRequest(controller, BENCH_SCENARIO, mode, bag, duration_s=seconds,
                                  loop=loop))
     result = {
         "samples": summary.samples, "wall_s": round(summary.wall_s, 4),

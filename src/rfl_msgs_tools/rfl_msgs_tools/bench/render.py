@@ -191,11 +191,38 @@ def _inference_section(results: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _callback_section(results: dict[str, Any]) -> list[str]:
+    rows = results.get("callbacks") or []
+    if not rows:
+        return []
+    goal = GOALS["neural_callback_p50_us"]
+    return [
+        "## (e) The controller's callback in real time, each shipped neural controller",
+        "",
+        f"Each controller on the step scenario, {fmt(results['settings'].get('callback_s'))} s "
+        "at 500 Hz, `rfl hil` defaults, one after the other. The callback is the controller "
+        "node's work for one sample from the joint state's arrival to its command's publish "
+        "(the regressor window, the policy, the publish, the statistics); the policy is its "
+        "evaluation alone. A cold cache between samples makes both slower here than in a "
+        "loop of calls, as in (d).",
+        "",
+        *markdown_grid(
+            ("controller", "kind", "callback p50 / p99 µs", "policy p50 µs",
+             "round trip p99 ms", "late %", "goal"),
+            [(r["controller"], r["kind"],
+              f"{fmt(r['callback_p50_us'])} / {fmt(r['callback_p99_us'])}",
+              fmt(r["policy_p50_us"]), fmt(r["round_trip_p99_ms"]), fmt(r["late_pct"]),
+              f"p50 ≤ {goal:g} µs {verdict(r['callback_p50_us'], goal)}")
+             for r in rows]),
+        "",
+    ]
+
+
 def render_markdown(results: dict[str, Any]) -> str:
     """docs/benchmarks.md from :func:`rfl_msgs_tools.bench.suite.run_bench` results."""
     lines = (_realtime_section(results) + _compare_section(results)
              + _platform_section(results) + _lockstep_and_offline_section(results)
-             + _inference_section(results))
+             + _inference_section(results) + _callback_section(results))
     return "\n".join(lines)
 
 

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from rfl_msgs_tools.bench.defaults import (
+    DEFAULT_CALLBACK_S,
     DEFAULT_COMPARE_ROUNDS,
     DEFAULT_COMPARE_S,
     DEFAULT_DOCS,
@@ -63,6 +64,8 @@ from rfl_plant_sim.common.ros_env import claim_process_environment
 
 __all__ = ["run_bench"]
 
+#: The sidecar kinds of the neural controllers start so (``mlp_inverse``, ``mlp_preview`` ...).
+NEURAL_KIND_PREFIX = "mlp"
 #: Controllers whose offline simulation is timed (the first ones: ``lqr`` first).
 OFFLINE_CONTROLLERS = 2
 #: Decimals of the lock-step medians.
@@ -76,6 +79,31 @@ def _controllers() -> list[str]:
 
     controllers = sorted(p.stem for p in models_dir().glob("*.json"))
     return [BENCH_CONTROLLER] + [c for c in controllers if c != BENCH_CONTROLLER]
+
+
+def _callbacks(controllers: list[str], seconds: float, work: Path,
+               progress: Callable[[str], None]) -> list[dict[str, Any]]:
+    """(e): a real-time run of ``seconds`` of each shipped neural controller; the controller
+    node's callback (regressor, policy, publish) and policy times per sample.
+    """
+    from rfl_inverse_controller.policy.exported import load_policy
+
+    rows = []
+    for name in controllers:
+        kind = load_policy(name).sidecar.kind
+        if not kind.startswith(NEURAL_KIND_PREFIX):
+            continue
+        progress(f"(e) controller callback in real time: {name}, {seconds:g} s")
+        r = measure_hil(MODE_REALTIME, seconds, LoopOptions(), work, f"cb_{name}", name)
+        row = realtime_row(name, r)
+        ctrl = (r.get("stats") or {}).get("controller") or {}
+        rows.append({"controller": name, "kind": kind,
+                     "callback_p50_us": row["compute_p50_us"],
+                     "callback_p99_us": (ctrl.get("compute_us") or {}).get("p99"),
+                     "policy_p50_us": row["policy_p50_us"],
+                     "round_trip_p99_ms": row["round_trip_p99_ms"],
+                     "late_pct": row["late_pct"]})
+    return rows
 
 
 def _lockstep(seconds: float, rounds: int, work: Path) -> dict[str, Any]:
@@ -125,9 +153,10 @@ def run_bench(
     compare_all_fifo: bool = False,
     platform_s: float = DEFAULT_PLATFORM_S,
     inference_calls: int = DEFAULT_INFERENCE_CALLS,
+    callback_s: float = DEFAULT_CALLBACK_S,
     progress: Callable[[str], None] = print,
 ) -> dict[str, Any]:
-    """Run (a)-(d) and write ``out_dir/results.json`` and ``docs``; returns the results.
+    """Run (a)-(e) and write ``out_dir/results.json`` and ``docs``; returns the results.
 
     Parameters
     ----------
@@ -148,6 +177,8 @@ def run_bench(
         Run every compared variant with SCHED_FIFO.
     inference_calls
         Calls per inference round.
+    callback_s
+        Length of each neural controller's real-time run for (e), s.
     progress
         Called with a line per step.
     """
@@ -162,7 +193,7 @@ def run_bench(
     results: dict[str, Any] = {"machine": machine_info(), "goals": GOALS, "settings": {
         "realtime_s": realtime_s, "lockstep_s": lockstep_s, "rounds": rounds,
         "compare": compare, "compare_s": compare_s, "rt_priority": rt_priority,
-        "compare_all_fifo": compare_all_fifo,
+        "compare_all_fifo": compare_all_fifo, "callback_s": callback_s,
     }}
     if rt_priority:  # the whole bench (and the graphs it runs in-process) under SCHED_FIFO
         results["settings"]["sched_fifo"] = try_realtime_priority(rt_priority, progress)
@@ -183,6 +214,7 @@ def run_bench(
                                "stats": rt["stats"], "bag": rt["bag"]}
         progress(f"(a) the floor: the graph with callbacks that only answer, {realtime_s:g} s")
         results["realtime_floor"] = bench_echo_floor(realtime_s)
+        results["callbacks"] = _callbacks(controllers, callback_s, work, progress)
         if compare:
             variants = realtime_variants(rt_priority or DEFAULT_RT_PRIORITY, compare_all_fifo)
             results["compare"] = _compare(variants, compare_s, compare_rounds, work, progress)

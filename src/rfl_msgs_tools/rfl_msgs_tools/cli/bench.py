@@ -23,6 +23,7 @@ MAX_INFERENCE_CALLS = 10_000_000
 def add_parser(sub: Any) -> None:
     """Add ``bench`` to the subcommands ``sub``."""
     from rfl_msgs_tools.bench.defaults import (
+        DEFAULT_CALLBACK_S,
         DEFAULT_COMPARE_ROUNDS,
         DEFAULT_COMPARE_S,
         DEFAULT_DOCS,
@@ -57,6 +58,9 @@ def add_parser(sub: Any) -> None:
             "; the compare adds SCHED_FIFO variants anyway")
     p.add_argument("--compare-all-fifo", action="store_true",
                    help="run every compared variant with SCHED_FIFO (shields them from load)")
+    limited(p, "--callback-seconds", type=float, default=DEFAULT_CALLBACK_S,
+            help="length of each neural controller's real-time run for its callback time, s",
+            **seconds)
     limited(p, "--inference-calls", type=int, default=DEFAULT_INFERENCE_CALLS, low=1,
             high=MAX_INFERENCE_CALLS, help="calls of each inference benchmark")
     p.set_defaults(func=_cmd_bench)
@@ -71,7 +75,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         lockstep_s=args.lockstep_seconds, rounds=args.rounds, compare=args.compare,
         compare_s=args.compare_seconds, compare_rounds=args.compare_rounds,
         rt_priority=args.rt_priority, inference_calls=args.inference_calls,
-        compare_all_fifo=args.compare_all_fifo,
+        compare_all_fifo=args.compare_all_fifo, callback_s=args.callback_seconds,
         progress=lambda line: print(f"rfl bench: {line}", flush=True),
     )
     print(summary_line(results, args.out))
