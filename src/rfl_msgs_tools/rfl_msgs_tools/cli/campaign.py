@@ -45,6 +45,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--out", default=DEMO_OUT)
     p.add_argument("--controllers", nargs="+", default=None)
     p.add_argument("--scenarios", nargs="+", default=None)
+    limited(p, "--workers", type=int, default=None, metavar="N", low=1, high=MAX_WORKERS,
+            help="graph runs and Monte-Carlo on a local cluster of N worker processes "
+            "(default: one per core)")
     _robust_arguments(p, DEMO_PLANTS)
     p.set_defaults(func=_cmd_demo)
 
@@ -102,5 +105,6 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from rfl_msgs_tools.campaign.demo import run_demo
 
     run_demo(Path(args.out), controllers=args.controllers, scenarios=args.scenarios,
-             monte_carlo=args.monte_carlo, profile=args.profile, seed=args.seed)
+             monte_carlo=args.monte_carlo, profile=args.profile, seed=args.seed,
+             workers=args.workers)
     return EXIT_OK
