@@ -114,6 +114,36 @@ def test_small_sweep_on_lqr(small_result) -> None:
     assert delayed["perturbation"]["delay_samples"] == 2
 
 
+def test_the_batched_sweep_gives_each_point_its_own_closed_loop() -> None:
+    """An exported controller's points run in one batch: each point is what its own closed
+    loop gives (evaluate_point), flags and margins exactly, numbers to round-off, for a delay,
+    noise, a softer mode and a lower saturation together.
+    """
+    from rfl_msgs_tools.analysis.robustness.point import evaluate_point, evaluate_points
+
+    policy = load_policy("R200")
+    perts = [Perturbation(), Perturbation(delay_samples=2), Perturbation(noise_std_deg=0.05),
+             Perturbation(freq_scale=0.8, damping_scale=1.2),
+             Perturbation(input_gain=1.2, saturation_v=5.0)]
+    scenario = load_scenario("step")
+    batched = evaluate_points(policy, policy.regressor, MODEL, scenario, perts, 4.0)
+
+    def close(a: object, b: object) -> None:
+        if isinstance(a, dict):
+            assert a.keys() == b.keys()  # type: ignore[union-attr]
+            for key in a:
+                close(a[key], b[key])  # type: ignore[index]
+        elif isinstance(a, float) and isinstance(b, float):
+            assert a == pytest.approx(b, rel=1e-9, abs=1e-9)
+        else:
+            assert a == b
+
+    for pert, got in zip(perts, batched, strict=True):
+        close(got, evaluate_point(policy, policy.regressor, MODEL, scenario, pert, 4.0))
+    assert batched[1]["perturbation"]["delay_samples"] == 2
+    assert batched[0]["metrics"]["iae"] != batched[3]["metrics"]["iae"]  # the plants differ
+
+
 def test_result_files_and_report(small_result, tmp_path) -> None:
     data = small_result.to_dict()
     text = json.dumps(data, allow_nan=False)

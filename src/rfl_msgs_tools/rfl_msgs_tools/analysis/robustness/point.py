@@ -6,7 +6,7 @@ Definitions of ``bounded``, ``settled`` and ``stable`` are in the package docstr
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from typing import Any
 
@@ -32,6 +32,7 @@ __all__ = [
     "THETA_BOUND_MIN_DEG",
     "THETA_REST_FRACTION",
     "evaluate_point",
+    "evaluate_points",
     "plant_info",
     "response_flags",
 ]
@@ -145,24 +146,66 @@ def evaluate_point(
 ) -> dict[str, Any]:
     """Simulate one (controller, perturbed plant) pair; metrics, flags and the certificate."""
     from rfl_inverse_controller.loop.simulate import simulate_closed_loop
-    from rfl_plant_sim.plant.batch import PlantSpec
     from rfl_plant_sim.plant.simulator import PlantSimulator
-    from rfl_reference.tracking.metrics import MetricsError, compute_metrics
 
     plant_model = perturbation.apply(model)
-    sigma = perturbation.noise_std_deg
-    plant = PlantSimulator.from_spec(PlantSpec(
-        plant_model, perturbation.saturation_v, noise_seed=noise_seed,
-        theta_noise_std_deg=sigma, alpha_noise_std_deg=sigma))
+    plant = PlantSimulator.from_spec(_plant_spec(plant_model, perturbation, noise_seed))
     record = simulate_closed_loop(plant, policy, spec, scenario, duration_s,
                                   delay_samples=perturbation.delay_samples)
+    return _point(policy, spec, plant_model, perturbation, record, plant.dt, linear)
+
+
+def evaluate_points(
+    policy: Any,
+    spec: Any,
+    model: PlantModel,
+    scenario: Any,
+    perturbations: Sequence[Perturbation],
+    duration_s: float | None = None,
+    noise_seed: int = 0,
+    linear: bool = True,
+) -> list[dict[str, Any]]:
+    """:func:`evaluate_point` of every perturbation, the closed loops in one batch.
+
+    ``policy`` is an exported controller (:class:`~rfl_inverse_controller.policy.exported.
+    OnnxPolicy`): the loops run through
+    :func:`~rfl_inverse_controller.loop.batched.simulate_batch`, each loop the rule of the
+    single closed loop (to round-off, 1e-9), at the cost of about one loop for the whole sweep.
+    """
+    from rfl_inverse_controller.loop.batched import simulate_batch
+    from rfl_inverse_controller.policy.batch import BatchPolicy
+    from rfl_plant_sim.plant.batch import BatchPlant
+
+    models = [p.apply(model) for p in perturbations]
+    plant = BatchPlant([_plant_spec(m, p, noise_seed) for m, p in zip(models, perturbations)])
+    samples = scenario.sample_count(plant.dt, duration_s)
+    reference = scenario.sample(samples, plant.dt, spec.max_lead)
+    record = simulate_batch(plant, BatchPolicy(policy.onnx_path), spec, reference, samples,
+                            delay_samples=[p.delay_samples for p in perturbations])
+    return [_point(policy, spec, m, p, record.loop(i), plant.dt, linear)
+            for i, (m, p) in enumerate(zip(models, perturbations))]
+
+
+def _plant_spec(plant_model: PlantModel, perturbation: Perturbation, noise_seed: int) -> Any:
+    from rfl_plant_sim.plant.batch import PlantSpec
+
+    sigma = perturbation.noise_std_deg
+    return PlantSpec(plant_model, perturbation.saturation_v, noise_seed=noise_seed,
+                     theta_noise_std_deg=sigma, alpha_noise_std_deg=sigma)
+
+
+def _point(policy: Any, spec: Any, plant_model: PlantModel, perturbation: Perturbation,
+           record: RunRecord, dt_s: float, linear: bool) -> dict[str, Any]:
+    """A point's flags, metrics and certificate from its run's record."""
+    from rfl_reference.tracking.metrics import MetricsError, compute_metrics
+
     flags = response_flags(record, perturbation.saturation_v, perturbation.noise_std_deg)
     point: dict[str, Any] = {"perturbation": asdict(perturbation),
                              "plant": plant_info(plant_model), "response": flags,
                              "stable": flags["stable"], "metrics": None}
     try:
         m = compute_metrics(record.t_s, record.theta_deg, record.alpha_deg, record.ref_deg,
-                            plant.dt).to_dict()
+                            dt_s).to_dict()
         point["metrics"] = {k: m[k] for k in _METRIC_KEYS} | {
             "meets_criteria": m["meets_criteria"]}
     except MetricsError as exc:

@@ -25,6 +25,7 @@ from rfl_msgs_tools.analysis.robustness.point import (
     THETA_BOUND_FACTOR,
     THETA_REST_FRACTION,
     evaluate_point,
+    evaluate_points,
     plant_info,
 )
 from rfl_msgs_tools.analysis.robustness.result import RobustnessResult
@@ -122,18 +123,25 @@ def run_robustness(
     bar = _progress(total, progress)
     points: list[dict[str, Any]] = []
     try:
-        for name, _kind, policy, spec in loaded:
-            cache: dict[tuple[float, ...], dict[str, Any]] = {}
-            for sweep in chosen:
-                for value in sweep.values:
-                    pert = sweep.perturbation(value)
-                    if pert.key() not in cache:
-                        cache[pert.key()] = evaluate_point(policy, spec, model, scen, pert,
-                                                           duration_s, noise_seed, linear)
-                    points.append({"controller": name, "sweep": sweep.name,
-                                   "value": float(value), **cache[pert.key()]})
-                    bar.set_postfix_str(f"{name} {sweep.name}={value:g}", refresh=False)
-                    bar.update(1)
+        for name, kind, policy, spec in loaded:
+            # each distinct plant once (the sweeps share their nominal point)
+            wanted = [(sweep, value, sweep.perturbation(value))
+                      for sweep in chosen for value in sweep.values]
+            distinct = list({pert.key(): pert for _, _, pert in wanted}.values())
+            if kind == "callable":  # a policy of one regressor vector: one loop at a time
+                results = []
+                for pert in distinct:
+                    results.append(evaluate_point(policy, spec, model, scen, pert, duration_s,
+                                                  noise_seed, linear))
+                    bar.update(sum(p.key() == pert.key() for _, _, p in wanted))
+            else:  # an exported controller: every plant of its sweeps in one batch
+                bar.set_postfix_str(f"{name}: {len(distinct)} plants in one batch")
+                results = evaluate_points(policy, spec, model, scen, distinct, duration_s,
+                                          noise_seed, linear)
+                bar.update(len(wanted))
+            by_key = {pert.key(): result for pert, result in zip(distinct, results)}
+            points.extend({"controller": name, "sweep": sweep.name, "value": float(value),
+                           **by_key[pert.key()]} for sweep, value, pert in wanted)
     finally:
         bar.close()
     return RobustnessResult(
