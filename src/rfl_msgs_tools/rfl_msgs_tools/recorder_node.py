@@ -245,11 +245,13 @@ class RecorderNode(Node):
             t: RFL_TOPIC_TYPES.get(t) for t in [*topics, *extra]
             if t not in LOOP_TOPICS and t not in GRAPH_EVENT_TOPICS
         }
+        reliability, lockstep = str(p("reliability").value), bool(p("lockstep").value)
         self.writer = BagWriter(
             str(p("output").value),
             {t: RFL_TOPIC_TYPES[t] for t in topics},
             compression=str(p("compression").value),
             chunk_interval_s=chunk_interval,
+            held=lockstep,  # a chunk's messages written together: no deadline to keep
             custom_data=self._provenance(),
         ).open()
         # Wall-clock (steady) timer, also under use_sim_time: flushes the chunk when idle too.
@@ -258,7 +260,6 @@ class RecorderNode(Node):
         )
         # best_effort subscriptions match best-effort and reliable publishers alike; the
         # commands' volatile one matches any controller's publisher (rclpy's default too).
-        reliability, lockstep = str(p("reliability").value), bool(p("lockstep").value)
         self._qos = record_qos(loop_qos(reliability, lockstep))
         self._command_qos = record_qos(command_qos(reliability, lockstep))
         # wait_for_commands: joint_states last, once /rfl/voltage has a publisher (below).

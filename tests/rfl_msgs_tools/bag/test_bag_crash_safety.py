@@ -55,8 +55,9 @@ def test_without_flushes_a_killed_writer_loses_everything(tmp_path) -> None:
         repair_bag(killed, tmp_path / "repaired")
 
 
-def test_flush_makes_written_messages_survive_a_kill(tmp_path) -> None:
-    with BagWriter(tmp_path / "bag", TOPICS) as writer:
+@pytest.mark.parametrize("held", [False, True])
+def test_flush_makes_written_messages_survive_a_kill(tmp_path, held) -> None:
+    with BagWriter(tmp_path / "bag", TOPICS, held=held) as writer:
         for k in range(1500):
             writer.write("/rfl/joint_states", k * 2_000_000, _state_cdr(k))
             if k % 500 == 499:
@@ -74,6 +75,26 @@ def test_flush_makes_written_messages_survive_a_kill(tmp_path) -> None:
     np.testing.assert_allclose(run.t_s, 0.002 * np.arange(1500), atol=1e-12)
     # the closed original holds all 1600 and reads normally
     assert read_run(tmp_path / "bag").n_samples == 1600
+
+
+def test_held_messages_make_the_same_file(tmp_path) -> None:
+    """A writer that holds a chunk's messages until the chunk is finished writes the same
+    MCAP file, byte for byte, as one that writes each at once (memoryviews taken as bytes).
+    """
+    files = []
+    for held in (False, True):
+        bag = tmp_path / f"held_{held}" / "bag"  # one name: the metadata holds it
+        bag.parent.mkdir()
+        with BagWriter(bag, TOPICS, held=held, custom_data={"run": "same"}) as writer:
+            for k in range(12_000):  # past one 1 MiB chunk
+                data = bytearray(_state_cdr(k))
+                writer.write("/rfl/joint_states", k * 2_000_000, memoryview(data))
+                data[4:8] = bytes(4)  # the caller's buffer changes once written
+                if k == 3000:
+                    writer.flush()
+        files.append((bag / "bag_0.mcap").read_bytes())
+    assert files[0] == files[1]
+    assert read_run(tmp_path / "held_True" / "bag").n_samples == 12_000
 
 
 def test_chunk_interval_bounds_the_loss_in_time(tmp_path, monkeypatch) -> None:

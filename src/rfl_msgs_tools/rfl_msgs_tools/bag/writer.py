@@ -95,6 +95,13 @@ class BagWriter:
         :data:`CHUNK_SIZE_BYTES` (≈ 7 s of a 500 Hz run); with an interval a writer killed by
         SIGKILL loses at most the last interval, which :func:`repair_bag` shows. None keeps
         size-only chunking (offline writers).
+    held
+        Hold each message until its chunk is finished (:meth:`flush`, on size, interval or
+        :meth:`close`) and hand the chunk's messages to mcap's writer in one loop. The bag is
+        the same and so is what a SIGKILL loses (the open chunk was in memory either way);
+        mcap's per-message Python runs warm, about half the time per message of a loop that
+        does other work between its messages (lock-step), and a flush takes about 7 µs a
+        message at once, which a real-time loop should not pay (it writes each at once).
     custom_data
         rosbag2's ``custom_data``: string keys and values (the run's provenance,
         :func:`~rfl_msgs_tools.bag.provenance.provenance`).
@@ -114,6 +121,7 @@ class BagWriter:
         compression: str = "none",
         chunk_interval_s: float | None = None,
         *,
+        held: bool = False,
         custom_data: Mapping[str, str] | None = None,
         distro: str | None = None,
         offered_qos: Mapping[str, Sequence[QosProfile]] | None = None,
@@ -147,6 +155,7 @@ class BagWriter:
         self._last_flush = time.monotonic()
         self._pending_bytes = 0
         self._pending_messages = 0
+        self._held: list[tuple[int, int, bytes]] | None = [] if held else None
         self._stream: BinaryIO | None = None
         self._mcap: Any = None
         self._schemas: dict[str, int] = {}
@@ -223,7 +232,10 @@ class BagWriter:
         if channel is None:
             channel = self._channel(topic)
         t_ns = int(log_time_ns)
-        self._mcap.add_message(channel, t_ns, data, t_ns)
+        if self._held is None:
+            self._mcap.add_message(channel, t_ns, data, t_ns)
+        else:  # a memoryview's buffer may change before the chunk is written: its bytes
+            self._held.append((channel, t_ns, data if isinstance(data, bytes) else bytes(data)))
         self.counts[topic] += 1
         if self.start_ns is None or t_ns < self.start_ns:
             self.start_ns = t_ns
@@ -246,10 +258,20 @@ class BagWriter:
         self._last_flush = time.monotonic()
         if self._mcap is None or not self._pending_messages:
             return False
+        self._hand_over()
         self._mcap.flush()  # mcap: finish the chunk, write it and flush the stream
         self._pending_messages = self._pending_bytes = 0
         self.chunks_flushed += 1
         return True
+
+    def _hand_over(self) -> None:
+        """The held messages to mcap's writer (``held``), in the order they came."""
+        held = self._held
+        if held:
+            add = self._mcap.add_message
+            for channel, t_ns, data in held:
+                add(channel, t_ns, data, t_ns)
+            held.clear()
 
     @property
     def is_open(self) -> bool:
@@ -276,6 +298,7 @@ class BagWriter:
             if topic not in self._channels:
                 self._channel(topic)  # a topic without messages is listed all the same
         document = self.metadata()
+        self._hand_over()
         self._mcap.flush()
         self._mcap.add_metadata(METADATA_RECORD, {SERIALIZED_METADATA: dump_metadata(document)})
         self._mcap.finish()
