@@ -314,7 +314,9 @@ def render_doc(result: dict, out: Path) -> str:
         + goal_line,
         f"- The bench's own code (its Python and the numpy it calls) is the other "
         f"{ours_us:.0f} µs: " + ", ".join(f"{name} {us:.0f}" for name, us in ours) + ".",
-        "- Cuts made: the plant and the reference node publish their JointStates as CDR bytes "
+        "- Cuts made: in lock-step the recorder hands each chunk's messages to the MCAP "
+        "writer together when it finishes the chunk, where its per-message Python runs warm; "
+        "the plant and the reference node publish their JointStates as CDR bytes "
         "(`rfl_plant_sim.common.cdr.JointStateEncoder`: rclpy's message conversion cost 10 µs "
         "a message); the controller reads a preview of consecutive reference samples as a view "
         "of one array instead of a list built from a dict; the publisher binding compares the "
