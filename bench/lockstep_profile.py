@@ -43,11 +43,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from rfl_msgs_tools.bench.goals import GOALS
 from rfl_plant_sim.common.markdown import markdown_grid
 
 ROOT = Path(__file__).resolve().parent.parent
-#: The real-time factor goal of a lock-step run in one process.
-GOAL_X_REAL_TIME = 12.0
+#: The real-time factor goal of a lock-step run in one process (``rfl bench``'s).
+GOAL_X_REAL_TIME = GOALS["lockstep_x_real_time"]
 #: The sample period, s.
 DT_S = 0.002
 #: Where a profiled function's own time goes, by the first matching part of its file path

@@ -13,7 +13,8 @@ late_pct
 recorder_period_dev_p99_ms
     99th percentile of the deviation of the recorder's log times from the period, ms.
 lockstep_x_real_time
-    Lock-step throughput through the whole graph, times real time (at least).
+    Lock-step throughput through the whole graph in one process, times real time (at least;
+    ``bench/lockstep_profile.py`` holds its runs to the same goal).
 compute_p50_us
     Median controller compute time per sample, µs (the benchmark's LQR).
 neural_callback_p50_us
@@ -33,7 +34,7 @@ GOALS: dict[str, float] = {
     "round_trip_p99_ms": 0.5,
     "late_pct": 0.1,
     "recorder_period_dev_p99_ms": 0.3,
-    "lockstep_x_real_time": 10.0,
+    "lockstep_x_real_time": 12.0,
     "compute_p50_us": 50.0,
     "neural_callback_p50_us": 30.0,
     "offline_x_real_time": 100.0,
