@@ -33,8 +33,10 @@ from rfl_plant_sim.common.exit_codes import EXIT_INTERRUPTED
 
 pytestmark = pytest.mark.graph
 
-#: Simulated run length, s: long enough for a client connected at start-up to see it run.
-DURATION_S = 6.0
+#: Simulated run length, s: seconds of wall clock, so a client connected at start-up joins it
+#: well before its end. The run does not wait for the client: what it misses of the start
+#: depends on the host's load, and the test asserts only what holds whatever it missed.
+DURATION_S = 20.0
 #: Sample period of the paper model, s.
 DT_S = 0.002
 #: Upper bound of one run on a loaded 2-core machine, s.
@@ -113,14 +115,17 @@ def test_live_view_streams_a_lockstep_run(tmp_path, layout: str) -> None:
         assert advertised[channel.topic]["schemaName"] == channel.schema_name
 
     states = client.topic_messages("/rfl/joint_states")
-    assert len(states) > 500, len(states)  # the client joined at start-up: most of the run
+    assert states, "the client saw no sample of the run"
     times = [t for t, _ in states]
     assert times == sorted(times) and len(set(times)) == len(times)
+    dt_ns = int(DT_S * 1e9)
+    if view["dropped_messages"] == 0:  # from its first sample on: every one, once, in order
+        assert times == list(range(times[0], times[0] + dt_ns * len(times), dt_ns)), view
     for t, msg in states:
         assert t == round(msg["t_s"] * 1e9)  # log time = header stamp (simulated time)
         assert abs(msg["alpha_deg"]) < 10.0
     assert 15.0 < states[-1][1]["theta_deg"] < 25.0  # tracking the 20 deg step
-    last_ns = int(DURATION_S / DT_S - 1) * int(DT_S * 1e9)
+    last_ns = int(DURATION_S / DT_S - 1) * dt_ns
     assert states[-1][0] <= last_ns
     # a client that took all that was queued for it, and lost nothing to the slow-reader
     # bound, has the last sample; one the view's close aborted may not (docs/live_view.md)
@@ -128,7 +133,7 @@ def test_live_view_streams_a_lockstep_run(tmp_path, layout: str) -> None:
         assert states[-1][0] == last_ns, view
 
     volts = client.topic_messages("/rfl/voltage")
-    assert len(volts) > 500
+    assert volts
     assert all(m["voltage_v"] is not None for _, m in volts)  # finite commands
     assert all(-10.0 <= m["u_prev_v"] <= 10.0 for _, m in states)  # applied: saturated
     assert max(abs(m["voltage_v"]) for _, m in volts) > 0.5  # the step was commanded
