@@ -1,4 +1,6 @@
-"""rfl_plant_sim.common.cdr reads JointState bytes exactly like rclpy's deserialisation."""
+"""rfl_plant_sim.common.cdr reads JointState bytes exactly like rclpy's deserialisation, and
+writes bytes that rclpy and rosbags read back as the message.
+"""
 
 from __future__ import annotations
 
@@ -8,17 +10,19 @@ from sensor_msgs.msg import JointState
 
 from rfl_plant_sim.common.cdr import CdrError, JointStateEncoder, parse_joint_state
 
+#: (names, frame id, position, velocity, effort) of the layouts both directions are tested on:
+#: the plant's and the reference node's, empty arrays and names, odd string lengths, non-finite.
+LAYOUTS = [
+    (["base", "tip"], "", [0.1, -0.2], [0.3, 0.4], [0.5, 0.0]),
+    (["theta_ref"], "", [1.5], [], []),
+    (["base"], "abc", [1.5], [], []),
+    ([], "world", [], [], []),
+    (["a", "bb", "ccc"], "xy", [1.0, 2.0, 3.0], [4.0], [5.0, 6.0]),
+    (["long_joint_name_here"], "f", [float("nan")], [float("inf")], [-0.0]),
+]
 
-@pytest.mark.parametrize(
-    ("names", "frame", "pos", "vel", "eff"),
-    [
-        (["base", "tip"], "", [0.1, -0.2], [0.3, 0.4], [0.5, 0.0]),
-        (["base"], "abc", [1.5], [], []),
-        ([], "world", [], [], []),
-        (["a", "bb", "ccc"], "xy", [1.0, 2.0, 3.0], [4.0], [5.0, 6.0]),
-        (["long_joint_name_here"], "f", [float("nan")], [float("inf")], [-0.0]),
-    ],
-)
+
+@pytest.mark.parametrize(("names", "frame", "pos", "vel", "eff"), LAYOUTS)
 def test_parse_matches_rclpy(names, frame, pos, vel, eff) -> None:
     msg = JointState()
     msg.name, msg.header.frame_id = names, frame
@@ -70,16 +74,7 @@ def test_messages_of_one_size_but_other_layouts_are_read_as_they_are() -> None:
             list(msg.position), list(msg.velocity), list(msg.effort))
 
 
-@pytest.mark.parametrize(
-    ("names", "frame", "pos", "vel", "eff"),
-    [
-        (["base", "tip"], "", [0.1, -0.2], [0.3, 0.4], [0.5, 0.0]),
-        (["theta_ref"], "", [1.5], [], []),
-        ([], "world", [], [], []),
-        (["a", "bb", "ccc"], "xy", [1.0, 2.0, 3.0], [4.0], [5.0, 6.0]),
-        (["long_joint_name_here"], "f", [float("nan")], [float("inf")], [-0.0]),
-    ],
-)
+@pytest.mark.parametrize(("names", "frame", "pos", "vel", "eff"), LAYOUTS)
 def test_encoder_writes_what_rclpy_and_rosbags_read_as_the_message(names, frame, pos, vel,
                                                                    eff) -> None:
     """Every message of an encoder, with changing stamps and values, is read back as the
