@@ -81,16 +81,14 @@ def _controllers() -> list[str]:
     return [BENCH_CONTROLLER] + [c for c in controllers if c != BENCH_CONTROLLER]
 
 
-def _callbacks(controllers: list[str], seconds: float, work: Path,
+def _callbacks(inference: list[dict[str, Any]], seconds: float, work: Path,
                progress: Callable[[str], None]) -> list[dict[str, Any]]:
-    """(e): a real-time run of ``seconds`` of each shipped neural controller; the controller
-    node's callback (regressor, policy, publish) and policy times per sample.
+    """(e): a real-time run of ``seconds`` of each shipped neural controller (by the kinds
+    (d) read, ``inference``); the controller node's callback (regressor, policy, publish) and
+    policy times per sample.
     """
-    from rfl_inverse_controller.policy.exported import load_policy
-
     rows = []
-    for name in controllers:
-        kind = load_policy(name).sidecar.kind
+    for name, kind in ((r["controller"], r["kind"]) for r in inference):
         if not kind.startswith(NEURAL_KIND_PREFIX):
             continue
         progress(f"(e) controller callback in real time: {name}, {seconds:g} s")
@@ -214,7 +212,7 @@ def run_bench(
                                "stats": rt["stats"], "bag": rt["bag"]}
         progress(f"(a) the floor: the graph with callbacks that only answer, {realtime_s:g} s")
         results["realtime_floor"] = bench_echo_floor(realtime_s)
-        results["callbacks"] = _callbacks(controllers, callback_s, work, progress)
+        results["callbacks"] = _callbacks(results["inference"], callback_s, work, progress)
         if compare:
             variants = realtime_variants(rt_priority or DEFAULT_RT_PRIORITY, compare_all_fifo)
             results["compare"] = _compare(variants, compare_s, compare_rounds, work, progress)
